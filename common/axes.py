@@ -1,0 +1,4 @@
+"""The machine's four hydraulic axes, in the order every per-axis array uses."""
+
+AXES: tuple[str, ...] = ("glove", "swing", "boom", "arm")
+GLOVE = 0

@@ -1,0 +1,90 @@
+"""Per-grasp soft/hard classifier fixing the variable torque gain k_tm (paper Eq. 6, Fig. 5).
+
+A small state machine, one per axis, fed every control cycle with an injected time::
+
+            T = 0: remember d*, f_s*
+    NONE ───────────────────────────┐
+      │ T > 0                        │ T = 0 for release_hold_s (release)
+      ▼                              │
+    UNDETERMINED (k_tm = 1) ─────────┤
+      │ d* − d > d_t   → SOFT: k_tm = max(1, round(T_g / T_r,conv(k_tm = 1)))
+      │ f_s − f_s* > f_st → HARD: k_tm = 1
+      ▼                              │
+    SOFT / HARD (k_tm latched for the rest of the grasp) ──┘
+
+d* and f_s* are the last finger distance and driving force seen while T = 0: the values just
+before a reaction appears. Once classified, k_tm stays fixed: recomputing it every cycle would
+make k_tm and T_r chase each other down and up again and the force would never be amplified.
+The release hold keeps noise at the contact edge from splitting one grasp into many.
+For a contracting grasp (f_s < 0) the force rise is measured in the direction of f_s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+from master.control_law import soft_gain
+from master.law_config import ControlLawConfig
+
+
+class ObjectClass(str, Enum):
+    NONE = "none"
+    UNDETERMINED = "undetermined"
+    SOFT = "soft"
+    HARD = "hard"
+
+
+@dataclass(frozen=True, slots=True)
+class Classification:
+    k_tm: int
+    object_class: ObjectClass
+    d_star_m: float
+    f_s_star_n: float
+
+
+class GraspClassifier:
+    """Fig. 5's flowchart for one axis; ``update`` once per control cycle."""
+
+    def __init__(self, cfg: ControlLawConfig) -> None:
+        self._cfg = cfg
+        self.reset()
+
+    def reset(self) -> None:
+        self._class = ObjectClass.NONE
+        self._k_tm = 1
+        self._d_star_m = float("nan")
+        self._f_star_n = float("nan")
+        self._zero_since_s: float | None = None
+
+    def update(self, t_s: float, gain: float, d_m: float, f_s_n: float,
+               t_r_conv_unit: float) -> Classification:
+        """Advance one cycle: ``gain`` is T, ``t_r_conv_unit`` is T_r,conv with k_tm = 1."""
+        if gain <= 0.0:
+            if self._class is not ObjectClass.NONE:
+                if self._zero_since_s is None:
+                    self._zero_since_s = t_s
+                if t_s - self._zero_since_s < self._cfg.release_hold_s:
+                    return self._result()  # still inside the release hold: the same grasp
+                self.reset()
+            self._d_star_m, self._f_star_n = d_m, f_s_n
+            return self._result()
+
+        self._zero_since_s = None
+        if self._class in (ObjectClass.NONE, ObjectClass.UNDETERMINED):
+            if self._d_star_m != self._d_star_m:  # NaN: a reaction from the very first sample
+                self._d_star_m, self._f_star_n = d_m, f_s_n
+            rise_n = (f_s_n - self._f_star_n) * (1.0 if f_s_n >= 0.0 else -1.0)
+            if self._d_star_m - d_m > self._cfg.d_t_m:
+                self._class = ObjectClass.SOFT
+                self._k_tm = soft_gain(t_r_conv_unit, self._cfg)
+            elif rise_n > self._cfg.f_st_n:
+                self._class = ObjectClass.HARD
+                self._k_tm = 1
+            else:
+                self._class = ObjectClass.UNDETERMINED
+                self._k_tm = 1
+        return self._result()
+
+    def _result(self) -> Classification:
+        return Classification(self._k_tm, self._class, self._d_star_m, self._f_star_n)

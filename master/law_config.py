@@ -1,0 +1,96 @@
+"""The one typed, validated configuration of the control law, with the paper's values as defaults.
+
+Every reading of the paper that control-law.md marks as ambiguous is a switch here:
+
+- ``f_pre_velocity``: ``"mps"`` (default) evaluates Eq. 4 with ẏ_s in m/s, the only unit that
+  keeps f_pre inside the cylinder's force range (3.78 kN at 0.1 m/s); ``"normalised"`` feeds it
+  the non-dimensional Ẏ_s = ẏ_s / ẏ_0s that the paper's notation suggests.
+- ``force_term``: ``"normalised"`` (default) uses F_s = f_s / f_e_max (f_s ≥ 0) or f_s / |f_c_max|
+  (f_s < 0) with k_tm = 1 in conventional control; ``"torque"`` reads Eq. 2 literally in Nm,
+  τ_r = T·{k_pm·(Y_m − Ẏ_s) + k_tm·k_f·f_s}, with k_pm = K_p·τ_0r and k_f = ``k_f_nm_per_n``,
+  then T_r = τ_r / τ_0r.
+- ``rest_band_mps``: Eq. 4 switches branch at ẏ_s = 0, so at rest the velocity estimate's noise
+  flips f_pre between +0.68 and −0.88 kN and T chatters while an object is held. Within this band
+  (the estimator's noise floor) the piston is taken to be at rest and f_pre is the rest
+  threshold c0 of the direction f_s pushes in. 0 gives the literal switch at ẏ_s = 0.
+- ``noticeable_torque``: ``"step"`` (default) adds sign(f_s)·T_s whenever T > 0, so the start of
+  a grasp is felt at once; ``"literal"`` is Eq. 5 as printed, τ_s inside the braces, multiplied
+  by T.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from common.config import finite, require
+
+Mode = Literal["conventional", "improved"]
+
+
+@dataclass(frozen=True, slots=True)
+class FPreCurve:
+    """Paper Eq. 4: f_pre = c2·ẏ² + c1·ẏ + c0 per direction, in N (ẏ as set by f_pre_velocity).
+
+    ``expand_n`` applies for ẏ_s ≥ 0, ``contract_n`` for ẏ_s < 0; each is (c2, c1, c0).
+    The defaults are the paper's fork-glove fit (kN coefficients × 10³).
+    """
+
+    expand_n: tuple[float, float, float] = (-150e3, 46e3, 680.0)
+    contract_n: tuple[float, float, float] = (1.1e3, 38.7e3, -880.0)
+
+    def __post_init__(self) -> None:
+        for name in ("expand_n", "contract_n"):
+            coeffs = getattr(self, name)
+            require(len(coeffs) == 3, f"f_pre.{name} needs three coefficients (c2, c1, c0)")
+            for c in coeffs:
+                finite(c, f"f_pre.{name}")
+        require(self.expand_n[2] >= 0.0, "f_pre.expand_n offset c0 must be >= 0 (a threshold above rest)")
+        require(self.contract_n[2] <= 0.0, "f_pre.contract_n offset c0 must be <= 0 (a threshold below rest)")
+
+
+@dataclass(frozen=True, slots=True)
+class ControlLawConfig:
+    """Parameters of the reaction-torque law (paper Eqs. 2–6); defaults are the paper's."""
+
+    mode: Mode = "improved"
+    f_e_max_n: float = 11.7e3  # largest driving force, expanding
+    f_c_max_n: float = -6.8e3  # largest driving force, contracting
+    tau_0r_nm: float = 0.57  # standard reaction torque
+    t_s: float = 0.17  # noticeable torque, τ_s / τ_0r (measured by `teleforce calibrate perception`)
+    t_g: float = 0.04  # target torque of the soft-object gain, Eq. 6
+    d_t_m: float = 0.02  # closing beyond d* that marks a soft object
+    f_st_n: float = 2000.0  # force rise beyond f_s* that marks a hard object
+    k_p: float = 1.0  # velocity-error gain K_p (non-dimensional)
+    y_0m_m: float = 0.06  # standard joystick displacement
+    y_0s_m: float = 0.3  # standard piston displacement
+    ydot_0s_mps: float = 0.1  # standard piston velocity
+    k_tm_max: int = 50  # cap on Eq. 6's gain when T_r,conv(k_tm = 1) is vanishingly small
+    release_hold_s: float = 0.2  # T must stay 0 this long before a grasp ends (contact-edge noise)
+    f_pre: FPreCurve = field(default_factory=FPreCurve)
+    f_pre_velocity: Literal["mps", "normalised"] = "mps"
+    rest_band_mps: float = 0.002
+    force_term: Literal["normalised", "torque"] = "normalised"
+    k_f_nm_per_n: float = 0.57 / 11.7e3  # only for force_term = "torque": τ_0r per f_e_max
+    noticeable_torque: Literal["step", "literal"] = "step"
+
+    def __post_init__(self) -> None:
+        for name in ("f_e_max_n", "f_c_max_n", "tau_0r_nm", "t_s", "t_g", "d_t_m", "f_st_n", "k_p",
+                     "y_0m_m", "y_0s_m", "ydot_0s_mps", "release_hold_s", "k_f_nm_per_n", "rest_band_mps"):
+            finite(getattr(self, name), name)
+        require(self.mode in ("conventional", "improved"), f"mode must be conventional or improved, got {self.mode!r}")
+        require(self.f_e_max_n > 0.0, "f_e_max_n must be > 0")
+        require(self.f_c_max_n < 0.0, "f_c_max_n must be < 0")
+        require(self.tau_0r_nm > 0.0, "tau_0r_nm must be > 0")
+        require(0.0 <= self.t_s < 1.0, "t_s must lie in [0, 1)")
+        require(0.0 < self.t_g <= 1.0, "t_g must lie in (0, 1]")
+        require(self.d_t_m > 0.0 and self.f_st_n > 0.0, "d_t_m and f_st_n must be > 0")
+        require(self.k_p >= 0.0, "k_p must be >= 0")
+        require(min(self.y_0m_m, self.y_0s_m, self.ydot_0s_mps) > 0.0, "standard values must be > 0")
+        require(self.k_tm_max >= 1, "k_tm_max must be >= 1")
+        require(self.release_hold_s >= 0.0, "release_hold_s must be >= 0")
+        require(self.k_f_nm_per_n > 0.0, "k_f_nm_per_n must be > 0")
+        require(self.rest_band_mps >= 0.0, "rest_band_mps must be >= 0")
+        # Eq. 3 divides by (f_e_max − f_pre) and (f_c_max − f_pre): f_pre at rest must lie inside.
+        require(self.f_pre.expand_n[2] < self.f_e_max_n, "f_pre at rest must stay below f_e_max_n")
+        require(self.f_pre.contract_n[2] > self.f_c_max_n, "f_pre at rest must stay above f_c_max_n")

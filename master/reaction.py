@@ -1,0 +1,53 @@
+"""One axis's reaction law per control cycle: f_pre, T, the classifier and T_r together.
+
+This is what the master runs for each joystick axis; the pieces are the pure functions of
+``control_law`` and the state machine of ``classifier``. In conventional mode the classifier
+still runs (its class drives the display's colour prompt) but k_tm = 1 is applied.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from master import control_law as law
+from master.classifier import GraspClassifier, ObjectClass
+from master.law_config import ControlLawConfig, FPreCurve
+
+
+@dataclass(frozen=True, slots=True)
+class ReactionSample:
+    f_pre_n: float
+    gain: float  # T
+    t_r: float  # saturated reaction torque, units of τ_0r
+    t_r_conv_unit: float  # T_r,conv with k_tm = 1, unsaturated (Eq. 6's denominator)
+    k_tm: int  # the gain applied this cycle
+    object_class: ObjectClass
+    d_star_m: float
+    f_s_star_n: float
+
+
+class AxisReaction:
+    """The reaction-torque law of one cylinder, with its own f_pre curve."""
+
+    def __init__(self, cfg: ControlLawConfig, curve: FPreCurve | None = None) -> None:
+        self.cfg = cfg
+        self.curve = cfg.f_pre if curve is None else curve
+        self.classifier = GraspClassifier(cfg)
+
+    def step(self, t_s: float, y_m: float, ydot_s_mps: float, f_s_n: float,
+             d_m: float) -> ReactionSample:
+        """One cycle. ``y_m`` is the non-dimensional joystick command Y_m."""
+        cfg = self.cfg
+        f_pre = float(law.f_pre_n(ydot_s_mps, self.curve, cfg, f_s_n))
+        gain = float(law.overall_gain(f_s_n, f_pre, cfg))
+        ydot_s = ydot_s_mps / cfg.ydot_0s_mps
+        conv_unit = float(law.reaction_conventional(gain, y_m, ydot_s, f_s_n, 1, cfg))
+        c = self.classifier.update(t_s, gain, d_m, f_s_n, conv_unit)
+        if cfg.mode == "improved":
+            k_tm = c.k_tm
+            raw = law.reaction_improved(gain, y_m, ydot_s, f_s_n, k_tm, cfg)
+        else:
+            k_tm = 1
+            raw = conv_unit
+        t_r = float(law.saturate(raw))
+        return ReactionSample(f_pre, gain, t_r, conv_unit, k_tm, c.object_class, c.d_star_m, c.f_s_star_n)

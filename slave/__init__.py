@@ -1,0 +1,1 @@
+"""The machine side: velocity servo per cylinder, estimators and (in ``sim``) the simulated machine."""

@@ -1,0 +1,93 @@
+"""Per-cylinder velocity servo and stroke-velocity estimator: the slave's inner loop.
+
+Position-velocity control: the joystick's Y_m is a piston velocity reference
+ẏ_s,ref = Y_m·ẏ_0s. The servo turns it into a spool command by feed-forward (the valve's nominal
+free speed per direction) plus PI feedback on the estimated velocity, with the spool's overlap
+compensated and the integrator clamped (no wind-up against an end stop or a hard object).
+A reference inside the neutral band gives exactly 0, a neutral valve: a centred joystick must
+lock the cylinder, never leave it creeping on an integrator's remainder.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from common.config import finite, require
+
+
+@dataclass(frozen=True, slots=True)
+class ServoConfig:
+    ydot_0s_mps: float = 0.1  # standard piston velocity: Y_m = 1 asks for this
+    free_speed_expand_mps: float = 0.12  # piston speed at full opening, for the feed-forward
+    free_speed_contract_mps: float = 0.077
+    kp_per_mps: float = 4.0  # spool per m/s of velocity error
+    ki_per_m: float = 40.0  # spool per m of integrated error
+    integral_limit: float = 0.5  # largest spool share the integrator may hold
+    neutral_band: float = 0.02  # |Y_m| below this is a stop
+    spool_overlap: float = 0.02  # the valve's dead band, jumped over when moving
+
+    def __post_init__(self) -> None:
+        for name in ("ydot_0s_mps", "free_speed_expand_mps", "free_speed_contract_mps", "kp_per_mps",
+                     "ki_per_m", "integral_limit", "neutral_band", "spool_overlap"):
+            finite(getattr(self, name), name)
+            require(getattr(self, name) >= 0.0, f"{name} must be >= 0")
+        require(self.ydot_0s_mps > 0.0 and self.free_speed_expand_mps > 0.0 and self.free_speed_contract_mps > 0.0,
+                "speeds must be > 0")
+        require(self.spool_overlap < 0.5, "spool_overlap must be < 0.5")
+
+
+class VelocityServo:
+    """PI velocity loop of one cylinder; ``update`` once per control period."""
+
+    def __init__(self, cfg: ServoConfig) -> None:
+        self.cfg = cfg
+        self._integral = 0.0
+
+    def reset(self) -> None:
+        self._integral = 0.0
+
+    def update(self, y_m: float, ydot_s_mps: float, dt_s: float) -> float:
+        """Spool command in [−1, 1] for joystick command Y_m and estimated piston velocity."""
+        cfg = self.cfg
+        if not math.isfinite(y_m) or not math.isfinite(ydot_s_mps) or abs(y_m) < cfg.neutral_band:
+            self._integral = 0.0
+            return 0.0
+        ref = max(-1.0, min(1.0, y_m)) * cfg.ydot_0s_mps
+        error = ref - ydot_s_mps
+        limit = cfg.integral_limit
+        self._integral = max(-limit, min(limit, self._integral + cfg.ki_per_m * error * dt_s))
+        free = cfg.free_speed_expand_mps if ref > 0.0 else cfg.free_speed_contract_mps
+        u = ref / free + cfg.kp_per_mps * error + self._integral
+        if u * ref <= 0.0:
+            return 0.0  # never drive against the commanded direction: stop instead
+        u = math.copysign(cfg.spool_overlap + (1.0 - cfg.spool_overlap) * min(abs(u), 1.0), u)
+        return u
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorConfig:
+    time_constant_s: float = 0.005  # low-pass on the differenced stroke
+
+    def __post_init__(self) -> None:
+        finite(self.time_constant_s, "time_constant_s")
+        require(self.time_constant_s >= 0.0, "time_constant_s must be >= 0")
+
+
+class VelocityEstimator:
+    """ẏ_s from successive stroke readings: a difference, then a first-order low-pass."""
+
+    def __init__(self, cfg: EstimatorConfig) -> None:
+        self.cfg = cfg
+        self._last_y: float | None = None
+        self.ydot_mps = 0.0
+
+    def update(self, y_m: float, dt_s: float) -> float:
+        if self._last_y is None or dt_s <= 0.0:
+            self._last_y = y_m
+            return self.ydot_mps
+        raw = (y_m - self._last_y) / dt_s
+        self._last_y = y_m
+        alpha = dt_s / (dt_s + self.cfg.time_constant_s)
+        self.ydot_mps += alpha * (raw - self.ydot_mps)
+        return self.ydot_mps

@@ -1,0 +1,178 @@
+"""One hydraulic cylinder driven by a proportional valve: the simulated machine's plant step.
+
+Physics (a pure function of the state, stepped in simulated time):
+
+* **Valve.** A critically lapped 4/3 proportional spool with an overlap dead band u_ov, whose
+  position follows the driver's command as a first-order lag (a mobile proportional valve's
+  bandwidth of a few Hz; ``spool_time_constant_s``). For an
+  opening u > 0 the cap side connects to supply p_s and the rod side to tank p_t (u < 0 the other
+  way round). Each land is a turbulent orifice, Q = K·|u|·√Δp (Merritt, *Hydraulic Control
+  Systems*, 1967, ch. 3), so the flow depends on the spool opening and the pressure drop.
+* **Oil.** Taken as incompressible: the piston velocity equals the flow over the area on each
+  side. Eliminating the flows gives the pressures p_c = p_s − a_c²·ẏ|ẏ|/(K·u)²,
+  p_r = p_t + a_r²·ẏ|ẏ|/(K·u)² (u > 0), and the valve's driving force
+  f_s = a_c·p_c − a_r·p_r = F_u − R·ẏ|ẏ|, with F_u the stall force and R = (a_c³ + a_r³)/(K·u)².
+  A closed valve locks the piston (hydraulic lock); the chambers then carry the load.
+  Chamber pressures are clipped to [0, p_max] for the sensors (cavitation, relief).
+* **Piston.** m·ÿ + b·ẏ + f = f_s (paper Sec. 2), where b·ẏ plus the quadratic and Coulomb terms
+  form the free-motion friction curve (``FrictionCurve``) and f is the external load: gravity,
+  the object's reaction, the end stops.
+* **Integration.** Linearly implicit Euler: friction, the valve's R·ẏ|ẏ| and the load's
+  stiffness and damping are taken at the end of the step, so the step is stable for stiff
+  contacts (a concrete block, an end stop) at any step size; the velocity comes from a
+  quadratic in |ẏ| solved in closed form. Coulomb stiction holds the piston when the net push
+  over the step is below the static friction.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from common.config import finite, require
+from slave.geometry import CylinderGeometry
+
+
+@dataclass(frozen=True, slots=True)
+class FrictionCurve:
+    """Free-motion friction magnitude c2·w² + c1·w + c0 (N) at piston speed w = |ẏ| in m/s.
+
+    Defaults are the paper's fork-glove curve (Eq. 4) with its offsets brought 0.3 kN towards
+    zero: f_pre is "the largest driving force seen in free motion plus a margin", so the machine
+    the paper measured sat about that far below it.
+    """
+
+    expand_n: tuple[float, float, float] = (-150e3, 46e3, 380.0)
+    contract_n: tuple[float, float, float] = (-1.1e3, 38.7e3, 580.0)
+
+    def __post_init__(self) -> None:
+        for coeffs in (self.expand_n, self.contract_n):
+            require(len(coeffs) == 3, "friction curves need three coefficients (c2, c1, c0)")
+            for c in coeffs:
+                finite(c, "friction coefficient")
+            require(coeffs[1] >= 0.0 and coeffs[2] >= 0.0, "friction c1 and c0 must be >= 0")
+
+    def magnitude_n(self, v_mps: float) -> float:
+        c2, c1, c0 = self.expand_n if v_mps >= 0.0 else self.contract_n
+        w = abs(v_mps)
+        return (c2 * w + c1) * w + c0
+
+
+@dataclass(frozen=True, slots=True)
+class CylinderParams:
+    """One axis of the machine: cylinder, valve, moving mass, friction and loads."""
+
+    geometry: CylinderGeometry
+    mass_kg: float = 40.0
+    supply_pa: float = 9.31e6  # relief setting; with the glove's areas gives 11.7 / −6.8 kN stall
+    tank_pa: float = 0.0  # gauge
+    valve_k: float = 6.57e-8  # m³/s per √Pa at full opening (3.9 L/min at 1 MPa per land)
+    spool_overlap: float = 0.02  # dead band of the spool, fraction of full opening
+    spool_time_constant_s: float = 0.02  # the spool follows its command as a first-order lag
+    friction: FrictionCurve = field(default_factory=FrictionCurve)
+    gravity_n: float = 0.0  # load force resisting extension at mid stroke (boom, arm)
+    gravity_slope_n_per_m: float = 0.0  # its change per metre of stroke
+    hold_back_pa: float = 0.3e6  # pressure left in the unloaded chamber when the valve locks
+    end_stop_n_per_m: float = 5e7
+    end_stop_ns_per_m: float = 2e5
+
+    def __post_init__(self) -> None:
+        for name in ("mass_kg", "supply_pa", "tank_pa", "valve_k", "spool_overlap", "spool_time_constant_s", "gravity_n",
+                     "gravity_slope_n_per_m", "hold_back_pa", "end_stop_n_per_m", "end_stop_ns_per_m"):
+            finite(getattr(self, name), name)
+        require(self.mass_kg > 0.0 and self.valve_k > 0.0, "mass_kg and valve_k must be > 0")
+        require(self.supply_pa > self.tank_pa >= 0.0, "need supply_pa > tank_pa >= 0")
+        require(0.0 <= self.spool_overlap < 0.5, "spool_overlap must lie in [0, 0.5)")
+        require(self.spool_time_constant_s >= 0.0, "spool_time_constant_s must be >= 0")
+        g = self.geometry
+        # The valve's R must dominate a negative quadratic friction term at full opening,
+        # or the velocity quadratic would have no positive root.
+        r_full = (g.a_c_m2**3 + g.a_r_m2**3) / self.valve_k**2
+        require(r_full + min(self.friction.expand_n[0], self.friction.contract_n[0]) > 0.0,
+                "valve too large for the friction curve's negative quadratic term")
+
+    def stall_force_n(self, spool: float) -> float:
+        """F_u: the driving force at zero flow for an opening of this sign."""
+        g = self.geometry
+        if spool > 0.0:
+            return g.a_c_m2 * self.supply_pa - g.a_r_m2 * self.tank_pa
+        return g.a_c_m2 * self.tank_pa - g.a_r_m2 * self.supply_pa
+
+
+@dataclass(frozen=True, slots=True)
+class CylinderState:
+    y_m: float = 0.0
+    v_mps: float = 0.0
+    p_c_pa: float = 0.0
+    p_r_pa: float = 0.0
+
+    def driving_force_n(self, geometry: CylinderGeometry) -> float:
+        return geometry.driving_force_n(self.p_c_pa, self.p_r_pa)
+
+
+def effective_opening(p: CylinderParams, spool: float) -> float:
+    """Spool command in [−1, 1] → orifice opening after the overlap dead band."""
+    u = max(-1.0, min(1.0, spool))
+    open_ = (abs(u) - p.spool_overlap) / (1.0 - p.spool_overlap)
+    return math.copysign(open_, u) if open_ > 0.0 else 0.0
+
+
+def step(p: CylinderParams, s: CylinderState, spool: float, load_n: float,
+         load_n_per_m: float, load_ns_per_m: float, dt_s: float) -> CylinderState:
+    """Advance one step of dt_s.
+
+    ``load_n`` is the elastic part of the external force f resisting extension at the current
+    stroke (gravity, object, end stops); ``load_n_per_m`` is its stiffness and ``load_ns_per_m``
+    the load's damping, both taken at the end of the step by the implicit update.
+    """
+    g = p.geometry
+    a_c, a_r = g.a_c_m2, g.a_r_m2
+    u = effective_opening(p, spool)
+    p_max = 1.5 * p.supply_pa
+    if u == 0.0:
+        # Hydraulic lock: the piston stands, the loaded chamber carries the load.
+        if load_n >= 0.0:
+            p_r = p.hold_back_pa
+            p_c = (load_n + a_r * p_r) / a_c
+        else:
+            p_c = p.hold_back_pa
+            p_r = (a_c * p_c - load_n) / a_r
+        return CylinderState(s.y_m, 0.0, min(max(p_c, 0.0), p_max), min(max(p_r, 0.0), p_max))
+
+    f_u = p.stall_force_n(u)
+    ku2 = (p.valve_k * u) ** 2
+    r = (a_c**3 + a_r**3) / ku2
+    push = p.mass_kg * s.v_mps + dt_s * (f_u - load_n)
+    direction = 1.0 if push >= 0.0 else -1.0
+    c2, c1, c0 = p.friction.expand_n if direction > 0.0 else p.friction.contract_n
+    if abs(push) <= dt_s * c0:
+        v = 0.0  # stiction
+    else:
+        a2 = dt_s * (r + c2)
+        a1 = p.mass_kg + dt_s * (c1 + load_ns_per_m) + dt_s * dt_s * max(load_n_per_m, 0.0)
+        a0 = -(abs(push) - dt_s * c0)
+        w = (-a1 + math.sqrt(a1 * a1 - 4.0 * a2 * a0)) / (2.0 * a2)
+        v = direction * w
+    y = s.y_m + v * dt_s
+    flow_term = v * abs(v) / ku2
+    if u > 0.0:
+        p_c = p.supply_pa - a_c * a_c * flow_term
+        p_r = p.tank_pa + a_r * a_r * flow_term
+    else:
+        p_c = p.tank_pa - a_c * a_c * flow_term
+        p_r = p.supply_pa + a_r * a_r * flow_term
+    return CylinderState(y, v, min(max(p_c, 0.0), p_max), min(max(p_r, 0.0), p_max))
+
+
+def end_stop_load(p: CylinderParams, y_m: float) -> tuple[float, float, float]:
+    """(spring force, stiffness, damping) of the end stops at stroke y, past 0 or the stroke."""
+    if y_m > p.geometry.stroke_m:
+        return p.end_stop_n_per_m * (y_m - p.geometry.stroke_m), p.end_stop_n_per_m, p.end_stop_ns_per_m
+    if y_m < 0.0:
+        return p.end_stop_n_per_m * y_m, p.end_stop_n_per_m, p.end_stop_ns_per_m
+    return 0.0, 0.0, 0.0
+
+
+def gravity_load(p: CylinderParams, y_m: float) -> float:
+    """The weight the cylinder carries, as a force resisting extension (boom, arm)."""
+    return p.gravity_n + p.gravity_slope_n_per_m * (y_m - 0.5 * p.geometry.stroke_m)

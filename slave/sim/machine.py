@@ -1,0 +1,147 @@
+"""The simulated mini excavator: four valve-driven cylinders, the fork glove and an object.
+
+Steps in simulated time at ``step_s`` (1 ms by default) and reports what the real machine's
+sensors would: strokes and chamber pressures, with noise and quantisation. It takes spool
+commands in [−1, 1] per axis (0 = neutral), as the real valve drivers do.
+
+Parameter sources: the fork glove's cylinder areas and relief pressure are chosen so that its
+stall forces are the paper's f_e_max = 11.7 kN and f_c_max = −6.8 kN (bore 40 mm, rod 25.9 mm,
+9.31 MPa); its friction reproduces the paper's free-motion curve (``hydraulics.FrictionCurve``);
+its valve gives about 0.12 m/s free extension at full opening, a little above ẏ_0s. Swing, boom
+and arm are sized like a 0.5 t mini excavator's (bores 50–60 mm); boom and arm carry part of
+the machine's weight as a gravity load. Their friction is the glove's curve scaled by cap area.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from common.axes import AXES, GLOVE
+from common.config import require
+from slave.geometry import CylinderGeometry, GloveGeometry
+from slave.sim import hydraulics as hy
+from slave.sim.objects import GraspObject
+from slave.sim.sensors import SensorModel, SensorParams
+
+
+def _scaled_friction(scale: float) -> hy.FrictionCurve:
+    base = hy.FrictionCurve()
+    return hy.FrictionCurve(tuple(c * scale for c in base.expand_n), tuple(c * scale for c in base.contract_n))
+
+
+def default_cylinders(glove: GloveGeometry) -> tuple[hy.CylinderParams, ...]:
+    """Glove, swing, boom, arm (``common.axes.AXES`` order)."""
+    glove_cyl = CylinderGeometry(bore_m=0.040, rod_m=0.0259, stroke_m=glove.stroke_m)
+    swing = CylinderGeometry(bore_m=0.050, rod_m=0.030, stroke_m=0.25)
+    boom = CylinderGeometry(bore_m=0.060, rod_m=0.035, stroke_m=0.35)
+    arm = CylinderGeometry(bore_m=0.050, rod_m=0.030, stroke_m=0.30)
+    area = glove_cyl.a_c_m2
+    return (
+        hy.CylinderParams(glove_cyl),
+        hy.CylinderParams(swing, mass_kg=400.0, valve_k=1.02e-7, friction=_scaled_friction(swing.a_c_m2 / area)),
+        hy.CylinderParams(boom, mass_kg=600.0, valve_k=1.6e-7, friction=_scaled_friction(boom.a_c_m2 / area),
+                          gravity_n=6e3, gravity_slope_n_per_m=-8e3),
+        hy.CylinderParams(arm, mass_kg=300.0, valve_k=1.02e-7, friction=_scaled_friction(arm.a_c_m2 / area),
+                          gravity_n=2.5e3, gravity_slope_n_per_m=-4e3),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class MachineConfig:
+    glove: GloveGeometry = field(default_factory=GloveGeometry)
+    cylinders: tuple[hy.CylinderParams, ...] = ()
+    sensors: SensorParams = field(default_factory=SensorParams)
+    step_s: float = 0.001
+    initial_stroke_m: tuple[float, ...] = (0.0, 0.125, 0.175, 0.15)
+
+    def __post_init__(self) -> None:
+        if not self.cylinders:
+            object.__setattr__(self, "cylinders", default_cylinders(self.glove))
+        require(len(self.cylinders) == len(AXES), f"need {len(AXES)} cylinders ({', '.join(AXES)})")
+        require(len(self.initial_stroke_m) == len(AXES), "need one initial stroke per axis")
+        require(0.0 < self.step_s <= 0.01, "step_s must lie in (0, 0.01]")
+        for cyl, y in zip(self.cylinders, self.initial_stroke_m):
+            require(0.0 <= y <= cyl.geometry.stroke_m, "initial strokes must lie within the strokes")
+
+
+class SimulatedMachine:
+    """The plant. ``command`` spools, ``advance`` time, ``sense`` what the sensors report."""
+
+    def __init__(self, cfg: MachineConfig | None = None, seed: int = 0) -> None:
+        self.cfg = cfg or MachineConfig()
+        self._sensors = SensorModel(self.cfg.sensors, np.random.default_rng(seed))
+        self._stroke_max = np.array([c.geometry.stroke_m for c in self.cfg.cylinders])
+        self.t_s = 0.0
+        self.object: GraspObject | None = None
+        self.spools = [0.0] * len(AXES)  # commanded
+        self.spool_positions = [0.0] * len(AXES)  # actual, lagging the command
+        self.states = [hy.CylinderState(y_m=y) for y in self.cfg.initial_stroke_m]
+        for i in range(len(AXES)):  # settle the locked chambers onto their loads
+            self.states[i] = self._step_axis(i, 0.0, self.cfg.step_s)
+
+    def command(self, spools: list[float] | tuple[float, ...]) -> None:
+        require(len(spools) == len(AXES), f"need {len(AXES)} spool commands")
+        self.spools = [max(-1.0, min(1.0, float(u))) for u in spools]
+
+    def place_object(self, obj: GraspObject | None) -> None:
+        """Put an object between the forks (or take it away); the glove must be open enough."""
+        if obj is not None and obj.width_m > self.finger_distance_m:
+            raise ValueError(f"cannot place the {obj.name} ({obj.width_m} m): the glove is open only "
+                             f"{self.finger_distance_m:.3f} m")
+        self.object = obj
+
+    @property
+    def finger_distance_m(self) -> float:
+        return self.cfg.glove.finger_distance_m(self.states[GLOVE].y_m)
+
+    def driving_force_n(self, axis: int) -> float:
+        return self.states[axis].driving_force_n(self.cfg.cylinders[axis].geometry)
+
+    def object_compression_m(self) -> float:
+        if self.object is None:
+            return 0.0
+        return max(0.0, self.object.width_m - self.finger_distance_m)
+
+    def advance(self, duration_s: float) -> None:
+        """Step the plant for ``duration_s`` (a whole number of steps, at least one)."""
+        n = max(1, round(duration_s / self.cfg.step_s))
+        dt = duration_s / n
+        for i, command in enumerate(self.spools):
+            p = self.cfg.cylinders[i]
+            spool = self.spool_positions[i]
+            alpha = dt / (dt + p.spool_time_constant_s)
+            if hy.effective_opening(p, spool) == 0.0 and hy.effective_opening(p, command) == 0.0:
+                self.spool_positions[i] = spool + (1.0 - (1.0 - alpha) ** n) * (command - spool)
+                self.states[i] = self._step_axis(i, 0.0, dt)  # locked: one step is all
+                continue
+            for _ in range(n):
+                spool += alpha * (command - spool)
+                self.states[i] = self._step_axis(i, spool, dt)
+            self.spool_positions[i] = spool
+        self.t_s += n * dt
+
+    def _step_axis(self, i: int, spool: float, dt: float) -> hy.CylinderState:
+        p = self.cfg.cylinders[i]
+        s = self.states[i]
+        load, stiffness, damping = hy.end_stop_load(p, s.y_m)
+        load += hy.gravity_load(p, s.y_m)
+        if i == GLOVE and self.object is not None:
+            d = self.cfg.glove.finger_distance_m(s.y_m)
+            compression = self.object.width_m - d
+            if compression > 0.0:
+                jac = self.cfg.glove.jacobian(s.y_m)
+                force, k_tip = self.object.reaction(compression)
+                # Virtual work: a tip force F resists the piston with F·J, stiffness k·J².
+                load += force * jac
+                stiffness += k_tip * jac * jac
+                damping += self.object.damping_ns_per_m * jac * jac
+        return hy.step(p, s, spool, load, stiffness, damping, dt)
+
+    def sense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(stroke_m, p_c_pa, p_r_pa) per axis, as the sensors report them."""
+        y = np.array([s.y_m for s in self.states])
+        pc = np.array([s.p_c_pa for s in self.states])
+        pr = np.array([s.p_r_pa for s in self.states])
+        return self._sensors.read(y, pc, pr, self._stroke_max)

@@ -1,0 +1,1 @@
+"""Experiments on the simulated machine: the paper re-run, calibrations."""

@@ -1,0 +1,85 @@
+"""The whole control loop in one process and in simulated time: machine, slave, master.
+
+Each cycle runs what the three processes of a deployment run, in the same order: the machine's
+sensors are read; the slave estimates piston velocities, computes f_s = a_c·p_c − a_r·p_r and
+the finger distance d; the master's reaction law turns them into T_r; the (simulated) operator
+answers with a stick command; the slave's servos turn it into spool commands for the next period.
+Experiments and calibration use this loop; the networked system puts Zenoh and CAN between
+the same parts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from common.axes import AXES, GLOVE
+from master.law_config import ControlLawConfig
+from master.reaction import AxisReaction, ReactionSample
+from slave.geometry import normalised_distance
+from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
+from slave.sim.machine import MachineConfig, SimulatedMachine
+
+
+@dataclass(frozen=True, slots=True)
+class LoopConfig:
+    period_s: float = 0.01  # control period (100 Hz), as the slave's CAN cycle
+    law: ControlLawConfig = field(default_factory=ControlLawConfig)
+    servo: ServoConfig = field(default_factory=ServoConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    machine: MachineConfig = field(default_factory=MachineConfig)
+    seed: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Cycle:
+    """One control cycle of the grasping axis, as the master sees it."""
+
+    t_s: float
+    y_m: float  # stick command Y_m applied this cycle
+    y_s_m: float
+    ydot_s_mps: float
+    f_s_n: float
+    d_m: float
+    D: float
+    reaction: ReactionSample
+
+
+class ClosedLoop:
+    """Machine + slave + master for the fork glove (the other axes held at centre)."""
+
+    def __init__(self, cfg: LoopConfig | None = None) -> None:
+        self.cfg = cfg or LoopConfig()
+        self.machine = SimulatedMachine(self.cfg.machine, seed=self.cfg.seed)
+        self.servos = [VelocityServo(self.cfg.servo) for _ in AXES]
+        self.estimators = [VelocityEstimator(self.cfg.estimator) for _ in AXES]
+        self.reaction = AxisReaction(self.cfg.law)
+        self._cylinders = [c.geometry for c in self.cfg.machine.cylinders]
+        self.t_s = 0.0
+        self._last_t_r = 0.0
+
+    @property
+    def last_t_r(self) -> float:
+        return self._last_t_r
+
+    def sense(self) -> tuple[float, float, float, float]:
+        """The slave's view of the glove: (y_s, ẏ_s, f_s, d) from the sensors."""
+        stroke, p_c, p_r = self.machine.sense()
+        ydot = [est.update(float(y), self.cfg.period_s) for est, y in zip(self.estimators, stroke)]
+        f_s = self._cylinders[GLOVE].driving_force_n(float(p_c[GLOVE]), float(p_r[GLOVE]))
+        d = self.cfg.machine.glove.finger_distance_m(float(stroke[GLOVE]))
+        self._ydot = ydot
+        return float(stroke[GLOVE]), ydot[GLOVE], f_s, d
+
+    def step(self, y_m_glove: float, sensed: tuple[float, float, float, float]) -> Cycle:
+        """Apply the stick command for one period and return what the master computed."""
+        y_s, ydot_s, f_s, d = sensed
+        sample = self.reaction.step(self.t_s, y_m_glove, ydot_s, f_s, d)
+        self._last_t_r = sample.t_r
+        commands = [y_m_glove] + [0.0] * (len(AXES) - 1)
+        spools = [servo.update(y, v, self.cfg.period_s) for servo, y, v in zip(self.servos, commands, self._ydot)]
+        self.machine.command(spools)
+        cycle = Cycle(self.t_s, y_m_glove, y_s, ydot_s, f_s, d,
+                      normalised_distance(d, self.cfg.machine.glove), sample)
+        self.machine.advance(self.cfg.period_s)
+        self.t_s += self.cfg.period_s
+        return cycle
