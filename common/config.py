@@ -118,7 +118,7 @@ def load_toml(path: str | Path) -> dict[str, Any]:
 def to_mapping(obj: Any) -> Any:
     """The inverse of from_mapping: plain dicts, lists and scalars, ready for TOML."""
     if dataclasses.is_dataclass(obj):
-        return {f.name: to_mapping(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {f.name: to_mapping(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
     if isinstance(obj, tuple):
         return [to_mapping(v) for v in obj]
     return obj

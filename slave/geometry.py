@@ -14,7 +14,7 @@ limit 0.76 m to its closed limit −0.135 m (control-law.md).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from common.config import finite, require
 
@@ -26,20 +26,16 @@ class CylinderGeometry:
     bore_m: float
     rod_m: float
     stroke_m: float
+    a_c_m2: float = field(init=False)  # cap-side area
+    a_r_m2: float = field(init=False)  # rod-side (annulus) area
 
     def __post_init__(self) -> None:
         for name in ("bore_m", "rod_m", "stroke_m"):
             finite(getattr(self, name), name)
         require(0.0 < self.rod_m < self.bore_m, "need 0 < rod_m < bore_m")
         require(self.stroke_m > 0.0, "stroke_m must be > 0")
-
-    @property
-    def a_c_m2(self) -> float:
-        return math.pi / 4.0 * self.bore_m**2
-
-    @property
-    def a_r_m2(self) -> float:
-        return math.pi / 4.0 * (self.bore_m**2 - self.rod_m**2)
+        object.__setattr__(self, "a_c_m2", math.pi / 4.0 * self.bore_m**2)
+        object.__setattr__(self, "a_r_m2", math.pi / 4.0 * (self.bore_m**2 - self.rod_m**2))
 
     def driving_force_n(self, p_c_pa: float, p_r_pa: float) -> float:
         """f_s = a_c·p_c − a_r·p_r (positive pushes the piston out)."""

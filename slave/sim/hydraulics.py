@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from common.config import finite, require
 from slave.geometry import CylinderGeometry
@@ -99,8 +100,9 @@ class CylinderParams:
         return g.a_c_m2 * self.tank_pa - g.a_r_m2 * self.supply_pa
 
 
-@dataclass(frozen=True, slots=True)
-class CylinderState:
+class CylinderState(NamedTuple):
+    """Stroke, velocity and chamber pressures (a tuple: one is made every simulation step)."""
+
     y_m: float = 0.0
     v_mps: float = 0.0
     p_c_pa: float = 0.0
@@ -139,7 +141,7 @@ def step(p: CylinderParams, s: CylinderState, spool: float, load_n: float,
             p_r = (a_c * p_c - load_n) / a_r
         return CylinderState(s.y_m, 0.0, min(max(p_c, 0.0), p_max), min(max(p_r, 0.0), p_max))
 
-    f_u = p.stall_force_n(u)
+    f_u = a_c * p.supply_pa - a_r * p.tank_pa if u > 0.0 else a_c * p.tank_pa - a_r * p.supply_pa
     ku2 = (p.valve_k * u) ** 2
     r = (a_c**3 + a_r**3) / ku2
     push = p.mass_kg * s.v_mps + dt_s * (f_u - load_n)

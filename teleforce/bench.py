@@ -1,0 +1,57 @@
+"""Benchmarks that print figures (``teleforce bench``); never timed assertions in tests."""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import time
+
+from master.law_config import ControlLawConfig
+from slave.sim.machine import SimulatedMachine
+from teleforce.loop import ClosedLoop
+
+
+def _machine_speed(sim_s: float) -> float:
+    """Plant alone, all four axes moving, 10 ms command period: simulated s per wall s."""
+    machine = SimulatedMachine()
+    period = 0.01
+    n = round(sim_s / period)
+    started = time.perf_counter()
+    for k in range(n):
+        phase = 2.0 * math.pi * k * period / 4.0
+        machine.command([0.6 * math.sin(phase + i) for i in range(4)])
+        machine.advance(period)
+        machine.sense()
+    return sim_s / (time.perf_counter() - started)
+
+
+def _loop_speed(sim_s: float) -> float:
+    """Plant + slave + master reaction law, glove moving: simulated s per wall s."""
+    loop = ClosedLoop()
+    n = round(sim_s / loop.cfg.period_s)
+    started = time.perf_counter()
+    for k in range(n):
+        sensed = loop.sense()
+        loop.step(0.5 * math.sin(2.0 * math.pi * k * loop.cfg.period_s / 4.0), sensed)
+    return sim_s / (time.perf_counter() - started)
+
+
+def run_bench(quick: bool = False) -> dict:
+    from teleforce.experiments.paper import run_control
+
+    sim_s = 20.0 if quick else 120.0
+    started = time.perf_counter()
+    sim_total = 0.0
+    for control in ("conventional", "improved"):
+        _, summary = run_control(control, ControlLawConfig())
+        sim_total += summary["sim_time_s"]
+    paper_wall = time.perf_counter() - started
+    return {
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()},
+        "simulator_x_real_time": round(_machine_speed(sim_s), 1),
+        "closed_loop_x_real_time": round(_loop_speed(sim_s), 1),
+        "paper_experiment_both_controls": {"sim_time_s": round(sim_total, 2), "wall_time_s": round(paper_wall, 3),
+                                           "x_real_time": round(sim_total / paper_wall, 1)},
+        "simulated_seconds_per_figure": sim_s,
+    }

@@ -1,0 +1,157 @@
+"""The ``teleforce`` command: experiments, calibrations and benchmarks (more roles to come)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from common.config import ConfigError, dump_toml, from_mapping, load_toml, to_mapping
+from master.law_config import ControlLawConfig
+
+DESCRIPTION = """\
+teleforce: force-feedback teleoperation for hydraulic construction robots.
+
+The operator's joystick commands piston velocity; cylinder pressures come back as torque on the
+stick, by the improved variable-gain velocity control of Yamada and co-workers: a noticeable
+torque step when a grasp begins, and a torque gain that grows the softer the object.
+Run `teleforce COMMAND --help` for each command."""
+
+
+def _law_config(path: Path | None) -> ControlLawConfig:
+    """The control law's config: the paper's defaults, overridden by a TOML file's [law] table."""
+    if path is None:
+        return ControlLawConfig()
+    data = load_toml(path)
+    unknown = sorted(set(data) - {"law"})
+    if unknown:
+        raise ConfigError(f"{path}: unknown table(s) {', '.join(unknown)}; this command reads [law]")
+    return from_mapping(ControlLawConfig, data.get("law", {}), "law")
+
+
+def _cmd_experiment_paper(args: argparse.Namespace) -> int:
+    from teleforce.experiments.paper import run
+
+    law = _law_config(args.config)
+    controls = ["conventional", "improved"] if args.control == "both" else [args.control]
+    summary = run(args.out, controls, law, seed=args.seed, plot=not args.no_plots)
+    print(f"wrote {args.out}/timeline.csv, summary.json" + ("" if args.no_plots else " and figures"))
+    print(f"{'control':13} {'object':14} {'felt at t_s':>11} {'closing m':>10} {'D':>6} {'f_s kN':>7} "
+          f"{'k_tm':>4}  class")
+    for control in controls:
+        for obj in ("concrete", "tyre", "foam", "foam_stepwise"):
+            entry = summary[control][obj]
+            felt = entry["felt_at"]
+            if felt is None:
+                cols = f"{'not felt':>11} {'':>10} {'':>6} {'':>7}"
+            else:
+                cols = (f"{felt['t_s']:11.2f} {felt['compression_m']:10.4f} {felt['D']:6.3f} "
+                        f"{felt['f_s_n'] / 1e3:7.2f}")
+            print(f"{control:13} {obj:14} {cols} {entry['k_tm']:4d}  {entry['class']}")
+    print(f"simulated {summary['sim_time_s']:.1f} s in {summary['wall_time_s']:.2f} s of wall time "
+          f"({summary['sim_time_s'] / max(summary['wall_time_s'], 1e-9):.0f}x real time)")
+    return 0
+
+
+def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
+    from teleforce.experiments.calibrate import calibrate
+
+    law = _law_config(args.config)
+    result = calibrate(law, seed=args.seed, offset_step_n=args.offset_step_n)
+    data = load_toml(args.out) if args.out.exists() else {}
+    law_table = data.setdefault("law", {})
+    law_table["f_pre"] = to_mapping(result.curve)
+    from_mapping(ControlLawConfig, law_table, "law")  # what we write must load back
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("# f_pre written by `teleforce calibrate f-pre` (free grasping experiment)\n"
+                        + dump_toml(data))
+
+    def fmt(c: tuple[float, float, float]) -> str:
+        return f"({c[0] / 1e3:8.2f}·ẏ² + {c[1] / 1e3:6.2f}·ẏ + {c[2] / 1e3:6.3f}) kN"
+
+    print(f"{result.samples} free-motion samples; fit RMS residual {result.rms_residual_n[0]:.0f} N "
+          f"(expand), {result.rms_residual_n[1]:.0f} N (contract)")
+    print(f"fit      ẏ ≥ 0: {fmt(result.fitted.expand_n)}   ẏ < 0: {fmt(result.fitted.contract_n)}")
+    print(f"f_pre    ẏ ≥ 0: {fmt(result.curve.expand_n)}   ẏ < 0: {fmt(result.curve.contract_n)}")
+    print(f"offset raised in {result.iterations - 1} steps of {args.offset_step_n:g} N "
+          f"(free-motion cycles with T > 0: {', '.join(map(str, result.trips_per_iteration))})")
+    print(f"wrote {args.out} ([law.f_pre]); use it with --config {args.out}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from teleforce.bench import run_bench
+
+    result = run_bench(quick=args.quick)
+    text = json.dumps(result, indent=2)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text + "\n")
+    print(text)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="teleforce", description=DESCRIPTION,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    exp = sub.add_parser("experiment", help="run experiments on the simulated machine",
+                         description="Experiments on the simulated machine, in simulated time.")
+    exp_sub = exp.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
+    paper = exp_sub.add_parser(
+        "paper", help="re-run the paper's grasping experiment (concrete, tyre, foam)",
+        description="Re-run the paper's experiment on the simulated machine: free motion (A), closing "
+                    "(B), grasping concrete, tyre and foam until the reaction is felt (C1-C3), a "
+                    "stepwise squeeze of the foam (C4), release (D), under conventional and/or improved "
+                    "control, with a simulated operator who feels |T_r| >= T_s. Writes timeline.csv "
+                    "(one row per control cycle), summary.json (when each grasp was felt, k_tm, class) "
+                    "and fig-<control>.png laid out like the paper's Figs. 9 and 10.")
+    paper.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
+    paper.add_argument("--control", choices=("conventional", "improved", "both"), default="both",
+                       help="which control law to run (default: both)")
+    paper.add_argument("--config", type=Path, metavar="FILE",
+                       help="TOML file whose [law] table overrides the paper's parameters "
+                            "(for instance one written by `teleforce calibrate f-pre`)")
+    paper.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    paper.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    paper.set_defaults(func=_cmd_experiment_paper)
+
+    cal = sub.add_parser("calibrate", help="calibrations from the paper",
+                         description="Calibrations from the paper.")
+    cal_sub = cal.add_subparsers(dest="calibration", metavar="CALIBRATION", required=True)
+    fpre = cal_sub.add_parser(
+        "f-pre", help="fit the free-motion threshold f_pre on the simulated machine",
+        description="The paper's free grasping experiment on the simulated machine: the glove is "
+                    "driven through free space at many velocities and poses, a quadratic is fitted per "
+                    "direction, and its offset raised step by step until T stays 0 over a whole "
+                    "free-motion run. The coefficients are written to FILE's [law.f_pre] table "
+                    "(other keys of an existing FILE are kept).")
+    fpre.add_argument("--out", type=Path, required=True, metavar="FILE", help="TOML config to write or update")
+    fpre.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table to start from")
+    fpre.add_argument("--offset-step-n", type=float, default=20.0, metavar="N",
+                      help="offset raised per step, in N (default 20)")
+    fpre.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    fpre.set_defaults(func=_cmd_calibrate_f_pre)
+
+    bench = sub.add_parser("bench", help="benchmarks that print figures (JSON)",
+                           description="Benchmarks: the simulated machine's speed as a multiple of real "
+                                       "time, and the paper experiment's wall time. Prints JSON.")
+    bench.add_argument("--quick", action="store_true", help="shorter runs")
+    bench.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")
+    bench.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        print(f"teleforce: config error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
