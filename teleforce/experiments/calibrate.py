@@ -3,9 +3,11 @@
 1. Sweep: the glove is driven through free space at many steady stick commands, both ways, over
    the whole stroke (many velocities and poses); steady samples (ẏ_s, f_s) are recorded.
 2. Fit: one quadratic f = c2·ẏ² + c1·ẏ + c0 per direction (least squares).
-3. Offset: a varied free-motion run (sinusoidal sweeps of growing amplitude) is played with the
-   fitted threshold; while T rises above 0 anywhere, the offset c0 of the branch that tripped is
-   raised by ``offset_step_n`` and the run repeated, until T stays 0 over the whole run.
+3. Offset: a varied free-motion run (sinusoidal sweeps of growing amplitude, full-speed moves) is
+   played with the fitted threshold, ``verify_runs`` times with fresh sensor noise; while T rises
+   above 0 anywhere, the offset c0 of the branch that tripped is raised by ``offset_step_n`` and
+   the runs repeated, until T stays 0 over every whole run. One run alone leaves the threshold on
+   the edge of that run's noise; several make it hold for noise it has not seen.
 
 The result is f_pre's coefficients, ready for the control law's config (``[law.f_pre]``).
 """
@@ -101,14 +103,15 @@ def free_motion_trips(law: ControlLawConfig, seed: int = 1) -> tuple[int, int]:
 
 
 def calibrate(law: ControlLawConfig, seed: int = 0, offset_step_n: float = 20.0,
-              max_iterations: int = 100) -> Calibration:
+              verify_runs: int = 3, max_iterations: int = 100) -> Calibration:
     v, f = sweep(law, seed)
     fitted, rms = fit(v, f)
     curve = fitted
     trips: list[int] = []
     for _ in range(max_iterations):
         cfg = replace(law, f_pre=curve)
-        expand, contract = free_motion_trips(cfg, seed + 1)
+        runs = [free_motion_trips(cfg, seed + 1 + k) for k in range(verify_runs)]
+        expand, contract = sum(r[0] for r in runs), sum(r[1] for r in runs)
         trips.append(expand + contract)
         if expand + contract == 0:
             return Calibration(fitted, curve, len(v), len(trips), tuple(trips), rms)

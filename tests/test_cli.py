@@ -1,0 +1,44 @@
+"""The command line: --help explains every command; errors are clear and exit non-zero."""
+
+import subprocess
+import sys
+
+import pytest
+
+from teleforce.cli import main
+
+
+def teleforce(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "teleforce.cli", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.mark.parametrize("args", [[], ["experiment"], ["experiment", "paper"], ["calibrate"],
+                                  ["calibrate", "f-pre"], ["bench"]])
+def test_help(args):
+    proc = teleforce(*args, "--help")
+    assert proc.returncode == 0 and "usage: teleforce" in proc.stdout
+    assert len(proc.stdout) > 200
+
+
+def test_console_script_is_installed():
+    from pathlib import Path
+
+    exe = Path(sys.executable).parent / "teleforce"  # installed beside the environment's python
+    assert exe.exists(), "the teleforce console script is not installed"
+    assert subprocess.run([str(exe), "--help"], capture_output=True).returncode == 0
+
+
+def test_missing_subcommand_is_an_error():
+    proc = teleforce()
+    assert proc.returncode == 2 and "required" in proc.stderr
+
+
+def test_bad_config_is_reported(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[law]\nt_s = 3.0\n")
+    assert main(["experiment", "paper", "--out", str(tmp_path / "o"), "--config", str(cfg)]) == 2
+    assert "t_s must lie in [0, 1)" in capsys.readouterr().err
+    cfg.write_text("[lawz]\n")
+    assert main(["experiment", "paper", "--out", str(tmp_path / "o"), "--config", str(cfg)]) == 2
+    assert "unknown table" in capsys.readouterr().err

@@ -1,0 +1,45 @@
+"""The architecture's import rules, checked on the source."""
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("common", "master", "slave", "teleforce")
+
+
+def imports_of(package: str) -> dict[str, set[str]]:
+    found = {}
+    for path in (ROOT / package).rglob("*.py"):
+        names = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names.add(node.module.split(".")[0])
+        found[str(path.relative_to(ROOT))] = names
+    return found
+
+
+def test_common_imports_neither_master_nor_slave():
+    for path, names in imports_of("common").items():
+        assert not names & {"master", "slave", "teleforce"}, path
+
+
+def test_master_and_slave_never_import_each_other():
+    for path, names in imports_of("master").items():
+        assert not names & {"slave", "teleforce"}, path
+    for path, names in imports_of("slave").items():
+        assert not names & {"master", "teleforce"}, path
+
+
+def test_one_module_each_imports_zenoh_and_can():
+    everything = {p: n for pkg in PACKAGES for p, n in imports_of(pkg).items()}
+    for lib in ("zenoh", "can"):
+        users = [p for p, n in everything.items() if lib in n]
+        assert len(users) <= 1, (lib, users)
+
+
+def test_no_production_code_imports_tests():
+    for pkg in PACKAGES:
+        for path, names in imports_of(pkg).items():
+            assert "tests" not in names, path
