@@ -83,6 +83,7 @@ def run_control(control: str, law: ControlLawConfig, seed: int = 0,
             break
         step = steps[op.index]
         phase = step.gesture.phase
+        true_compression_m = loop.machine.object_compression_m()  # the sensed state's truth
         c = loop.step(y_m, sensed)
         rows.append(_row(control, step.object, phase, c))
         grasp = GRASPS.get(phase)
@@ -91,7 +92,8 @@ def run_control(control: str, law: ControlLawConfig, seed: int = 0,
             classes[grasp] = (r.k_tm, r.object_class.value)
         if grasp and grasp not in felt and abs(r.t_r) >= op.cfg.perception_threshold:
             felt[grasp] = {"t_s": round(c.t_s, 4), "compression_m": r.d_star_m - c.d_m, "D": c.D,
-                           "f_s_n": c.f_s_n, "f_s_rise_n": c.f_s_n - r.f_s_star_n}
+                           "f_s_n": c.f_s_n, "f_s_rise_n": c.f_s_n - r.f_s_star_n,
+                           "object_compression_m": true_compression_m}
     summary = {}
     for grasp in GRASPS.values():
         k_tm, cls = classes.get(grasp, (1, "none"))
