@@ -1,0 +1,171 @@
+"""Latency statistics: pure state machines fed with times from an injected monotonic clock.
+
+Round trip from the echo (one host's clock, the other's hold time subtracted); a one-way estimate
+from a minimum-RTT clock-offset filter, which assumes the path is symmetric at that sample; loss,
+reordering and duplicates by sequence number; state age; inter-arrival jitter; loop periods.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+ONE_WAY_ASSUMPTION = "symmetric path at the minimum-RTT sample (clock offset from that sample)"
+
+
+class Window:
+    """Values of the last ``window_s`` seconds: p50/p95/p99/max over them."""
+
+    def __init__(self, window_s: float = 5.0, max_samples: int = 20000) -> None:
+        self.window_s = window_s
+        self._t: deque[float] = deque(maxlen=max_samples)
+        self._v: deque[float] = deque(maxlen=max_samples)
+
+    def add(self, now_s: float, value: float) -> None:
+        self._t.append(now_s)
+        self._v.append(value)
+
+    def _trim(self, now_s: float) -> None:
+        while self._t and self._t[0] < now_s - self.window_s:
+            self._t.popleft()
+            self._v.popleft()
+
+    def summary(self, now_s: float) -> dict:
+        self._trim(now_s)
+        if not self._v:
+            return {"n": 0}
+        p50, p95, p99 = np.percentile(np.fromiter(self._v, float), [50, 95, 99])
+        return {"n": len(self._v), "p50": round(float(p50), 4), "p95": round(float(p95), 4),
+                "p99": round(float(p99), 4), "max": round(max(self._v), 4)}
+
+
+class Histogram:
+    """Lifetime histogram on fixed, roughly logarithmic edges (ms)."""
+
+    EDGES_MS = (0.0, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0)
+
+    def __init__(self) -> None:
+        self.counts = [0] * len(self.EDGES_MS)  # last bin: at or above the last edge
+
+    def add(self, value_ms: float) -> None:
+        i = int(np.searchsorted(self.EDGES_MS, value_ms, side="right")) - 1
+        self.counts[max(0, i)] += 1
+
+    def summary(self) -> dict:
+        return {"edges_ms": list(self.EDGES_MS), "counts": list(self.counts)}
+
+
+class SequenceTracker:
+    """Loss, reordering and duplicates of a stream by sequence number; ``accept`` says newest."""
+
+    def __init__(self, memory: int = 1024) -> None:
+        self.highest: int | None = None
+        self.received = self.duplicates = self.reordered = 0
+        self._seen: deque[int] = deque(maxlen=memory)
+        self._seen_set: set[int] = set()
+
+    def accept(self, seq: int) -> bool:
+        """Record seq; True only if it is newer than everything before (the one to apply)."""
+        if seq in self._seen_set:
+            self.duplicates += 1
+            return False
+        if len(self._seen) == self._seen.maxlen:
+            self._seen_set.discard(self._seen[0])
+        self._seen.append(seq)
+        self._seen_set.add(seq)
+        self.received += 1
+        if self.highest is not None and seq < self.highest:
+            self.reordered += 1
+            return False
+        self.highest = seq
+        return True
+
+    @property
+    def lost(self) -> int:
+        """Sequence numbers never seen between the first and the highest (reordered ones count as seen)."""
+        if self.highest is None:
+            return 0
+        first = min(self._seen) if self._seen else self.highest
+        return max(0, (self.highest - first + 1) - len(self._seen))
+
+    def summary(self) -> dict:
+        expected = self.received + self.lost
+        return {"received": self.received, "lost": self.lost, "reordered": self.reordered,
+                "duplicates": self.duplicates, "loss_ratio": round(self.lost / expected, 6) if expected else 0.0}
+
+
+class ClockOffset:
+    """Minimum-RTT filter over the last ``window`` exchanges: remote clock − local clock, in s."""
+
+    def __init__(self, window: int = 500) -> None:
+        self._samples: deque[tuple[float, float]] = deque(maxlen=window)
+
+    def add(self, t1: float, t2: float, t3: float, t4: float) -> tuple[float, float]:
+        """t1 local send, t2 remote receive, t3 remote send, t4 local receive → (rtt, offset)."""
+        rtt = (t4 - t1) - (t3 - t2)
+        offset = ((t2 - t1) + (t3 - t4)) / 2.0
+        self._samples.append((rtt, offset))
+        return rtt, offset
+
+    @property
+    def offset_s(self) -> float | None:
+        return min(self._samples)[1] if self._samples else None
+
+
+class Jitter:
+    """RFC 3550 inter-arrival jitter, J += (|D| − J) / 16, D the change in transit time."""
+
+    def __init__(self) -> None:
+        self.jitter_s = 0.0
+        self._last_transit: float | None = None
+
+    def add(self, sent_s: float, received_s: float) -> None:
+        transit = received_s - sent_s
+        if self._last_transit is not None:
+            self.jitter_s += (abs(transit - self._last_transit) - self.jitter_s) / 16.0
+        self._last_transit = transit
+
+
+class LinkMonitor:
+    """Everything the master measures on the command/state link, fed per state received."""
+
+    def __init__(self, window_s: float = 5.0) -> None:
+        self.rtt = Window(window_s)
+        self.rtt_hist = Histogram()
+        self.one_way_up = Window(window_s)  # master → slave
+        self.one_way_down = Window(window_s)  # slave → master
+        self.age = Window(window_s)
+        self.inter_arrival = Window(window_s)
+        self.states = SequenceTracker()
+        self.offset = ClockOffset()
+        self.jitter = Jitter()
+        self._last_rx: float | None = None
+        self.last_rtt_ms: float = -1.0
+
+    def on_state(self, now_s: float, cmd_sent_s: float, cmd_rx_remote_s: float, state_sent_remote_s: float,
+                 echo_valid: bool) -> None:
+        if self._last_rx is not None:
+            self.inter_arrival.add(now_s, (now_s - self._last_rx) * 1e3)
+        self._last_rx = now_s
+        self.jitter.add(state_sent_remote_s, now_s)
+        if not echo_valid:
+            return
+        rtt, _ = self.offset.add(cmd_sent_s, cmd_rx_remote_s, state_sent_remote_s, now_s)
+        self.last_rtt_ms = rtt * 1e3
+        self.rtt.add(now_s, rtt * 1e3)
+        self.rtt_hist.add(rtt * 1e3)
+        theta = self.offset.offset_s
+        if theta is not None:
+            self.one_way_up.add(now_s, ((cmd_rx_remote_s - cmd_sent_s) - theta) * 1e3)
+            self.one_way_down.add(now_s, ((now_s - state_sent_remote_s) + theta) * 1e3)
+
+    def on_use(self, now_s: float, age_s: float) -> None:
+        self.age.add(now_s, age_s * 1e3)
+
+    def summary(self, now_s: float) -> dict:
+        return {"rtt_ms": self.rtt.summary(now_s), "rtt_histogram": self.rtt_hist.summary(),
+                "one_way_ms": {"up": self.one_way_up.summary(now_s), "down": self.one_way_down.summary(now_s),
+                               "assumption": ONE_WAY_ASSUMPTION},
+                "state_age_ms": self.age.summary(now_s), "inter_arrival_ms": self.inter_arrival.summary(now_s),
+                "jitter_ms": round(self.jitter.jitter_s * 1e3, 4), "states": self.states.summary()}

@@ -1,0 +1,212 @@
+"""Wire messages: versioned msgpack maps, validated on decode (see docs/protocol.md).
+
+Every message is a msgpack map with string keys and ``"v": 1``. Decoding checks the version, the
+exact key set, every type (an int is not a bool), list lengths, that numbers are finite and within
+range; anything else raises ``DecodeError`` with a short reason, which the receiving loop counts
+and logs and then ignores. A bad payload never crashes a loop and never moves a valve.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any, ClassVar
+
+import msgpack
+
+VERSION = 1
+N_AXES = 4
+MAX_ID_LEN = 64
+MAX_PAYLOAD = 4096
+U63 = (1 << 63) - 1
+
+
+class DecodeError(ValueError):
+    """A payload that is not a valid message; ``reason`` is short and stable, for counting."""
+
+    def __init__(self, reason: str, detail: str = "") -> None:
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+        self.reason = reason
+
+
+# Field kinds: how each field is checked and converted.
+def _int(lo: int, hi: int):
+    def check(name: str, v: Any) -> int:
+        if type(v) is not int or not lo <= v <= hi:
+            raise DecodeError(f"bad {name}", f"expected an integer in [{lo}, {hi}], got {v!r}")
+        return v
+    return check
+
+
+def _float(lo: float, hi: float):
+    def check(name: str, v: Any) -> float:
+        if type(v) not in (int, float) or not math.isfinite(v) or not lo <= v <= hi:
+            raise DecodeError(f"bad {name}", f"expected a finite number in [{lo}, {hi}], got {v!r}")
+        return float(v)
+    return check
+
+
+def _floats(lo: float, hi: float, n: int = N_AXES):
+    one = _float(lo, hi)
+
+    def check(name: str, v: Any) -> tuple[float, ...]:
+        if type(v) not in (list, tuple) or len(v) != n:
+            raise DecodeError(f"bad {name}", f"expected a list of {n} numbers")
+        return tuple(one(name, x) for x in v)
+    return check
+
+
+def _bool(name: str, v: Any) -> bool:
+    if type(v) is not bool:
+        raise DecodeError(f"bad {name}", f"expected true or false, got {v!r}")
+    return v
+
+
+def _str(max_len: int = MAX_ID_LEN):
+    def check(name: str, v: Any) -> str:
+        if type(v) is not str or len(v) > max_len:
+            raise DecodeError(f"bad {name}", f"expected a string of at most {max_len} characters")
+        return v
+    return check
+
+
+def _strs(max_items: int = 16):
+    one = _str()
+
+    def check(name: str, v: Any) -> tuple[str, ...]:
+        if type(v) not in (list, tuple) or len(v) > max_items:
+            raise DecodeError(f"bad {name}", f"expected a list of at most {max_items} strings")
+        return tuple(one(name, x) for x in v)
+    return check
+
+
+def _map(name: str, v: Any) -> dict:
+    if type(v) is not dict or not all(type(k) is str for k in v):
+        raise DecodeError(f"bad {name}", "expected a map with string keys")
+    return v
+
+
+class Message:
+    """Base: subclasses are frozen dataclasses with a ``SPEC`` of field checks."""
+
+    SPEC: ClassVar[dict[str, Any]]
+
+    def encode(self) -> bytes:
+        body = {"v": VERSION}
+        for f in fields(self):  # type: ignore[arg-type]
+            value = getattr(self, f.name)
+            body[f.name] = list(value) if isinstance(value, tuple) else value
+        return msgpack.packb(body, use_bin_type=True)
+
+    @classmethod
+    def decode(cls, payload: bytes):
+        if len(payload) > MAX_PAYLOAD:
+            raise DecodeError("too large", f"{len(payload)} bytes")
+        try:
+            body = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+        except Exception as exc:  # msgpack raises several types for garbage
+            raise DecodeError("not msgpack", type(exc).__name__) from None
+        if type(body) is not dict:
+            raise DecodeError("not a map")
+        if body.get("v") != VERSION:
+            raise DecodeError("bad version", repr(body.get("v")))
+        keys = set(body) - {"v"}
+        if keys != set(cls.SPEC):
+            missing, extra = sorted(set(cls.SPEC) - keys), sorted(map(str, keys - set(cls.SPEC)))
+            raise DecodeError("bad keys", f"missing {missing}, unexpected {extra}")
+        return cls(**{name: check(name, body[name]) for name, check in cls.SPEC.items()})
+
+
+@dataclass(frozen=True, slots=True)
+class Command(Message):
+    """master → slave, every master cycle: the stick commands Y_m and the operator's switches."""
+
+    seq: int
+    master: str  # the sending master's id
+    stamp_ns: int  # master's monotonic clock at send
+    y_m: tuple[float, ...]  # non-dimensional stick command per axis, glove, swing, boom, arm
+    enable: bool  # the deadman / enabling device
+    estop: bool
+
+    SPEC: ClassVar = {"seq": _int(0, U63), "master": _str(), "stamp_ns": _int(0, U63),
+                      "y_m": _floats(-1.0, 1.0), "enable": _bool, "estop": _bool}
+
+
+@dataclass(frozen=True, slots=True)
+class State(Message):
+    """slave → master, every slave cycle: the machine as measured, and the echo of the command."""
+
+    seq: int
+    slave: str
+    stamp_ns: int  # slave's monotonic clock at send
+    cmd_seq: int  # the last applied command's seq (−1: none yet)
+    cmd_stamp_ns: int  # its send stamp, echoed (0: none)
+    cmd_rx_ns: int  # slave's monotonic clock when that command arrived (0: none)
+    hold_ns: int  # how long the slave held it before this state: stamp_ns − cmd_rx_ns
+    y_s_m: tuple[float, ...]  # piston displacement per axis
+    ydot_s_mps: tuple[float, ...]  # piston velocity per axis (estimated)
+    p_c_pa: tuple[float, ...]  # cap-side pressure per axis
+    p_r_pa: tuple[float, ...]  # rod-side pressure per axis
+    f_s_n: tuple[float, ...]  # driving force a_c·p_c − a_r·p_r per axis
+    d_m: float  # fork-glove finger distance
+    spool: tuple[float, ...]  # valve commands actually sent (0 = neutral)
+    safety: str  # "running" or "stopped"
+    faults: tuple[str, ...]  # why, when stopped
+
+    SPEC: ClassVar = {"seq": _int(0, U63), "slave": _str(), "stamp_ns": _int(0, U63),
+                      "cmd_seq": _int(-1, U63), "cmd_stamp_ns": _int(0, U63), "cmd_rx_ns": _int(0, U63),
+                      "hold_ns": _int(0, U63), "y_s_m": _floats(-10.0, 10.0), "ydot_s_mps": _floats(-100.0, 100.0),
+                      "p_c_pa": _floats(0.0, 1e9), "p_r_pa": _floats(0.0, 1e9), "f_s_n": _floats(-1e7, 1e7),
+                      "d_m": _float(-10.0, 10.0), "spool": _floats(-1.0, 1.0), "safety": _str(),
+                      "faults": _strs()}
+
+
+@dataclass(frozen=True, slots=True)
+class Event(Message):
+    """Either side, on every transition worth a log line: fail-safe trips, alarms, rejections."""
+
+    source: str  # "<role>/<id>"
+    stamp_ns: int
+    kind: str  # e.g. "stopped", "running", "alarm", "rejected"
+    reason: str
+    cmd_seq: int
+    rtt_ms: float  # the RTT at the time (−1: unknown)
+
+    SPEC: ClassVar = {"source": _str(), "stamp_ns": _int(0, U63), "kind": _str(), "reason": _str(256),
+                      "cmd_seq": _int(-1, U63), "rtt_ms": _float(-1.0, 1e7)}
+
+
+@dataclass(frozen=True, slots=True)
+class LatencyReport(Message):
+    """Either side, twice a second: the link's statistics (fields in docs/protocol.md)."""
+
+    side: str
+    stamp_ns: int
+    stats: dict
+
+    SPEC: ClassVar = {"side": _str(), "stamp_ns": _int(0, U63), "stats": _map}
+
+
+@dataclass(frozen=True, slots=True)
+class SimObject(Message):
+    """To the simulated machine: the object to put between the open forks ("" takes it away)."""
+
+    object: str
+
+    SPEC: ClassVar = {"object": _str()}
+
+
+class RejectCounter:
+    """Counts rejected payloads by reason; keeps the last detail for the log."""
+
+    def __init__(self) -> None:
+        self.by_reason: dict[str, int] = {}
+        self.last: str = ""
+
+    def count(self, error: DecodeError) -> None:
+        self.by_reason[error.reason] = self.by_reason.get(error.reason, 0) + 1
+        self.last = str(error)
+
+    @property
+    def total(self) -> int:
+        return sum(self.by_reason.values())

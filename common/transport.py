@@ -1,0 +1,150 @@
+"""Zenoh sessions and the small interface the nodes use (the only module that imports zenoh).
+
+Sessions come from an optional json5 file plus flags (mode, listen, connect). Defaults suit
+teleoperation: multicast scouting off (explicit endpoints), a short lease so a silent peer is
+noticed in well under a second, fast reconnect. Publishers are express and real-time priority;
+a command or state subscriber keeps only the newest sample (a ring of one), so a loop never
+replays stale data after a stall. Always close the session (``with``): a session left open
+with a Python callback hangs the interpreter at exit.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from dataclasses import dataclass
+from typing import Callable, Literal, Protocol
+
+import zenoh
+
+from common.config import require
+
+Mode = Literal["peer", "client", "router"]
+
+
+@dataclass(frozen=True, slots=True)
+class ZenohConfig:
+    mode: Mode = "peer"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    config_file: str = ""  # json5 file applied first; the fields above override it
+    multicast_scouting: bool = False
+    lease_ms: int = 1000
+    keep_alive: int = 4
+
+    def __post_init__(self) -> None:
+        require(self.mode in ("peer", "client", "router"), f"mode must be peer, client or router, got {self.mode!r}")
+        for ep in (*self.listen, *self.connect):
+            require("/" in ep, f"endpoint {ep!r}: expected PROTOCOL/ADDRESS:PORT, e.g. tcp/127.0.0.1:7447")
+        require(self.lease_ms >= 100 and self.keep_alive >= 1, "lease_ms >= 100 and keep_alive >= 1")
+
+
+def build_config(cfg: ZenohConfig) -> zenoh.Config:
+    conf = zenoh.Config.from_file(cfg.config_file) if cfg.config_file else zenoh.Config()
+    conf.insert_json5("mode", json.dumps(cfg.mode))
+    if cfg.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
+    if cfg.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+    conf.insert_json5("transport/link/tx/lease", str(cfg.lease_ms))
+    conf.insert_json5("transport/link/tx/keep_alive", str(cfg.keep_alive))
+    # Whole section: a single sub-key of this null-default section is refused.
+    conf.insert_json5("connect/retry", "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}")
+    return conf
+
+
+class Publisher(Protocol):
+    def put(self, payload: bytes) -> None: ...
+
+
+class Latest(Protocol):
+    def take(self) -> bytes | None:
+        """The newest payload since the last call, or None."""
+        ...
+
+
+class _ZPublisher:
+    def __init__(self, pub: zenoh.Publisher) -> None:
+        self._pub = pub
+
+    def put(self, payload: bytes) -> None:
+        self._pub.put(payload)
+
+    @property
+    def matching(self) -> bool:
+        return self._pub.matching_status.matching
+
+
+class _ZLatest:
+    def __init__(self, sub: zenoh.Subscriber) -> None:
+        self._sub = sub
+
+    def take(self) -> bytes | None:
+        sample = self._sub.try_recv()
+        return None if sample is None else sample.payload.to_bytes()
+
+
+class Session:
+    """A Zenoh session with the handful of calls teleforce needs."""
+
+    def __init__(self, cfg: ZenohConfig) -> None:
+        self.cfg = cfg
+        self._z = zenoh.open(build_config(cfg))
+        self._keep: list[object] = []  # declared entities live as long as the session
+        self._lock = threading.Lock()
+
+    def __enter__(self) -> "Session":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        with self._lock:
+            for entity in reversed(self._keep):
+                try:
+                    entity.undeclare()  # type: ignore[attr-defined]
+                except Exception:
+                    pass
+            self._keep.clear()
+            if self._z is not None:
+                self._z.close()
+                self._z = None
+
+    @property
+    def zid(self) -> str:
+        return str(self._z.zid())
+
+    def publisher(self, key: str, real_time: bool = True) -> _ZPublisher:
+        pub = self._z.declare_publisher(
+            key, express=real_time, priority=zenoh.Priority.REAL_TIME if real_time else zenoh.Priority.DATA,
+            congestion_control=zenoh.CongestionControl.DROP)
+        self._keep.append(pub)
+        return _ZPublisher(pub)
+
+    def latest(self, key: str) -> _ZLatest:
+        sub = self._z.declare_subscriber(key, zenoh.handlers.RingChannel(1))
+        self._keep.append(sub)
+        return _ZLatest(sub)
+
+    def subscribe(self, key: str, callback: Callable[[str, bytes], None]) -> None:
+        """Call back on a Zenoh thread for every sample (keep it short)."""
+        sub = self._z.declare_subscriber(key, lambda s: callback(str(s.key_expr), s.payload.to_bytes()))
+        self._keep.append(sub)
+
+    def put(self, key: str, payload: bytes) -> None:
+        self._z.put(key, payload)
+
+    def token(self, key: str) -> None:
+        self._keep.append(self._z.liveliness().declare_token(key))
+
+    def watch_alive(self, key: str, callback: Callable[[str, bool], None]) -> None:
+        """Liveliness of tokens matching key: callback(key, alive) now for present ones, then on change."""
+        sub = self._z.liveliness().declare_subscriber(
+            key, lambda s: callback(str(s.key_expr), s.kind == zenoh.SampleKind.PUT), history=True)
+        self._keep.append(sub)
+
+
+def open_session(cfg: ZenohConfig) -> Session:
+    return Session(cfg)

@@ -1,0 +1,146 @@
+"""CAN I/O over python-can (the only module that imports ``can``), with bus-load accounting.
+
+Buses come from python-can's config: ``socketcan`` on the machine (``can0``, 500 kbit/s),
+``udp_multicast`` between processes on one host (the simulation default here: this kernel has no
+vcan), ``virtual`` inside one process. For ``udp_multicast`` teleforce uses python-can's default
+IPv4 group and port (239.74.163.2:43113) and, unless ``loopback_only`` is off, pins the sockets
+to the loopback interface, so simulated CAN traffic never leaves the host (python-can's IPv6
+default group cannot be routed over loopback).
+"""
+
+from __future__ import annotations
+
+import socket
+import struct
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import can
+from can.interfaces.udp_multicast import UdpMulticastBus
+from can.interfaces.udp_multicast.bus import GeneralPurposeUdpMulticastBus
+
+from common.config import require
+from slave.can_codec import frame_bits
+
+
+@dataclass(frozen=True, slots=True)
+class CanConfig:
+    interface: str = "udp_multicast"
+    channel: str = UdpMulticastBus.DEFAULT_GROUP_IPv4
+    port: int = 43113  # udp_multicast only
+    bitrate: int = 500_000
+    loopback_only: bool = True  # udp_multicast only
+
+    def __post_init__(self) -> None:
+        require(self.interface in ("socketcan", "udp_multicast", "virtual"),
+                f"CAN interface must be socketcan, udp_multicast or virtual, got {self.interface!r}")
+        require(bool(self.channel), "CAN channel must not be empty")
+        require(0 < self.port < 65536, "CAN port must be in 1..65535")
+        require(self.bitrate > 0, "bitrate must be > 0")
+
+
+class CanPort:
+    """One node's connection to the bus: send and receive (id, data) frames, count the load."""
+
+    def __init__(self, cfg: CanConfig, load_window_s: float = 1.0) -> None:
+        self.cfg = cfg
+        if cfg.interface == "udp_multicast":
+            if cfg.loopback_only:
+                self._bus = LoopbackUdpMulticastBus(channel=cfg.channel, port=cfg.port)
+            else:
+                self._bus = can.Bus(interface="udp_multicast", channel=cfg.channel, port=cfg.port)
+        elif cfg.interface == "virtual":
+            self._bus = can.Bus(interface="virtual", channel=cfg.channel)
+        else:
+            self._bus = can.Bus(interface="socketcan", channel=cfg.channel, bitrate=cfg.bitrate)
+        self._window_s = load_window_s
+        self._bits: deque[tuple[float, int]] = deque()
+        self.sent = self.received = self.send_errors = 0
+
+    def send(self, frame_id: int, data: bytes) -> bool:
+        try:
+            self._bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), timeout=0.005)
+        except can.CanError:
+            self.send_errors += 1
+            return False
+        self.sent += 1
+        self._account(len(data))
+        return True
+
+    def recv(self, timeout_s: float = 0.0) -> tuple[int, bytes] | None:
+        msg = self._bus.recv(timeout=timeout_s)
+        if msg is None or msg.is_error_frame or msg.is_remote_frame:
+            return None
+        self.received += 1
+        self._account(msg.dlc)
+        return msg.arbitration_id, bytes(msg.data)
+
+    def drain(self) -> list[tuple[int, bytes]]:
+        """Every frame waiting now, oldest first, without blocking."""
+        frames = []
+        while (frame := self.recv(0.0)) is not None:
+            frames.append(frame)
+        return frames
+
+    def _account(self, dlc: int) -> None:
+        now = time.monotonic()
+        self._bits.append((now, frame_bits(dlc)))
+        while self._bits and self._bits[0][0] < now - self._window_s:
+            self._bits.popleft()
+
+    def bus_load(self) -> float:
+        """Share of the bitrate used by the frames this node sent and saw, over the last window."""
+        now = time.monotonic()
+        bits = sum(b for t, b in self._bits if t >= now - self._window_s)
+        return bits / (self.cfg.bitrate * self._window_s)
+
+    def close(self) -> None:
+        self._bus.shutdown()
+
+    def __enter__(self) -> "CanPort":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
+    """python-can's multicast socket, but bound to the loopback interface from the start.
+
+    Joining the group on loopback (not on "any" interface) keeps even the kernel's IGMP
+    membership reports off the host's network interfaces.
+    """
+
+    def _create_socket(self, address_family: socket.AddressFamily) -> socket.socket:
+        if address_family != socket.AF_INET:
+            raise OSError("udp_multicast on loopback needs an IPv4 group")
+        lo = socket.inet_aton("127.0.0.1")
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, struct.pack("@I", self.hop_limit))
+            sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, lo)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            if hasattr(socket, "SO_REUSEPORT"):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+            sock.bind(("", self.port))
+            sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, socket.inet_aton(self.group) + lo)
+        except OSError:
+            sock.close()
+            raise
+        return sock
+
+
+class LoopbackUdpMulticastBus(UdpMulticastBus):
+    """python-can's ``udp_multicast`` bus (same wire format), confined to loopback."""
+
+    def __init__(self, channel: str = UdpMulticastBus.DEFAULT_GROUP_IPv4, port: int = 43113,
+                 hop_limit: int = 1, **kwargs: object) -> None:
+        can.BusABC.__init__(self, channel, **kwargs)
+        try:
+            self._multicast = _LoopbackGroup(channel, port, hop_limit)
+        except can.CanInitializationError as exc:
+            raise can.CanInitializationError(
+                f"udp_multicast on loopback needs an IPv4 group such as python-can's default "
+                f"{UdpMulticastBus.DEFAULT_GROUP_IPv4}; got {channel!r} ({exc})") from None
+        self._can_protocol = can.CanProtocol.CAN_FD
