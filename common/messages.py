@@ -127,9 +127,10 @@ class Command(Message):
     y_m: tuple[float, ...]  # non-dimensional stick command per axis, glove, swing, boom, arm
     enable: bool  # the deadman / enabling device
     estop: bool
+    rtt_ms: float  # the round trip the master measured last (−1: not yet), for the slave's budget
 
     SPEC: ClassVar = {"seq": _int(0, U63), "master": _str(), "stamp_ns": _int(0, U63),
-                      "y_m": _floats(-1.0, 1.0), "enable": _bool, "estop": _bool}
+                      "y_m": _floats(-1.0, 1.0), "enable": _bool, "estop": _bool, "rtt_ms": _float(-1.0, 1e7)}
 
 
 @dataclass(frozen=True, slots=True)

@@ -3,8 +3,8 @@
 Sessions come from an optional json5 file plus flags (mode, listen, connect). Defaults suit
 teleoperation: multicast scouting off (explicit endpoints), a short lease so a silent peer is
 noticed in well under a second, fast reconnect. Publishers are express and real-time priority;
-a command or state subscriber keeps only the newest sample (a ring of one), so a loop never
-replays stale data after a stall. Always close the session (``with``): a session left open
+subscribers stamp samples on arrival into a small inbox, from which a loop applies only the
+newest (it never replays stale data after a stall) and accounts for the rest. Always close the session (``with``): a session left open
 with a Python callback hangs the interpreter at exit.
 """
 
@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import json
 import threading
+import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Callable, Literal, Protocol
 
@@ -58,9 +60,9 @@ class Publisher(Protocol):
     def put(self, payload: bytes) -> None: ...
 
 
-class Latest(Protocol):
-    def take(self) -> bytes | None:
-        """The newest payload since the last call, or None."""
+class Inbox(Protocol):
+    def take_all(self) -> list[tuple[bytes, int]]:
+        """Every (payload, arrival time in monotonic ns) since the last call, oldest first."""
         ...
 
 
@@ -76,13 +78,28 @@ class _ZPublisher:
         return self._pub.matching_status.matching
 
 
-class _ZLatest:
-    def __init__(self, sub: zenoh.Subscriber) -> None:
-        self._sub = sub
+class _ZInbox:
+    """Samples stamped on arrival (Zenoh's callback thread), kept until the loop takes them.
 
-    def take(self) -> bytes | None:
-        sample = self._sub.try_recv()
-        return None if sample is None else sample.payload.to_bytes()
+    The stamp is what latency is measured from, so a loop's polling delay does not count as
+    network time. Bounded: after a stall only the newest ``capacity`` samples remain, and the
+    loop applies only the newest one anyway.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self._samples: deque[tuple[bytes, int]] = deque(maxlen=capacity)
+        self._lock = threading.Lock()
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        item = (sample.payload.to_bytes(), time.monotonic_ns())
+        with self._lock:
+            self._samples.append(item)
+
+    def take_all(self) -> list[tuple[bytes, int]]:
+        with self._lock:
+            items = list(self._samples)
+            self._samples.clear()
+        return items
 
 
 class Session:
@@ -123,10 +140,10 @@ class Session:
         self._keep.append(pub)
         return _ZPublisher(pub)
 
-    def latest(self, key: str) -> _ZLatest:
-        sub = self._z.declare_subscriber(key, zenoh.handlers.RingChannel(1))
-        self._keep.append(sub)
-        return _ZLatest(sub)
+    def inbox(self, key: str, capacity: int = 64) -> _ZInbox:
+        box = _ZInbox(capacity)
+        self._keep.append(self._z.declare_subscriber(key, box))
+        return box
 
     def subscribe(self, key: str, callback: Callable[[str, bytes], None]) -> None:
         """Call back on a Zenoh thread for every sample (keep it short)."""
@@ -148,3 +165,60 @@ class Session:
 
 def open_session(cfg: ZenohConfig) -> Session:
     return Session(cfg)
+
+
+# -- the bare binding, as a reference for ``teleforce bench rtt`` -----------------------------------
+def _reference_config(endpoint: str, listen: bool) -> zenoh.Config:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("listen/endpoints" if listen else "connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return conf
+
+
+def reference_echo(endpoint: str, timeout_s: float = 120.0) -> None:
+    """Bare zenoh-python: put every sample of bench/ping back on bench/pong, from the callback."""
+    done = threading.Event()
+    with zenoh.open(_reference_config(endpoint, listen=True)) as session:
+        pong = session.declare_publisher("bench/pong", express=True, priority=zenoh.Priority.REAL_TIME)
+
+        def on_ping(sample: zenoh.Sample) -> None:
+            data = sample.payload.to_bytes()
+            if data == b"stop":
+                done.set()
+            else:
+                pong.put(data)
+
+        session.declare_subscriber("bench/ping", on_ping)
+        done.wait(timeout=timeout_s)
+
+
+def reference_ping(endpoint: str, n: int, size: int, period_s: float) -> list[float]:
+    """Bare zenoh-python ping-pong against ``reference_echo``: RTTs in s, pongs stamped on arrival."""
+    arrived: list[int] = []
+    got = threading.Event()
+    conf = _reference_config(endpoint, listen=False)
+    conf.insert_json5("connect/retry", "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}")
+    with zenoh.open(conf) as session:
+        def on_pong(sample: zenoh.Sample) -> None:
+            arrived.append(time.monotonic_ns())
+            got.set()
+
+        session.declare_subscriber("bench/pong", on_pong)
+        ping = session.declare_publisher("bench/ping", express=True, priority=zenoh.Priority.REAL_TIME)
+        deadline = time.monotonic() + 10.0
+        while not ping.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)
+        payload = b"x" * size
+        rtts = []
+        for _ in range(n):
+            got.clear()
+            t0 = time.monotonic_ns()
+            ping.put(payload)
+            if got.wait(1.0):
+                rtts.append((arrived[-1] - t0) * 1e-9)
+            time.sleep(period_s)
+        ping.put(b"stop")
+        time.sleep(0.2)
+    return rtts

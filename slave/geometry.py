@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass, field
 
 from common.config import finite, require
+from common.glove import D_CLOSED_M, D_OPEN_M
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,8 +51,8 @@ class GloveGeometry:
     base_m: float = 0.42  # a, pivot to the cylinder's base pin
     lever_m: float = 0.17  # b, pivot to the cylinder's pin on the front fork
     phi_open_deg: float = 35.0  # φ with the glove fully open
-    d_open_m: float = 0.76
-    d_closed_m: float = -0.135
+    d_open_m: float = D_OPEN_M
+    d_closed_m: float = D_CLOSED_M
 
     def __post_init__(self) -> None:
         for name in ("fork_length_m", "base_m", "lever_m", "phi_open_deg", "d_open_m", "d_closed_m"):
@@ -100,6 +101,14 @@ class GloveGeometry:
         return self.fork_length_m * math.cos(dtheta / 2.0) * dphi_dl
 
 
-def normalised_distance(d_m: float, glove: GloveGeometry) -> float:
-    """D = d / 0.76 for d ≥ 0, d / 0.135 for d < 0, so D ∈ [−1, 1]; smaller D, more closed."""
-    return d_m / glove.d_open_m if d_m >= 0.0 else d_m / abs(glove.d_closed_m)
+def default_cylinders(glove: GloveGeometry | None = None) -> tuple[CylinderGeometry, ...]:
+    """The machine's cylinders, glove, swing, boom, arm (``common.axes.AXES`` order).
+
+    The glove's bore and rod give the paper's stall-force ratio f_c_max / f_e_max = −6.8 / 11.7;
+    its stroke is what the linkage needs. The others are sized like a 0.5 t mini excavator's.
+    """
+    glove = glove or GloveGeometry()
+    return (CylinderGeometry(bore_m=0.040, rod_m=0.0259, stroke_m=glove.stroke_m),
+            CylinderGeometry(bore_m=0.050, rod_m=0.030, stroke_m=0.25),
+            CylinderGeometry(bore_m=0.060, rod_m=0.035, stroke_m=0.35),
+            CylinderGeometry(bore_m=0.050, rod_m=0.030, stroke_m=0.30))

@@ -9,6 +9,8 @@ from pathlib import Path
 
 from common.config import ConfigError, dump_toml, from_mapping, load_toml, to_mapping
 from master.law_config import ControlLawConfig
+from teleforce.configs import law_config
+from teleforce.roles import add_role_parsers
 
 DESCRIPTION = """\
 teleforce: force-feedback teleoperation for hydraulic construction robots.
@@ -19,21 +21,10 @@ torque step when a grasp begins, and a torque gain that grows the softer the obj
 Run `teleforce COMMAND --help` for each command."""
 
 
-def _law_config(path: Path | None) -> ControlLawConfig:
-    """The control law's config: the paper's defaults, overridden by a TOML file's [law] table."""
-    if path is None:
-        return ControlLawConfig()
-    data = load_toml(path)
-    unknown = sorted(set(data) - {"law"})
-    if unknown:
-        raise ConfigError(f"{path}: unknown table(s) {', '.join(unknown)}; this command reads [law]")
-    return from_mapping(ControlLawConfig, data.get("law", {}), "law")
-
-
 def _cmd_experiment_paper(args: argparse.Namespace) -> int:
     from teleforce.experiments.paper import run
 
-    law = _law_config(args.config)
+    law = law_config(args.config)
     controls = ["conventional", "improved"] if args.control == "both" else [args.control]
     summary = run(args.out, controls, law, seed=args.seed, plot=not args.no_plots)
     print(f"wrote {args.out}/timeline.csv, summary.json" + ("" if args.no_plots else " and figures"))
@@ -57,7 +48,7 @@ def _cmd_experiment_paper(args: argparse.Namespace) -> int:
 def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
     from teleforce.experiments.calibrate import calibrate
 
-    law = _law_config(args.config)
+    law = law_config(args.config)
     result = calibrate(law, seed=args.seed, offset_step_n=args.offset_step_n)
     data = load_toml(args.out) if args.out.exists() else {}
     law_table = data.setdefault("law", {})
@@ -81,9 +72,14 @@ def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from teleforce.bench import run_bench
+    if args.what == "rtt":
+        from teleforce.bench_rtt import run as run_rtt
 
-    result = run_bench(quick=args.quick)
+        result = run_rtt(quick=args.quick)
+    else:
+        from teleforce.bench import run_bench
+
+        result = run_bench(quick=args.quick)
     text = json.dumps(result, indent=2)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -136,11 +132,16 @@ def build_parser() -> argparse.ArgumentParser:
     fpre.set_defaults(func=_cmd_calibrate_f_pre)
 
     bench = sub.add_parser("bench", help="benchmarks that print figures (JSON)",
-                           description="Benchmarks: the simulated machine's speed as a multiple of real "
-                                       "time, and the paper experiment's wall time. Prints JSON.")
+                           description="Benchmarks that print figures as JSON. Without WHAT: the simulated "
+                                       "machine's speed as a multiple of real time and the paper experiment's "
+                                       "wall time. `bench rtt`: the full stack's round trip beside bare "
+                                       "zenoh-python and raw UDP ping-pongs, in one run, with the ratios.")
+    bench.add_argument("what", nargs="?", choices=("rtt",), help="rtt: the round-trip comparison")
     bench.add_argument("--quick", action="store_true", help="shorter runs")
     bench.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")
     bench.set_defaults(func=_cmd_bench)
+
+    add_role_parsers(sub)
     return parser
 
 

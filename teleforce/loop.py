@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from common.axes import AXES, GLOVE
 from master.law_config import ControlLawConfig
 from master.reaction import AxisReaction, ReactionSample
-from slave.geometry import normalised_distance
+from common.glove import normalised_distance
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
 from slave.sim.machine import MachineConfig, SimulatedMachine
 
@@ -79,7 +79,7 @@ class ClosedLoop:
         spools = [servo.update(y, v, self.cfg.period_s) for servo, y, v in zip(self.servos, commands, self._ydot)]
         self.machine.command(spools)
         cycle = Cycle(self.t_s, y_m_glove, y_s, ydot_s, f_s, d,
-                      normalised_distance(d, self.cfg.machine.glove), sample)
+                      normalised_distance(d, self.cfg.machine.glove.d_open_m, self.cfg.machine.glove.d_closed_m), sample)
         self.machine.advance(self.cfg.period_s)
         self.t_s += self.cfg.period_s
         return cycle

@@ -2,7 +2,8 @@ import math
 
 import pytest
 
-from slave.geometry import CylinderGeometry, GloveGeometry, normalised_distance
+from common.glove import normalised_distance
+from slave.geometry import CylinderGeometry, GloveGeometry
 
 GLOVE = GloveGeometry()
 
@@ -24,9 +25,9 @@ def test_closing_is_monotonic_and_jacobian_matches_the_derivative():
 
 
 def test_normalised_distance():
-    assert normalised_distance(0.76, GLOVE) == pytest.approx(1.0)
-    assert normalised_distance(-0.135, GLOVE) == pytest.approx(-1.0)
-    assert normalised_distance(0.38, GLOVE) == pytest.approx(0.5)
+    assert normalised_distance(0.76) == pytest.approx(1.0)
+    assert normalised_distance(-0.135) == pytest.approx(-1.0)
+    assert normalised_distance(0.38) == pytest.approx(0.5)
 
 
 def test_cylinder_areas_give_the_paper_force_ratio():

@@ -20,7 +20,8 @@ import numpy as np
 
 from common.axes import AXES, GLOVE
 from common.config import require
-from slave.geometry import CylinderGeometry, GloveGeometry
+from slave import geometry
+from slave.geometry import GloveGeometry
 from slave.sim import hydraulics as hy
 from slave.sim.objects import GraspObject
 from slave.sim.sensors import SensorModel, SensorParams
@@ -33,10 +34,7 @@ def _scaled_friction(scale: float) -> hy.FrictionCurve:
 
 def default_cylinders(glove: GloveGeometry) -> tuple[hy.CylinderParams, ...]:
     """Glove, swing, boom, arm (``common.axes.AXES`` order)."""
-    glove_cyl = CylinderGeometry(bore_m=0.040, rod_m=0.0259, stroke_m=glove.stroke_m)
-    swing = CylinderGeometry(bore_m=0.050, rod_m=0.030, stroke_m=0.25)
-    boom = CylinderGeometry(bore_m=0.060, rod_m=0.035, stroke_m=0.35)
-    arm = CylinderGeometry(bore_m=0.050, rod_m=0.030, stroke_m=0.30)
+    glove_cyl, swing, boom, arm = geometry.default_cylinders(glove)
     area = glove_cyl.a_c_m2
     return (
         hy.CylinderParams(glove_cyl),

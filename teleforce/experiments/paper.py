@@ -1,64 +1,24 @@
 """The paper's grasping experiment re-run on the simulated machine (``teleforce experiment paper``).
 
-Scenario, as in the paper's Figs. 9 and 10: A, the stick moved in free space; B, the glove
-closing on the first object; C1–C3, the concrete block, the tyre and the foam grasped slowly in
-turn until the operator feels the reaction, then released (the next object is put between the
-open forks); C4, a stepwise squeeze of the foam until the largest reaction is felt; D, release.
-The same scripted operator runs under each control; only the reaction law differs.
+The scenario (``master.scenario``) is played by the simulated operator on the in-process loop;
+the same scripted operator runs under each control, only the reaction law differs.
 """
 
 from __future__ import annotations
 
-import csv
 import json
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 from master.law_config import ControlLawConfig
-from master.operator_sim import (FreeMotion, GraspUntilFelt, Gesture, Hold, MoveTo, OperatorConfig,
-                                 ScriptedOperator, StepwiseSqueeze)
-from slave.sim.objects import GraspObject, paper_objects
-from teleforce.loop import ClosedLoop, Cycle, LoopConfig
+from master.operator_sim import OperatorConfig, ScriptedOperator
+from master.scenario import TIMELINE_COLUMNS as COLUMNS
+from master.scenario import GraspRecord, paper_scenario, timeline_row, write_timeline
+from slave.sim.objects import paper_objects
+from teleforce.loop import ClosedLoop, LoopConfig
 
-COLUMNS = ("control", "object", "phase", "t_s", "Y_m", "y_s_m", "ydot_s_mps", "f_s_n", "f_pre_n", "T",
-           "T_r", "k_tm", "d_m", "D", "object_class")
-GRASPS = {"C1": "concrete", "C2": "tyre", "C3": "foam", "C4": "foam_stepwise"}
-
-
-@dataclass(frozen=True, slots=True)
-class Step:
-    object: str | None  # what lies between the forks during this gesture
-    gesture: Gesture
-
-
-def scenario(objects: dict[str, GraspObject]) -> list[Step]:
-    """The experiment's script: object placements and the operator's gestures."""
-    open_d = 0.70  # fully open enough to swap objects
-    steps: list[Step] = [  # free motion about mid stroke, clear of the end stops
-        Step(None, MoveTo("A", 0.6, 0.5, label="to mid stroke")),
-        Step(None, FreeMotion("A")),
-        Step(None, MoveTo("A", -0.6, open_d, label="open")),
-        Step(None, Hold("A", 0.5)),
-    ]
-    for phase, name in (("C1", "concrete"), ("C2", "tyre"), ("C3", "foam")):
-        approach = objects[name].width_m + 0.04
-        close_phase = "B" if phase == "C1" else phase
-        steps += [
-            Step(name, MoveTo(close_phase, 0.6, approach, label="close on the object")),
-            Step(name, GraspUntilFelt(phase)),
-            Step(name, Hold(phase, 0.5)),
-            Step(name, MoveTo(phase, -0.6, open_d, label="release")),
-            Step(name, Hold(phase, 0.3)),
-        ]
-    foam = objects["foam"]
-    steps += [
-        Step("foam", MoveTo("C4", 0.6, foam.width_m + 0.04, label="close on the object")),
-        Step("foam", StepwiseSqueeze("C4")),
-        Step("foam", MoveTo("D", -0.6, open_d, label="release")),
-        Step("foam", Hold("D", 0.5)),
-    ]
-    return steps
+__all__ = ["COLUMNS", "run", "run_control"]
 
 
 def run_control(control: str, law: ControlLawConfig, seed: int = 0,
@@ -66,11 +26,10 @@ def run_control(control: str, law: ControlLawConfig, seed: int = 0,
     """Run the scenario under one control; returns (timeline rows, per-grasp summary)."""
     objects = paper_objects()
     loop = ClosedLoop(LoopConfig(law=replace(law, mode=control), seed=seed))
-    steps = scenario(objects)
+    steps = paper_scenario({name: obj.width_m for name, obj in objects.items()})
     op = ScriptedOperator([s.gesture for s in steps], operator)
+    record = GraspRecord(op.cfg.perception_threshold)
     rows: list[dict] = []
-    felt: dict[str, dict] = {}
-    classes: dict[str, tuple[int, str]] = {}
     placed: str | None = None
     while not op.done:
         step = steps[op.index]
@@ -85,30 +44,15 @@ def run_control(control: str, law: ControlLawConfig, seed: int = 0,
         phase = step.gesture.phase
         true_compression_m = loop.machine.object_compression_m()  # the sensed state's truth
         c = loop.step(y_m, sensed)
-        rows.append(_row(control, step.object, phase, c))
-        grasp = GRASPS.get(phase)
         r = c.reaction
-        if grasp and r.object_class.value != "none":
-            classes[grasp] = (r.k_tm, r.object_class.value)
-        if grasp and grasp not in felt and abs(r.t_r) >= op.cfg.perception_threshold:
-            felt[grasp] = {"t_s": round(c.t_s, 4), "compression_m": r.d_star_m - c.d_m, "D": c.D,
-                           "f_s_n": c.f_s_n, "f_s_rise_n": c.f_s_n - r.f_s_star_n,
-                           "object_compression_m": true_compression_m}
-    summary = {}
-    for grasp in GRASPS.values():
-        k_tm, cls = classes.get(grasp, (1, "none"))
-        summary[grasp] = {"felt_at": felt.get(grasp), "k_tm": k_tm, "class": cls}
+        rows.append(timeline_row(control, step.object, phase, c.t_s, c.y_m, c.y_s_m, c.ydot_s_mps, c.f_s_n,
+                                 c.d_m, c.D, r))
+        record.add(phase, c.t_s, r.t_r, r.k_tm, r.object_class, r.d_star_m, r.f_s_star_n, c.d_m, c.D, c.f_s_n,
+                   true_compression_m)
+    summary = record.summary()
     summary["sim_time_s"] = round(loop.t_s, 4)
     summary["cycles"] = len(rows)
     return rows, summary
-
-
-def _row(control: str, obj: str | None, phase: str, c: Cycle) -> dict:
-    r = c.reaction
-    return {"control": control, "object": obj or "none", "phase": phase, "t_s": round(c.t_s, 4),
-            "Y_m": c.y_m, "y_s_m": c.y_s_m, "ydot_s_mps": c.ydot_s_mps, "f_s_n": c.f_s_n,
-            "f_pre_n": r.f_pre_n, "T": r.gain, "T_r": r.t_r, "k_tm": r.k_tm, "d_m": c.d_m, "D": c.D,
-            "object_class": r.object_class.value}
 
 
 def run(out: Path, controls: list[str], law: ControlLawConfig, seed: int = 0,
@@ -127,11 +71,7 @@ def run(out: Path, controls: list[str], law: ControlLawConfig, seed: int = 0,
     summary["sim_time_s"] = round(sum(summary[c]["sim_time_s"] for c in controls), 4)
     summary["cycles"] = sum(summary[c]["cycles"] for c in controls)
     summary["wall_time_s"] = round(time.perf_counter() - started, 3)
-    with (out / "timeline.csv").open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-        writer.writeheader()
-        for row in all_rows:
-            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    write_timeline(out / "timeline.csv", all_rows)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if plot:
         from teleforce.experiments.figures import paper_figure

@@ -1,0 +1,91 @@
+"""The master's cycle, without I/O: newest state in; command and reaction torques out.
+
+Each cycle (500 Hz by default): take the newest state, reject malformed or stale ones (counted);
+measure the round trip from its echo (master clock only; the slave's hold time subtracted);
+run the reaction law on each new state; and build the command. No fresh state for
+``state_timeout_s`` → torque to zero (centring spring only) and an alarm.
+
+The reaction law runs on the fork glove, the paper's axis. Swing, boom and arm get no reaction
+torque yet: their thresholds need their own f_pre curves and, for boom and arm, gravity
+compensation, which this release does not calibrate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from common.axes import AXES, GLOVE
+from common.latency import LinkMonitor
+from common.messages import Command, DecodeError, RejectCounter, State
+from master.law_config import ControlLawConfig
+from master.operator import OperatorInput
+from master.reaction import AxisReaction, ReactionSample
+
+ZERO = (0.0,) * len(AXES)
+
+
+@dataclass(frozen=True, slots=True)
+class MasterConfig:
+    master_id: str = "master"
+    rate_hz: float = 500.0
+    state_timeout_s: float = 0.1
+    law: ControlLawConfig = field(default_factory=ControlLawConfig)
+
+
+class MasterCore:
+    def __init__(self, cfg: MasterConfig) -> None:
+        self.cfg = cfg
+        self.reaction = AxisReaction(cfg.law)
+        self.link = LinkMonitor()
+        self.rejected = RejectCounter()
+        self.seq = 0
+        self.sent = 0
+        self.state: State | None = None
+        self.state_rx_ns = 0
+        self.sample: ReactionSample | None = None
+        self.t_r = ZERO
+        self.alarm = "no state"
+
+    def on_state(self, now_ns: int, payload: bytes) -> State | None:
+        """Decode and account a state; returns it when it is new (the one to use)."""
+        try:
+            state = State.decode(payload)
+        except DecodeError as exc:
+            self.rejected.count(exc)
+            return None
+        if not self.link.states.accept(state.seq):
+            self.rejected.count(DecodeError("stale seq"))
+            return None
+        echo = state.cmd_seq >= 0 and state.cmd_stamp_ns > 0
+        self.link.on_state(now_ns * 1e-9, state.cmd_stamp_ns * 1e-9, state.cmd_rx_ns * 1e-9,
+                           state.stamp_ns * 1e-9, echo)
+        self.state, self.state_rx_ns = state, now_ns
+        return state
+
+    def react(self, now_ns: int, y_m_glove: float) -> ReactionSample:
+        """The reaction law on the newest state (call once per new state)."""
+        s = self.state
+        self.sample = self.reaction.step(self.state_rx_ns * 1e-9, y_m_glove, s.ydot_s_mps[GLOVE],
+                                         s.f_s_n[GLOVE], s.d_m)
+        t_r = [0.0] * len(AXES)
+        t_r[GLOVE] = self.sample.t_r
+        self.t_r = tuple(t_r)
+        return self.sample
+
+    def fresh(self, now_ns: int) -> bool:
+        return self.state is not None and now_ns - self.state_rx_ns <= self.cfg.state_timeout_s * 1e9
+
+    def torques(self, now_ns: int) -> tuple[float, ...]:
+        """The torque to apply now: zero when the state is stale (centring spring only)."""
+        if not self.fresh(now_ns):
+            self.alarm = "no state" if self.state is None else "state stale"
+            return ZERO
+        self.alarm = ""
+        self.link.on_use(now_ns * 1e-9, (now_ns - self.state_rx_ns) * 1e-9)
+        return self.t_r
+
+    def command(self, now_ns: int, op: OperatorInput) -> Command:
+        self.seq += 1
+        self.sent += 1
+        return Command(seq=self.seq, master=self.cfg.master_id, stamp_ns=now_ns, y_m=op.y_m,
+                       enable=op.enable, estop=op.estop, rtt_ms=round(self.link.last_rtt_ms, 4))

@@ -1,0 +1,104 @@
+"""``teleforce master``: the operator-station process.
+
+A fixed-rate loop (500 Hz): read the operator device, publish the command, take the newest
+state, run the reaction law on each new state, hand the torque to the device (zero when the
+state is stale), publish a latency report twice a second. With ``record`` set it also writes
+the paper experiment's timeline.csv and the grasp summary, from what the master saw live.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from pathlib import Path
+
+from common.axes import GLOVE
+from common.glove import D_OPEN_M
+from common.glove import normalised_distance as _D
+from common.keys import Keys
+from common.messages import Event, LatencyReport, SimObject
+from common.rate import Rate
+from common.transport import ZenohConfig, open_session
+from master.core import MasterConfig, MasterCore
+from master.operator import OperatorDevice, ScriptedDevice
+from master.scenario import GraspRecord, timeline_row, write_timeline
+
+log = logging.getLogger("teleforce.master")
+
+
+def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: OperatorDevice,
+               stop: threading.Event, record: Path | None = None, exit_when_done: bool = False) -> dict:
+    core = MasterCore(cfg)
+    source = f"master/{cfg.master_id}"
+    rows: list[dict] = []
+    grasps = GraspRecord(0.17)
+    scripted = device if isinstance(device, ScriptedDevice) else None
+    if scripted is not None:
+        grasps = GraspRecord(scripted.op.cfg.perception_threshold)
+    with open_session(zenoh_cfg) as session:
+        cmd_pub = session.publisher(keys.cmd)
+        state_inbox = session.inbox(keys.state)
+        latency_pub = session.publisher(keys.latency("master"), real_time=False)
+        event_pub = session.publisher(keys.event, real_time=False)
+        object_pub = session.publisher(keys.sim_object, real_time=False)
+        session.token(keys.alive("master", cfg.master_id))
+        published_object: str | None = None
+        last_object_put = 0.0
+        rate = Rate(1.0 / cfg.rate_hz)
+        last_report = time.monotonic()
+        last_alarm = "no state"
+        t0 = time.monotonic()
+        log.info("master %s: %s, control %s", cfg.master_id, zenoh_cfg.connect or zenoh_cfg.listen, cfg.law.mode)
+        while not stop.is_set():
+            now = rate.wait()
+            now_ns = time.monotonic_ns()
+            new_state = None
+            for payload, arrived_ns in state_inbox.take_all():
+                new_state = core.on_state(arrived_ns, payload) or new_state
+            d_m = core.state.d_m if core.state is not None else D_OPEN_M
+            op = device.read(now, d_m)
+            if scripted is not None:
+                wanted = scripted.wanted_object or ""
+                if wanted != published_object or now - last_object_put >= 0.5:  # re-sent: survives a late start
+                    object_pub.put(SimObject(wanted).encode())
+                    published_object, last_object_put = wanted, now
+            cmd_pub.put(core.command(time.monotonic_ns(), op).encode())  # stamped as it leaves
+            if new_state is not None:
+                sample = core.react(now_ns, op.y_m[GLOVE])
+                if record is not None and scripted is not None and not scripted.done:
+                    step = scripted.step
+                    s = new_state
+                    t_s = now - t0
+                    rows.append(timeline_row(cfg.law.mode, step.object, step.gesture.phase, t_s, op.y_m[GLOVE],
+                                             s.y_s_m[GLOVE], s.ydot_s_mps[GLOVE], s.f_s_n[GLOVE], s.d_m, _D(s.d_m),
+                                             sample))
+                    grasps.add(step.gesture.phase, t_s, sample.t_r, sample.k_tm, sample.object_class,
+                               sample.d_star_m, sample.f_s_star_n, s.d_m, _D(s.d_m), s.f_s_n[GLOVE])
+            device.feedback(now, core.torques(now_ns))
+            if core.alarm != last_alarm:
+                log.info("%s", core.alarm or "state fresh")
+                event_pub.put(Event(source, now_ns, "alarm" if core.alarm else "clear", core.alarm or "state fresh",
+                                    core.seq, core.link.last_rtt_ms).encode())
+                last_alarm = core.alarm
+            if now - last_report >= 0.5:
+                last_report = now
+                latency_pub.put(LatencyReport("master", now_ns, _stats(core, rate, now)).encode())
+            if exit_when_done and device.done:
+                break
+        stats = _stats(core, rate, time.monotonic())
+    if record is not None:
+        record.mkdir(parents=True, exist_ok=True)
+        write_timeline(record / "timeline.csv", rows)
+        summary = {cfg.law.mode: grasps.summary(), "master": stats}
+        (record / "master.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return stats
+
+
+def _stats(core: MasterCore, rate: Rate, now: float) -> dict:
+    return {**core.link.summary(now), "loop": rate.summary(now), "commands_sent": core.sent,
+            "states_received": core.link.states.received, "rejected": dict(core.rejected.by_reason),
+            "alarm": core.alarm, "t_r_glove": core.t_r[GLOVE],
+            "k_tm": core.sample.k_tm if core.sample else 1,
+            "object_class": core.sample.object_class.value if core.sample else "none"}

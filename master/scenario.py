@@ -1,0 +1,106 @@
+"""The paper's grasping scenario as the operator plays it, and the record of when grasps were felt.
+
+Scenario, as in the paper's Figs. 9 and 10: A, the stick moved in free space; B, the glove
+closing on the first object; C1–C3, the concrete block, the tyre and the foam grasped slowly in
+turn until the operator feels the reaction, then released (the next object is put between the
+open forks); C4, a stepwise squeeze of the foam until the largest reaction is felt; D, release.
+
+The operator knows the objects' sizes (they see them): the paper's concrete block is grasped
+across 300 mm, the tyre across its 490 mm diameter, the foam block across 330 mm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from master.classifier import ObjectClass
+from master.operator_sim import FreeMotion, GraspUntilFelt, Gesture, Hold, MoveTo, StepwiseSqueeze
+
+PAPER_OBJECT_WIDTHS_M = {"concrete": 0.30, "tyre": 0.49, "foam": 0.33}
+GRASPS = {"C1": "concrete", "C2": "tyre", "C3": "foam", "C4": "foam_stepwise"}
+TIMELINE_COLUMNS = ("control", "object", "phase", "t_s", "Y_m", "y_s_m", "ydot_s_mps", "f_s_n", "f_pre_n",
+                    "T", "T_r", "k_tm", "d_m", "D", "object_class")
+OPEN_D_M = 0.70  # open enough to swap objects
+
+
+@dataclass(frozen=True, slots=True)
+class Step:
+    object: str | None  # what lies between the forks during this gesture
+    gesture: Gesture
+
+
+def paper_scenario(widths_m: dict[str, float] | None = None) -> list[Step]:
+    """Object placements and the operator's gestures, phase by phase."""
+    widths = widths_m or PAPER_OBJECT_WIDTHS_M
+    steps: list[Step] = [  # free motion about mid stroke, clear of the end stops
+        Step(None, MoveTo("A", 0.6, 0.5, label="to mid stroke")),
+        Step(None, FreeMotion("A")),
+        Step(None, MoveTo("A", -0.6, OPEN_D_M, label="open")),
+        Step(None, Hold("A", 0.5)),
+    ]
+    for phase, name in (("C1", "concrete"), ("C2", "tyre"), ("C3", "foam")):
+        close_phase = "B" if phase == "C1" else phase
+        steps += [
+            Step(name, MoveTo(close_phase, 0.6, widths[name] + 0.04, label="close on the object")),
+            Step(name, GraspUntilFelt(phase)),
+            Step(name, Hold(phase, 0.5)),
+            Step(name, MoveTo(phase, -0.6, OPEN_D_M, label="release")),
+            Step(name, Hold(phase, 0.3)),
+        ]
+    steps += [
+        Step("foam", MoveTo("C4", 0.6, widths["foam"] + 0.04, label="close on the object")),
+        Step("foam", StepwiseSqueeze("C4")),
+        Step("foam", MoveTo("D", -0.6, OPEN_D_M, label="release")),
+        Step("foam", Hold("D", 0.5)),
+    ]
+    return steps
+
+
+class GraspRecord:
+    """When each grasp was first felt and how the classifier settled, from per-cycle samples."""
+
+    def __init__(self, perception_threshold: float) -> None:
+        self.threshold = perception_threshold
+        self.felt: dict[str, dict] = {}
+        self.classes: dict[str, tuple[int, str]] = {}
+
+    def add(self, phase: str, t_s: float, t_r: float, k_tm: int, object_class: ObjectClass,
+            d_star_m: float, f_s_star_n: float, d_m: float, D: float, f_s_n: float,
+            object_compression_m: float | None = None) -> None:
+        grasp = GRASPS.get(phase)
+        if grasp is None:
+            return
+        if object_class is not ObjectClass.NONE:
+            self.classes[grasp] = (k_tm, object_class.value)
+        if grasp not in self.felt and abs(t_r) >= self.threshold:
+            entry = {"t_s": round(t_s, 4), "compression_m": d_star_m - d_m, "D": D, "f_s_n": f_s_n,
+                     "f_s_rise_n": f_s_n - f_s_star_n}
+            if object_compression_m is not None:
+                entry["object_compression_m"] = object_compression_m
+            self.felt[grasp] = entry
+
+    def summary(self) -> dict:
+        out = {}
+        for grasp in GRASPS.values():
+            k_tm, cls = self.classes.get(grasp, (1, "none"))
+            out[grasp] = {"felt_at": self.felt.get(grasp), "k_tm": k_tm, "class": cls}
+        return out
+
+
+def timeline_row(control: str, obj: str | None, phase: str, t_s: float, y_m: float, y_s_m: float,
+                 ydot_s_mps: float, f_s_n: float, d_m: float, D: float, sample) -> dict:
+    """One row of timeline.csv from a cycle's inputs and its ``ReactionSample``."""
+    return {"control": control, "object": obj or "none", "phase": phase, "t_s": round(t_s, 4), "Y_m": y_m,
+            "y_s_m": y_s_m, "ydot_s_mps": ydot_s_mps, "f_s_n": f_s_n, "f_pre_n": sample.f_pre_n,
+            "T": sample.gain, "T_r": sample.t_r, "k_tm": sample.k_tm, "d_m": d_m, "D": D,
+            "object_class": sample.object_class.value}
+
+
+def write_timeline(path, rows: list[dict]) -> None:
+    import csv
+
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=TIMELINE_COLUMNS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})

@@ -1,0 +1,74 @@
+"""``teleforce slave``: the machine-side process. Zenoh on one side, the CAN bus on the other.
+
+A fixed-rate loop (200 Hz): newest command from Zenoh, sensor frames from CAN, ``SlaveCore``'s
+cycle, the valve-command frame (alive counter, CRC) out on CAN, the state out on Zenoh, a latency
+report twice a second. Valves go neutral on the way out, whatever ends the loop.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from pathlib import Path
+
+from common.keys import Keys
+from common.messages import Event, LatencyReport
+from common.rate import Rate
+from common.transport import ZenohConfig, open_session
+from slave.can_bus import CanConfig, CanPort
+from slave.can_codec import CanCodec
+from slave.core import NEUTRAL, SlaveConfig, SlaveCore
+
+log = logging.getLogger("teleforce.slave")
+
+
+def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys: Keys,
+              stop: threading.Event, stats_path: Path | None = None) -> dict:
+    codec = CanCodec()
+    core = SlaveCore(cfg, codec)
+    source = f"slave/{cfg.slave_id}"
+    with open_session(zenoh_cfg) as session, CanPort(can_cfg) as port:
+        cmd_inbox = session.inbox(keys.cmd)
+        state_pub = session.publisher(keys.state)
+        latency_pub = session.publisher(keys.latency("slave"), real_time=False)
+        event_pub = session.publisher(keys.event, real_time=False)
+        session.token(keys.alive("slave", cfg.slave_id))
+        rate = Rate(1.0 / cfg.rate_hz)
+        alive = 0
+        last_report = time.monotonic()
+        last_faults: tuple[str, ...] = ()
+        log.info("slave %s: %s, CAN %s %s", cfg.slave_id, zenoh_cfg.listen or zenoh_cfg.connect,
+                 can_cfg.interface, can_cfg.channel)
+        try:
+            while not stop.is_set():
+                now = rate.wait()
+                now_ns = time.monotonic_ns()
+                core.on_commands(cmd_inbox.take_all())
+                for frame_id, data in port.drain():
+                    core.on_frame(now_ns, frame_id, data)
+                spools = core.step(now_ns, rate.period_s)
+                alive = (alive + 1) & 0xF
+                port.send(codec.VALVE_CMD, codec.encode_valve_cmd(spools, alive))
+                state = core.state(time.monotonic_ns())  # stamped as it leaves: the hold is exact
+                state_pub.put(state.encode())
+                if core.faults != last_faults:
+                    kind = "stopped" if core.faults else "running"
+                    reason = ", ".join(core.faults) or "all clear"
+                    log.info("%s: %s", kind, reason)
+                    event_pub.put(Event(source, now_ns, kind, reason[:256], state.cmd_seq,
+                                        core.cmd.rtt_ms if core.cmd else -1.0).encode())
+                    last_faults = core.faults
+                if now - last_report >= 0.5:
+                    last_report = now
+                    stats = {**core.stats(), "loop": rate.summary(now), "bus_load": round(port.bus_load(), 4)}
+                    latency_pub.put(LatencyReport("slave", now_ns, stats).encode())
+        finally:
+            for _ in range(3):  # neutral on the way out; the valve drivers time out anyway
+                alive = (alive + 1) & 0xF
+                port.send(codec.VALVE_CMD, codec.encode_valve_cmd(NEUTRAL, alive))
+            stats = {**core.stats(), "loop": rate.summary(time.monotonic()), "bus_load": round(port.bus_load(), 4)}
+    if stats_path is not None:
+        stats_path.write_text(json.dumps(stats, indent=2) + "\n")
+    return stats

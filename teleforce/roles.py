@@ -1,0 +1,175 @@
+"""The ``sim``, ``slave`` and ``master`` commands: flags → configs → the role's loop.
+
+Started with no flags, the three find each other on loopback: the slave listens on
+tcp/127.0.0.1:7447, the others connect to it; CAN is python-can's udp_multicast on its default
+IPv4 group and port, confined to loopback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from common.keys import DEFAULT_MACHINE, Keys
+from common.transport import ZenohConfig
+
+DEFAULT_SLAVE_ENDPOINT = "tcp/127.0.0.1:7447"
+LOCAL_LISTEN = "tcp/127.0.0.1:0"
+
+
+def add_zenoh_flags(p: argparse.ArgumentParser, listens: bool) -> None:
+    g = p.add_argument_group("network (Zenoh)")
+    g.add_argument("--machine", default=DEFAULT_MACHINE, help=f"machine name in the keys (default {DEFAULT_MACHINE})")
+    g.add_argument("--mode", choices=("peer", "client", "router"), default="peer", help="Zenoh mode (default peer)")
+    g.add_argument("--listen", action="append", metavar="ENDPOINT", default=None,
+                   help=("endpoint to listen on, repeatable (default " +
+                         (DEFAULT_SLAVE_ENDPOINT if listens else LOCAL_LISTEN) + ")"))
+    g.add_argument("--connect", action="append", metavar="ENDPOINT", default=None,
+                   help="endpoint to connect to, repeatable" + ("" if listens else f" (default {DEFAULT_SLAVE_ENDPOINT})"))
+    g.add_argument("--zenoh-config", type=Path, metavar="FILE", help="Zenoh json5 config applied before the flags")
+    g.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+
+
+def add_can_flags(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("CAN (python-can)")
+    g.add_argument("--can-interface", default="udp_multicast", choices=("udp_multicast", "socketcan", "virtual"),
+                   help="python-can interface (default udp_multicast, for simulation on one host)")
+    g.add_argument("--can-channel", default=None,
+                   help="channel: a multicast group for udp_multicast (default 239.74.163.2), can0 for socketcan")
+    g.add_argument("--can-port", type=int, default=43113, help="UDP port of udp_multicast (default 43113)")
+    g.add_argument("--can-bitrate", type=int, default=500_000, help="bit rate (default 500000)")
+
+
+def zenoh_config(args: argparse.Namespace, listens: bool) -> ZenohConfig:
+    listen = args.listen
+    connect = args.connect
+    if listen is None:
+        listen = [DEFAULT_SLAVE_ENDPOINT] if listens and not connect else ([] if listens else [LOCAL_LISTEN])
+    if connect is None:
+        connect = [] if listens else [DEFAULT_SLAVE_ENDPOINT]
+    return ZenohConfig(mode=args.mode, listen=tuple(listen), connect=tuple(connect),
+                       config_file=str(args.zenoh_config or ""))
+
+
+def can_config(args: argparse.Namespace):
+    from slave.can_bus import CanConfig
+
+    channel = args.can_channel or ("can0" if args.can_interface == "socketcan" else CanConfig().channel)
+    return CanConfig(interface=args.can_interface, channel=channel, port=args.can_port, bitrate=args.can_bitrate)
+
+
+def _stop_on_signals() -> threading.Event:
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def _logging(args: argparse.Namespace, role: str) -> None:
+    # A real-time loop shares the interpreter with Zenoh's callback threads: switch often so a
+    # sample's arrival stamp is not held back by the 5 ms default switch interval.
+    sys.setswitchinterval(0.0005)
+    logging.basicConfig(level=args.log_level, stream=sys.stderr,
+                        format=f"%(asctime)s {role} %(levelname)s %(message)s")
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    from slave.sim.process import run_sim
+
+    _logging(args, "sim")
+    zcfg = None if args.no_zenoh else zenoh_config(args, listens=False)
+    run_sim(can_config(args), zcfg, Keys(args.machine), _stop_on_signals(), rate_hz=args.rate_hz,
+            initial_object=args.object or "", seed=args.seed)
+    return 0
+
+
+def cmd_slave(args: argparse.Namespace) -> int:
+    from slave.core import SlaveConfig
+    from slave.node import run_slave
+
+    _logging(args, "slave")
+    cfg = SlaveConfig(slave_id=args.id, rate_hz=args.rate_hz, cmd_timeout_s=args.cmd_timeout_s)
+    run_slave(cfg, zenoh_config(args, listens=True), can_config(args), Keys(args.machine), _stop_on_signals(),
+              stats_path=args.stats)
+    return 0
+
+
+def cmd_master(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from master.core import MasterConfig
+    from master.node import run_master
+    from master.operator import ScriptedDevice
+    from master.scenario import paper_scenario
+
+    from teleforce.configs import law_config
+
+    _logging(args, "master")
+    law = law_config(args.config)
+    if args.control:
+        law = replace(law, mode=args.control)
+    cfg = MasterConfig(master_id=args.id, rate_hz=args.rate_hz, state_timeout_s=args.state_timeout_s, law=law)
+    device = ScriptedDevice(paper_scenario())
+    stop = _stop_on_signals()
+    if args.duration_s is not None:
+        threading.Timer(args.duration_s, stop.set).start()
+    stats = run_master(cfg, zenoh_config(args, listens=False), Keys(args.machine), device, stop,
+                       record=args.record, exit_when_done=args.exit_when_done)
+    if args.stats is not None:
+        args.stats.write_text(json.dumps(stats, indent=2) + "\n")
+    return 0
+
+
+def add_role_parsers(sub) -> None:
+    sim = sub.add_parser(
+        "sim", help="the simulated machine: valve drivers and sensor modules on the CAN bus",
+        description="The simulated machine as its own process: it reads VALVE_CMD frames (going neutral on "
+                    "its own after 50 ms without a fresh, intact command), steps the hydraulics in real time, "
+                    "and sends STROKE, PRESSURE_CAP, PRESSURE_ROD and VALVE_STATUS frames. Over Zenoh it takes "
+                    "requests for the object between the forks.")
+    sim.add_argument("--object", choices=("concrete", "tyre", "foam"), help="object between the forks at start")
+    sim.add_argument("--rate-hz", type=float, default=200.0, help="physics and sensor-frame rate (default 200)")
+    sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
+    sim.add_argument("--no-zenoh", action="store_true", help="CAN only: no object requests")
+    add_zenoh_flags(sim, listens=False)
+    add_can_flags(sim)
+    sim.set_defaults(func=cmd_sim)
+
+    slave = sub.add_parser(
+        "slave", help="the machine-side node: commands in over Zenoh, valves and sensors over CAN",
+        description="The slave: a fixed-rate loop taking the newest command (stale or malformed ones are "
+                    "counted and dropped), a velocity servo per cylinder, valve frames out and sensor frames in "
+                    "over CAN, the state published over Zenoh with the echo of the applied command. Valves go "
+                    "neutral without a fresh valid command, without sensors, on e-stop or enable released.")
+    slave.add_argument("--id", default="slave", help="this slave's id (default slave)")
+    slave.add_argument("--rate-hz", type=float, default=200.0, help="loop rate (default 200)")
+    slave.add_argument("--cmd-timeout-s", type=float, default=0.1, help="command timeout (default 0.1 s)")
+    slave.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
+    add_zenoh_flags(slave, listens=True)
+    add_can_flags(slave)
+    slave.set_defaults(func=cmd_slave)
+
+    master = sub.add_parser(
+        "master", help="the operator-station node: operator in, commands out, reaction torque back",
+        description="The master: a fixed-rate loop reading the operator, publishing commands, taking the "
+                    "newest state and computing the reaction torque with the control law (zero torque when "
+                    "the state is stale). --operator scripted is the simulated operator playing the paper's "
+                    "grasping scenario.")
+    master.add_argument("--id", default="master", help="this master's id (default master)")
+    master.add_argument("--operator", choices=("scripted",), default="scripted",
+                        help="operator device (default scripted: the simulated operator)")
+    master.add_argument("--control", choices=("conventional", "improved"), help="override the config's mode")
+    master.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table")
+    master.add_argument("--rate-hz", type=float, default=500.0, help="loop rate (default 500)")
+    master.add_argument("--state-timeout-s", type=float, default=0.1, help="state timeout (default 0.1 s)")
+    master.add_argument("--record", type=Path, metavar="DIR", help="write timeline.csv and master.json into DIR")
+    master.add_argument("--exit-when-done", action="store_true", help="exit when the scripted scenario ends")
+    master.add_argument("--duration-s", type=float, metavar="S", help="stop after S seconds")
+    master.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
+    add_zenoh_flags(master, listens=False)
+    master.set_defaults(func=cmd_master)
