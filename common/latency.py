@@ -40,6 +40,23 @@ class Window:
                 "p99": round(float(p99), 4), "max": round(max(self._v), 4)}
 
 
+class Lifetime:
+    """Every value since the start (bounded), for end-of-run percentiles."""
+
+    def __init__(self, max_samples: int = 1_000_000) -> None:
+        self._v: deque[float] = deque(maxlen=max_samples)
+
+    def add(self, value: float) -> None:
+        self._v.append(value)
+
+    def summary(self) -> dict:
+        if not self._v:
+            return {"n": 0}
+        p50, p95, p99 = np.percentile(np.fromiter(self._v, float), [50, 95, 99])
+        return {"n": len(self._v), "p50": round(float(p50), 4), "p95": round(float(p95), 4),
+                "p99": round(float(p99), 4), "max": round(max(self._v), 4)}
+
+
 class Histogram:
     """Lifetime histogram on fixed, roughly logarithmic edges (ms)."""
 
@@ -133,6 +150,7 @@ class LinkMonitor:
     def __init__(self, window_s: float = 5.0) -> None:
         self.rtt = Window(window_s)
         self.rtt_hist = Histogram()
+        self.rtt_lifetime = Lifetime()
         self.one_way_up = Window(window_s)  # master → slave
         self.one_way_down = Window(window_s)  # slave → master
         self.age = Window(window_s)
@@ -155,6 +173,7 @@ class LinkMonitor:
         self.last_rtt_ms = rtt * 1e3
         self.rtt.add(now_s, rtt * 1e3)
         self.rtt_hist.add(rtt * 1e3)
+        self.rtt_lifetime.add(rtt * 1e3)
         theta = self.offset.offset_s
         if theta is not None:
             self.one_way_up.add(now_s, ((cmd_rx_remote_s - cmd_sent_s) - theta) * 1e3)
@@ -164,7 +183,8 @@ class LinkMonitor:
         self.age.add(now_s, age_s * 1e3)
 
     def summary(self, now_s: float) -> dict:
-        return {"rtt_ms": self.rtt.summary(now_s), "rtt_histogram": self.rtt_hist.summary(),
+        return {"rtt_ms": self.rtt.summary(now_s), "rtt_lifetime_ms": self.rtt_lifetime.summary(),
+                "rtt_histogram": self.rtt_hist.summary(),
                 "one_way_ms": {"up": self.one_way_up.summary(now_s), "down": self.one_way_down.summary(now_s),
                                "assumption": ONE_WAY_ASSUMPTION},
                 "state_age_ms": self.age.summary(now_s), "inter_arrival_ms": self.inter_arrival.summary(now_s),

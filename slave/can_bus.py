@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import can
 from can.interfaces.udp_multicast import UdpMulticastBus
-from can.interfaces.udp_multicast.bus import GeneralPurposeUdpMulticastBus
+from can.interfaces.udp_multicast.bus import SO_TIMESTAMPNS, GeneralPurposeUdpMulticastBus
 
 from common.config import require
 from slave.can_codec import frame_bits
@@ -68,15 +68,17 @@ class CanPort:
         self._account(len(data))
         return True
 
-    def recv(self, timeout_s: float = 0.0) -> tuple[int, bytes] | None:
+    def recv(self, timeout_s: float = 0.0) -> tuple[int, bytes, float] | None:
+        """(frame id, data, receive stamp in s) or None. The stamp is the kernel's where the
+        interface gives one (socketcan, udp_multicast): wall-clock based, for differences only."""
         msg = self._bus.recv(timeout=timeout_s)
         if msg is None or msg.is_error_frame or msg.is_remote_frame:
             return None
         self.received += 1
         self._account(msg.dlc)
-        return msg.arbitration_id, bytes(msg.data)
+        return msg.arbitration_id, bytes(msg.data), msg.timestamp
 
-    def drain(self) -> list[tuple[int, bytes]]:
+    def drain(self) -> list[tuple[int, bytes, float]]:
         """Every frame waiting now, oldest first, without blocking."""
         frames = []
         while (frame := self.recv(0.0)) is not None:
@@ -123,6 +125,9 @@ class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             if hasattr(socket, "SO_REUSEPORT"):
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+            # Kernel receive stamps, as socketcan gives: velocity estimates need the sample times.
+            sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+            self.timestamp_nanosecond = True
             sock.bind(("", self.port))
             sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, socket.inet_aton(self.group) + lo)
         except OSError:

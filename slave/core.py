@@ -55,7 +55,7 @@ class SlaveCore:
         self.cmd_rx_ns = 0
         self._sensors: dict[str, tuple[float, ...]] = {}
         self._sensor_ns: dict[str, int] = {}
-        self._stroke_ns: int | None = None
+        self._stroke_stamp_s: float | None = None
         self.spools = NEUTRAL
         self.faults: tuple[str, ...] = ("no command",)
 
@@ -80,7 +80,8 @@ class SlaveCore:
         self.cmd, self.cmd_rx_ns = cmd, now_ns
         return True
 
-    def on_frame(self, now_ns: int, frame_id: int, data: bytes) -> None:
+    def on_frame(self, now_ns: int, frame_id: int, data: bytes, stamp_s: float) -> None:
+        """One CAN frame; ``stamp_s`` is its receive stamp (sample timing for the velocity)."""
         if not self.codec.is_sensor(frame_id):
             return  # our own valve commands, the drivers' status
         try:
@@ -89,10 +90,12 @@ class SlaveCore:
             self.frame_errors.count(DecodeError(exc.reason))
             return
         if kind == "stroke":
-            dt = 0.0 if self._stroke_ns is None else (now_ns - self._stroke_ns) * 1e-9
+            dt = 0.0 if self._stroke_stamp_s is None else stamp_s - self._stroke_stamp_s
+            if dt < 0.0:
+                return  # older than the last one: out of order
             for est, y in zip(self.estimators, values):
                 est.update(y, dt)
-            self._stroke_ns = now_ns
+            self._stroke_stamp_s = stamp_s
         self._sensors[kind] = values
         self._sensor_ns[kind] = now_ns
 

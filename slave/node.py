@@ -46,8 +46,8 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
                 now = rate.wait()
                 now_ns = time.monotonic_ns()
                 core.on_commands(cmd_inbox.take_all())
-                for frame_id, data in port.drain():
-                    core.on_frame(now_ns, frame_id, data)
+                for frame_id, data, stamp_s in port.drain():
+                    core.on_frame(now_ns, frame_id, data, stamp_s)
                 spools = core.step(now_ns, rate.period_s)
                 alive = (alive + 1) & 0xF
                 port.send(codec.VALVE_CMD, codec.encode_valve_cmd(spools, alive))

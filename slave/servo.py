@@ -11,6 +11,7 @@ lock the cylinder, never leave it creeping on an integrator's remainder.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from common.config import finite, require
@@ -67,27 +68,38 @@ class VelocityServo:
 
 @dataclass(frozen=True, slots=True)
 class EstimatorConfig:
-    time_constant_s: float = 0.005  # low-pass on the differenced stroke
+    baseline_s: float = 0.01  # stroke difference taken over this span, whatever the loop rate
+    time_constant_s: float = 0.005  # then a first-order low-pass
 
     def __post_init__(self) -> None:
+        finite(self.baseline_s, "baseline_s")
         finite(self.time_constant_s, "time_constant_s")
-        require(self.time_constant_s >= 0.0, "time_constant_s must be >= 0")
+        require(self.baseline_s > 0.0 and self.time_constant_s >= 0.0, "baseline_s > 0, time_constant_s >= 0")
 
 
 class VelocityEstimator:
-    """ẏ_s from successive stroke readings: a difference, then a first-order low-pass."""
+    """ẏ_s from stroke readings: a difference over ``baseline_s``, then a first-order low-pass.
+
+    The fixed baseline keeps the stroke sensor's quantisation (10 µm) from turning into more
+    velocity noise when the loop runs faster: the lag (half the baseline plus the time constant,
+    10 ms by default) and the noise are the same at 100 Hz and at 200 Hz.
+    """
 
     def __init__(self, cfg: EstimatorConfig) -> None:
         self.cfg = cfg
-        self._last_y: float | None = None
+        self._history: deque[tuple[float, float]] = deque()
+        self._t = 0.0
         self.ydot_mps = 0.0
 
     def update(self, y_m: float, dt_s: float) -> float:
-        if self._last_y is None or dt_s <= 0.0:
-            self._last_y = y_m
+        self._t += max(dt_s, 0.0)
+        self._history.append((self._t, y_m))
+        while len(self._history) > 2 and self._t - self._history[1][0] >= self.cfg.baseline_s - 1e-9:
+            self._history.popleft()
+        t0, y0 = self._history[0]
+        if self._t - t0 <= 0.0:
             return self.ydot_mps
-        raw = (y_m - self._last_y) / dt_s
-        self._last_y = y_m
-        alpha = dt_s / (dt_s + self.cfg.time_constant_s)
+        raw = (y_m - y0) / (self._t - t0)
+        alpha = dt_s / (dt_s + self.cfg.time_constant_s) if dt_s > 0.0 else 0.0
         self.ydot_mps += alpha * (raw - self.ydot_mps)
         return self.ydot_mps

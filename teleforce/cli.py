@@ -88,6 +88,27 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from teleforce.demo import run_demo
+
+    summary = run_demo(args.out, control=args.control, duration_s=args.duration, port=args.port,
+                       can_port=args.can_port, machine=args.machine, config=args.config, status=not args.quiet)
+    rtt = summary["rtt_ms"]
+    print(f"wrote {args.out}/summary.json and timeline.csv (logs: {args.out}/*.log)")
+    for obj in ("concrete", "tyre", "foam", "foam_stepwise"):
+        entry = summary[args.control][obj]
+        felt = entry["felt_at"]
+        where = (f"felt at {felt['t_s']:6.2f} s, closing {felt['compression_m']:.4f} m, D {felt['D']:.3f}"
+                 if felt else "not felt")
+        print(f"  {obj:14} {where:52} k_tm {entry['k_tm']:2d}  {entry['class']}")
+    if rtt.get("n"):
+        print(f"  RTT p50 {rtt['p50']:.3f} ms, p95 {rtt['p95']:.3f}, p99 {rtt['p99']:.3f}, max {rtt['max']:.3f} "
+              f"({rtt['n']} samples); commands sent {summary['commands_sent']}, applied "
+              f"{summary['commands_applied']}, states received {summary['states_received']}, "
+              f"fail-safe events {summary['failsafe_events']}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="teleforce", description=DESCRIPTION,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -141,6 +162,24 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")
     bench.set_defaults(func=_cmd_bench)
 
+    demo = sub.add_parser(
+        "demo", help="the whole system live: simulated machine, slave and master as three processes",
+        description="Start the simulated machine, the slave and the master as three separate processes on "
+                    "loopback (Zenoh between master and slave, the slave listening on tcp/127.0.0.1:PORT; CAN "
+                    "over udp_multicast), run the paper's grasping scenario live in real time (about a minute) "
+                    "with a live status line, stop all three cleanly (also on Ctrl-C), and write "
+                    "DIR/summary.json and DIR/timeline.csv.")
+    demo.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR", help="output directory (default out/demo)")
+    demo.add_argument("--control", choices=("improved", "conventional"), default="improved",
+                      help="control law (default improved)")
+    demo.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: the whole scenario)")
+    demo.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table for the master")
+    demo.add_argument("--port", type=int, default=7447, help="the slave's Zenoh TCP port on 127.0.0.1 (default 7447)")
+    demo.add_argument("--can-port", type=int, default=43113, help="udp_multicast CAN port (default 43113)")
+    demo.add_argument("--machine", default="ex5", help="machine name in the keys (default ex5)")
+    demo.add_argument("--quiet", action="store_true", help="no live status line")
+    demo.set_defaults(func=_cmd_demo)
+
     add_role_parsers(sub)
     return parser
 
@@ -152,6 +191,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"teleforce: config error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:
+        print(f"teleforce: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop:
             log.info("simulated machine on CAN %s %s:%d", can_cfg.interface, can_cfg.channel, can_cfg.port)
             while not stop.is_set():
                 now = rate.wait()
-                for frame_id, data in port.drain():
+                for frame_id, data, _ in port.drain():
                     if frame_id == codec.VALVE_CMD:
                         driver.on_frame(now, data)
                 machine.command(list(driver.tick(now)))

@@ -1,0 +1,175 @@
+"""``teleforce demo``: the simulated machine, the slave and the master as three OS processes.
+
+They talk as on a real site: Zenoh between master and slave (the slave listening on
+tcp/127.0.0.1:7447), CAN between slave and machine (udp_multicast on loopback). The master's
+simulated operator plays the paper's grasping scenario in real time; a status line shows the
+link and the grasp live. At the end (or on Ctrl-C) all three are stopped and the run's results
+are written: summary.json and timeline.csv, in the offline experiment's format.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from common.keys import Keys
+from common.messages import DecodeError, Event, LatencyReport, State
+from common.transport import ZenohConfig, open_session
+
+ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
+
+
+class _Watch:
+    """What the status line shows, fed from Zenoh callbacks."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.master: dict = {}
+        self.safety = "?"
+        self.faults: tuple[str, ...] = ()
+        self.stopped_events = 0
+        self.events: list[str] = []
+        self.running_seen = False
+        self.last_stop_reason = ""
+        self._running = False
+
+    def on_latency(self, key: str, payload: bytes) -> None:
+        try:
+            report = LatencyReport.decode(payload)
+        except DecodeError:
+            return
+        if report.side == "master":
+            with self.lock:
+                self.master = report.stats
+
+    def on_state(self, key: str, payload: bytes) -> None:
+        try:
+            state = State.decode(payload)
+        except DecodeError:
+            return
+        with self.lock:
+            self.safety, self.faults = state.safety, state.faults
+
+    def on_event(self, key: str, payload: bytes) -> None:
+        try:
+            event = Event.decode(payload)
+        except DecodeError:
+            return
+        with self.lock:
+            self.events.append(f"{event.source} {event.kind}: {event.reason}")
+            if event.source.startswith("slave/"):
+                if event.kind == "running":
+                    self.running_seen = self._running = True
+                elif event.kind == "stopped" and self._running:  # a running → stopped transition
+                    self._running = False
+                    self.stopped_events += 1
+                    self.last_stop_reason = event.reason
+
+    def line(self, elapsed_s: float) -> str:
+        with self.lock:
+            m, safety, faults = self.master, self.safety, self.faults
+        rtt = m.get("rtt_ms", {})
+        p50, p99 = rtt.get("p50"), rtt.get("p99")
+        rtt_text = f"RTT p50 {p50:.2f} ms p99 {p99:.2f} ms" if p50 is not None else "RTT -"
+        safety_text = safety if not faults else f"{safety} ({', '.join(faults)})"
+        return (f"t {elapsed_s:5.1f} s | {rtt_text} | T_r {m.get('t_r_glove', 0.0):+.2f} k_tm {m.get('k_tm', 1)} "
+                f"{m.get('object_class', 'none'):12} | slave {safety_text}")
+
+
+def run_demo(out: Path, control: str = "improved", duration_s: float | None = None, port: int = 7447,
+             can_port: int = 43113, machine: str = "ex5", config: Path | None = None, status: bool = True) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    endpoint = f"tcp/127.0.0.1:{port}"
+    base = [sys.executable, "-m", "teleforce.cli"]
+    common = ["--machine", machine, "--log-level", "INFO"]
+    can = ["--can-port", str(can_port)]
+    master_cmd = [*base, "master", "--connect", endpoint, *common, "--control", control, "--record", str(out),
+                  "--exit-when-done", "--stats", str(out / "master-stats.json")]
+    if duration_s is not None:
+        master_cmd += ["--duration-s", str(duration_s)]
+    if config is not None:
+        master_cmd += ["--config", str(config)]
+    logs = {name: (out / f"{name}.log").open("w") for name in ("slave", "sim", "master")}
+    procs: dict[str, subprocess.Popen] = {}
+    watch = _Watch()
+    started = time.monotonic()
+    interrupted = False
+    try:
+        procs["slave"] = subprocess.Popen([*base, "slave", "--listen", endpoint, *common, *can,
+                                           "--stats", str(out / "slave-stats.json")],
+                                          stdout=logs["slave"], stderr=subprocess.STDOUT, env=ENV)
+        procs["sim"] = subprocess.Popen([*base, "sim", "--connect", endpoint, *common, *can],
+                                        stdout=logs["sim"], stderr=subprocess.STDOUT, env=ENV)
+        keys = Keys(machine)
+        with open_session(ZenohConfig(connect=(endpoint,), listen=("tcp/127.0.0.1:0",))) as session:
+            session.subscribe(keys.latency("master"), watch.on_latency)
+            session.subscribe(keys.state, watch.on_state)
+            session.subscribe(keys.event, watch.on_event)
+            time.sleep(0.5)
+            _check_alive(procs, out)
+            procs["master"] = subprocess.Popen(master_cmd, stdout=logs["master"], stderr=subprocess.STDOUT, env=ENV)
+            try:
+                while procs["master"].poll() is None:
+                    time.sleep(0.5)
+                    _check_alive({k: p for k, p in procs.items() if k != "master"}, out)
+                    if status:
+                        print("\r" + watch.line(time.monotonic() - started), end="", flush=True)
+            except KeyboardInterrupt:
+                interrupted = True
+                procs["master"].send_signal(signal.SIGINT)
+                procs["master"].wait(timeout=20)
+            if status:
+                print()
+            failsafe_events = watch.stopped_events
+            if watch.last_stop_reason == "enable released" and failsafe_events:
+                failsafe_events -= 1  # the operator ended the session: the deadman let go at the end
+            (out / "events.log").write_text("\n".join(watch.events) + "\n")
+    finally:
+        for name in ("master", "sim", "slave"):
+            p = procs.get(name)
+            if p is not None and p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for name, p in procs.items():
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        for fh in logs.values():
+            fh.close()
+    if procs["master"].returncode not in (0, -signal.SIGINT):
+        raise RuntimeError(f"the master exited with {procs['master'].returncode}; see {out / 'master.log'}")
+    return _summarise(out, control, failsafe_events, time.monotonic() - started, interrupted)
+
+
+def _check_alive(procs: dict[str, subprocess.Popen], out: Path) -> None:
+    for name, p in procs.items():
+        if p.poll() is not None:
+            log = (out / f"{name}.log").read_text()[-2000:]
+            raise RuntimeError(f"teleforce {name} exited early ({p.returncode}):\n{log}")
+
+
+def _summarise(out: Path, control: str, failsafe_events: int, wall_s: float, interrupted: bool) -> dict:
+    recorded = json.loads((out / "master.json").read_text())
+    master = recorded["master"]
+    slave_path = out / "slave-stats.json"
+    slave = json.loads(slave_path.read_text()) if slave_path.exists() else {}
+    summary = {control: recorded[control],
+               "rtt_ms": master.get("rtt_lifetime_ms", {}),
+               "commands_sent": master["commands_sent"],
+               "commands_applied": slave.get("commands_applied"),
+               "states_received": master["states_received"],
+               "failsafe_events": failsafe_events,
+               "rejected": {"master": master.get("rejected", {}), "slave": slave.get("rejected", {})},
+               "loops": {"master": master["loop"], "slave": slave.get("loop")},
+               "bus_load": slave.get("bus_load"),
+               "wall_time_s": round(wall_s, 2),
+               "interrupted": interrupted}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
