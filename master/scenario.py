@@ -57,12 +57,18 @@ def paper_scenario(widths_m: dict[str, float] | None = None) -> list[Step]:
 
 
 class GraspRecord:
-    """When each grasp was first felt and how the classifier settled, from per-cycle samples."""
+    """When each grasp was first felt and how the classifier settled, from per-cycle samples.
+
+    The class and k_tm reported are those of the grasp that was felt, as they stood when it
+    ended (the classifier back to none); later contacts in the same phase, such as a brief
+    reaction while opening the glove, do not overwrite them.
+    """
 
     def __init__(self, perception_threshold: float) -> None:
         self.threshold = perception_threshold
         self.felt: dict[str, dict] = {}
         self.classes: dict[str, tuple[int, str]] = {}
+        self._settled: set[str] = set()
 
     def add(self, phase: str, t_s: float, t_r: float, k_tm: int, object_class: ObjectClass,
             d_star_m: float, f_s_star_n: float, d_m: float, D: float, f_s_n: float,
@@ -70,8 +76,13 @@ class GraspRecord:
         grasp = GRASPS.get(phase)
         if grasp is None:
             return
+        if grasp in self._settled:
+            return
         if object_class is not ObjectClass.NONE:
             self.classes[grasp] = (k_tm, object_class.value)
+        elif grasp in self.felt:
+            self._settled.add(grasp)  # the felt grasp is over
+            return
         if grasp not in self.felt and abs(t_r) >= self.threshold:
             entry = {"t_s": round(t_s, 4), "compression_m": d_star_m - d_m, "D": D, "f_s_n": f_s_n,
                      "f_s_rise_n": f_s_n - f_s_star_n}

@@ -1,0 +1,77 @@
+"""`teleforce demo`, as the README runs it: three real processes, the scenario live in real time.
+
+Both controls run side by side (each on its own Zenoh port and CAN bus); the live result must
+agree with the offline experiment's: the foam felt far earlier with improved control, and
+k_tm foam > tyre > concrete = 1.
+"""
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ENV, free_can_port, free_tcp_port
+from master.scenario import TIMELINE_COLUMNS
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    runs = {}
+    for control in ("improved", "conventional"):
+        out = tmp_path_factory.mktemp(control)
+        proc = subprocess.Popen([sys.executable, "-m", "teleforce.cli", "demo", "--out", str(out), "--control",
+                                 control, "--port", str(free_tcp_port()), "--can-port", str(free_can_port())],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV)
+        runs[control] = (out, proc)
+    results = {}
+    for control, (out, proc) in runs.items():
+        stdout, _ = proc.communicate(timeout=240)
+        assert proc.returncode == 0, stdout[-3000:]
+        results[control] = (json.loads((out / "summary.json").read_text()), out, stdout)
+    return results
+
+
+def test_summary_has_every_field(demos):
+    for control, (summary, out, stdout) in demos.items():
+        for obj in ("concrete", "tyre", "foam", "foam_stepwise"):
+            entry = summary[control][obj]
+            assert entry["felt_at"] is not None and {"k_tm", "class"} <= set(entry)
+        rtt = summary["rtt_ms"]
+        assert rtt["n"] > 1000 and 0 < rtt["p50"] <= rtt["p95"] <= rtt["p99"] <= rtt["max"]
+        assert summary["commands_sent"] > 10000  # 500 Hz for the whole scenario
+        assert 0 < summary["commands_applied"] <= summary["commands_sent"]
+        assert summary["states_received"] > 5000
+        assert summary["failsafe_events"] == 0
+        assert summary["rejected"] == {"master": {}, "slave": {}}
+        assert "RTT p50" in stdout  # the live status line
+
+
+def test_timeline_has_the_offline_columns(demos):
+    for control, (summary, out, _) in demos.items():
+        with (out / "timeline.csv").open() as fh:
+            reader = csv.DictReader(fh)
+            assert tuple(reader.fieldnames) == TIMELINE_COLUMNS
+            rows = list(reader)
+        assert {r["phase"] for r in rows} == {"A", "B", "C1", "C2", "C3", "C4", "D"}
+        assert {r["control"] for r in rows} == {control}
+
+
+def test_live_result_agrees_with_the_offline_experiment(demos):
+    improved = demos["improved"][0]["improved"]
+    conventional = demos["conventional"][0]["conventional"]
+    assert improved["foam"]["felt_at"]["compression_m"] < 0.1 * conventional["foam"]["felt_at"]["compression_m"]
+    assert improved["foam"]["felt_at"]["t_s"] < conventional["foam"]["felt_at"]["t_s"]
+    assert improved["concrete"]["k_tm"] == 1 and improved["concrete"]["class"] == "hard"
+    assert improved["foam"]["k_tm"] > improved["tyre"]["k_tm"] > 1
+
+
+def test_torque_responds_to_the_grasp(demos):
+    summary, out, _ = demos["improved"]
+    with (out / "timeline.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    free = [float(r["T_r"]) for r in rows if r["phase"] == "A"]
+    grasping = [float(r["T_r"]) for r in rows if r["phase"] in ("C1", "C2", "C3") and r["object_class"] != "none"]
+    assert max(free) == 0.0
+    assert max(grasping) > 0.9 and min(t for t in grasping if t > 0) >= 0.17 - 1e-6

@@ -1,0 +1,182 @@
+"""Real processes on loopback: `teleforce slave` and `teleforce sim` over real Zenoh and CAN.
+
+The test itself is a third-party client written only from docs/protocol.md: plain zenoh-python
+and msgpack for the Zenoh side, plain python-can and cantools with the DBC for the CAN side.
+Nothing of teleforce is imported here except the DBC's path.
+"""
+
+import threading
+import time
+from pathlib import Path
+
+import can
+import cantools
+import msgpack
+import pytest
+import zenoh
+
+from conftest import free_can_port, free_tcp_port, wait_for
+
+DBC = Path(__file__).resolve().parent.parent / "slave" / "teleforce.dbc"
+
+
+class Client:
+    """A master written from the protocol document."""
+
+    def __init__(self, endpoint, machine="ex5"):
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"peer"')
+        conf.insert_json5("connect/endpoints", f'["{endpoint}"]')
+        conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        self.session = zenoh.open(conf)
+        self.root = f"teleforce/{machine}"
+        self.cmd = self.session.declare_publisher(f"{self.root}/cmd")
+        self.states, self.reports = [], []
+        self.lock = threading.Lock()
+        self.session.declare_subscriber(f"{self.root}/state", self._on_state)
+        self.session.declare_subscriber(f"{self.root}/latency/slave", self._on_report)
+        self.seq = 0
+
+    def _on_state(self, sample):
+        with self.lock:
+            self.states.append(msgpack.unpackb(sample.payload.to_bytes()))
+
+    def _on_report(self, sample):
+        with self.lock:
+            self.reports.append(msgpack.unpackb(sample.payload.to_bytes()))
+
+    def send(self, y_glove, enable=True, seq=None):
+        if seq is None:
+            self.seq += 1
+            seq = self.seq
+        self.cmd.put(msgpack.packb({"v": 1, "seq": seq, "master": "client", "stamp_ns": time.monotonic_ns(),
+                                    "y_m": [y_glove, 0.0, 0.0, 0.0], "enable": enable, "estop": False,
+                                    "rtt_ms": -1.0}))
+
+    def last_state(self):
+        with self.lock:
+            return self.states[-1] if self.states else None
+
+    def close(self):
+        self.session.close()
+
+
+class CanListener:
+    """Decodes every frame on the simulated bus with the DBC, in a thread."""
+
+    def __init__(self, port):
+        self.db = cantools.database.load_file(str(DBC))
+        self.bus = can.Bus(interface="udp_multicast_lo", channel="239.74.163.2", port=port)
+        self.frames = []
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        while not self.stop.is_set():
+            msg = self.bus.recv(timeout=0.1)
+            if msg is not None:
+                name = self.db.get_message_by_frame_id(msg.arbitration_id).name
+                self.frames.append((time.monotonic(), name, self.db.decode_message(msg.arbitration_id, msg.data,
+                                                                                     decode_choices=False)))
+
+    def latest(self, name):
+        for t, n, values in reversed(self.frames):
+            if n == name:
+                return t, values
+        return None
+
+    def since(self, t0, name):
+        return [v for t, n, v in self.frames if n == name and t >= t0]
+
+    def close(self):
+        self.stop.set()
+        self.thread.join()
+        self.bus.shutdown()
+
+
+@pytest.fixture
+def system(processes):
+    port, can_port = free_tcp_port(), free_can_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    listener = CanListener(can_port)
+    processes.start("slave", "slave", "--listen", endpoint, "--can-port", str(can_port))
+    processes.start("sim", "sim", "--connect", endpoint, "--can-port", str(can_port))
+    client = Client(endpoint)
+    try:
+        wait_for(lambda: client.last_state() is not None, 15, "the first state")
+        yield client, listener, processes
+    finally:
+        client.close()
+        listener.close()
+
+
+def drive(client, y, seconds, rate_hz=100):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        client.send(y)
+        time.sleep(1.0 / rate_hz)
+
+
+def test_commands_reach_the_valves_and_sensors_become_state(system):
+    client, listener, _ = system
+    drive(client, 0.0, 0.5)
+    y0 = client.last_state()["y_s_m"][0]
+    t0 = time.monotonic()
+    drive(client, 0.5, 1.5)
+    state = client.last_state()
+    assert state["safety"] == "running", state["faults"]
+    assert state["spool"][0] > 0.2  # the servo opens the glove valve
+    assert state["y_s_m"][0] > y0 + 0.05  # 1.5 s at about 0.05 m/s
+    assert 0.03 < state["ydot_s_mps"][0] < 0.07
+    assert state["cmd_seq"] > client.seq - 10 and state["hold_ns"] < 50e6
+    valve = listener.since(t0 + 0.3, "VALVE_CMD")
+    assert valve and min(v["glove_spool"] for v in valve) > 0.2
+    _, stroke = listener.latest("STROKE")
+    assert stroke["glove_stroke"] == pytest.approx(state["y_s_m"][0], abs=0.005)
+    _, status = listener.latest("VALVE_STATUS")
+    assert status["driver_state"] == 0  # active
+
+
+def test_malformed_and_replayed_commands_are_counted_and_ignored(system):
+    client, listener, _ = system
+    drive(client, 0.3, 0.5)
+    raw = client.session.declare_publisher("teleforce/ex5/cmd")
+    t0 = time.monotonic()
+    for _ in range(10):
+        raw.put(b"\xc1garbage")  # not msgpack
+        raw.put(msgpack.packb({"v": 1, "seq": client.seq + 1000, "master": "x", "stamp_ns": 1,
+                               "y_m": [float("nan"), 0, 0, 0], "enable": True, "estop": False, "rtt_ms": -1.0}))
+        client.send(-1.0, seq=3)  # a replayed old seq asking the glove to open at full speed
+        client.send(0.3)
+        time.sleep(0.01)
+    drive(client, 0.3, 1.0)
+    assert all(v["glove_spool"] >= 0.0 for v in listener.since(t0, "VALVE_CMD"))  # nothing replayed was applied
+    with client.lock:
+        client.reports.clear()
+    wait_for(lambda: client.reports, 3, "a slave latency report")
+    stats = client.reports[-1]["stats"]
+    assert stats["rejected"]["not msgpack"] >= 10
+    assert stats["rejected"]["bad y_m"] >= 10
+    assert stats["rejected"]["stale seq"] >= 10
+    loop = stats["loop"]
+    assert loop["period_ms"]["p50"] == pytest.approx(5.0, abs=0.5)  # the loop kept its rate
+    assert loop["overruns"] < 0.05 * loop["cycles"]
+
+
+def test_valves_go_neutral_when_commands_stop(system):
+    client, listener, _ = system
+    drive(client, 0.5, 1.0)
+    t_last = time.monotonic()
+    wait_for(lambda: client.last_state()["safety"] == "stopped", 2, "the slave to stop")
+    assert "no command" in client.last_state()["faults"]
+    time.sleep(0.2)
+    neutral = listener.since(t_last + 0.15, "VALVE_CMD")
+    assert neutral and all(v["glove_spool"] == 0.0 for v in neutral)
+
+
+def test_slave_and_sim_stop_cleanly_on_sigint(system):
+    _, _, processes = system
+    assert processes.stop("sim") == 0
+    assert processes.stop("slave") == 0
