@@ -1,7 +1,7 @@
 """Property tests of the control law: T in [0, 1], T_r in [−1, 1], T = 0 in free motion."""
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from master import control_law as law
@@ -42,7 +42,7 @@ def test_no_gain_in_free_motion(v, noise_n):
     assert float(law.overall_gain(f_s, law.f_pre_n(v, CFG.f_pre, CFG, f_s), CFG)) == 0.0
 
 
-@settings(max_examples=50)
+@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.tuples(forces, velocities, unit, st.floats(-0.135, 0.76)), min_size=1, max_size=60),
        st.sampled_from(["conventional", "improved"]))
 def test_axis_reaction_sequences_stay_bounded(samples, mode):

@@ -1,0 +1,107 @@
+"""CAN frames through the DBC, the CRC, the valve drivers' own fail-safe, the bus on loopback."""
+
+import pytest
+
+from slave.can_bus import CanConfig, CanPort
+from slave.can_codec import CanCodec, FrameError, ValveStatus, crc8_j1850, frame_bits
+from slave.sim.valve_driver import ValveDriver
+
+CODEC = CanCodec()
+
+
+def test_crc8_j1850_check_value():
+    assert crc8_j1850(b"123456789") == 0x4B
+
+
+def test_valve_command_round_trip_and_quantisation():
+    data = CODEC.encode_valve_cmd([0.5, -1.0, 0.0, 1.0], alive=9)
+    cmd = CODEC.decode_valve_cmd(data)
+    assert cmd.alive == 9 and cmd.spools == pytest.approx((0.5, -1.0, 0.0, 1.0), abs=1 / 2047)
+    assert CODEC.decode_valve_cmd(CODEC.encode_valve_cmd([0.0] * 4, 0)).spools == (0.0,) * 4
+
+
+@pytest.mark.parametrize("corrupt, reason", [
+    (lambda d: d[:7] + bytes([d[7] ^ 1]), "bad crc"),
+    (lambda d: bytes([d[0] ^ 0x10]) + d[1:], "bad crc"),
+    (lambda d: d[:6], "bad length"),
+])
+def test_corrupt_valve_frames_are_refused(corrupt, reason):
+    with pytest.raises(FrameError) as info:
+        CODEC.decode_valve_cmd(corrupt(CODEC.encode_valve_cmd([0.3, 0, 0, 0], 1)))
+    assert info.value.reason == reason
+
+
+def test_sensor_frames_round_trip_and_clip():
+    frames = CODEC.encode_sensors([0.1, 0.2, 0.3, 0.9], [1e6, 2e6, 3e6, 1e9], [0.0, 0.0, 0.0, -5.0])
+    decoded = dict(CODEC.decode_sensor(i, d) for i, d in frames)
+    assert decoded["stroke"] == pytest.approx((0.1, 0.2, 0.3, 0.65535))
+    assert decoded["p_cap"][3] == 65535000.0 and decoded["p_rod"][3] == 0.0
+
+
+def test_valve_status_round_trip():
+    status = ValveStatus((0.1, 0.0, 0.0, -0.2), "neutral_crc", 5, 3)
+    back = CODEC.decode_valve_status(CODEC.encode_valve_status(status))
+    assert back.driver_state == "neutral_crc" and back.rejected_frames == 3
+    assert back.spools_actual == pytest.approx(status.spools_actual, abs=1e-3)
+
+
+def test_frame_bits_worst_case():
+    assert frame_bits(8) == 135  # 98 stuffed-region bits + 24 stuff bits + 13
+
+
+class TestValveDriver:
+    def frame(self, spools, alive):
+        return CODEC.encode_valve_cmd(spools, alive)
+
+    def test_fresh_commands_drive_the_spools(self):
+        d = ValveDriver(CODEC)
+        assert d.tick(0.0) == (0.0,) * 4 and d.state == "neutral_timeout"
+        d.on_frame(0.0, self.frame([0.5, 0, 0, 0], 1))
+        assert d.tick(0.01)[0] == pytest.approx(0.5, abs=1e-3) and d.state == "active"
+
+    def test_timeout_goes_neutral(self):
+        d = ValveDriver(CODEC)
+        d.on_frame(0.0, self.frame([0.5, 0, 0, 0], 1))
+        assert d.tick(0.049)[0] > 0
+        assert d.tick(0.051) == (0.0,) * 4 and d.state == "neutral_timeout"
+
+    def test_stalled_alive_counter_goes_neutral(self):
+        d = ValveDriver(CODEC)
+        for k, alive in enumerate((1, 2, 2, 2)):
+            d.on_frame(0.005 * k, self.frame([0.5, 0, 0, 0], alive))
+        assert d.tick(0.02) == (0.0,) * 4 and d.state == "neutral_alive"
+        d.on_frame(0.025, self.frame([0.5, 0, 0, 0], 3))  # counting again
+        assert d.tick(0.026)[0] > 0
+
+    def test_bad_crc_goes_neutral_and_is_counted(self):
+        d = ValveDriver(CODEC)
+        d.on_frame(0.0, self.frame([0.5, 0, 0, 0], 1))
+        bad = bytearray(self.frame([0.9, 0, 0, 0], 2))
+        bad[7] ^= 0xFF
+        d.on_frame(0.005, bytes(bad))
+        assert d.tick(0.006) == (0.0,) * 4 and d.state == "neutral_crc" and d.rejected == 1
+
+
+def test_virtual_bus_in_one_process_counts_load():
+    cfg = CanConfig(interface="virtual", channel="tf-test")
+    with CanPort(cfg) as a, CanPort(cfg) as b:
+        for k in range(10):
+            a.send(0x100, CODEC.encode_valve_cmd([0.1, 0, 0, 0], k))
+        frames = b.drain()
+        assert len(frames) == 10 and frames[0][0] == 0x100
+        assert b.bus_load() == pytest.approx(10 * 135 / 500_000, rel=1e-6)
+
+
+def test_udp_multicast_on_loopback_between_ports():
+    cfg = CanConfig(port=47123)
+    with CanPort(cfg) as a, CanPort(cfg) as b:
+        a.send(0x200, bytes(8))
+        frame = b.recv(timeout_s=1.0)
+        assert frame is not None and frame[0] == 0x200 and frame[2] > 0
+
+
+def test_bad_can_config_is_refused():
+    from common.config import ConfigError
+
+    with pytest.raises(ConfigError):
+        CanConfig(interface="pcan")

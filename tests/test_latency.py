@@ -1,0 +1,76 @@
+"""Latency statistics in fake time."""
+
+import pytest
+
+from common.latency import ClockOffset, Histogram, Jitter, LinkMonitor, SequenceTracker, Window
+from common.rate import Rate
+
+
+def test_window_percentiles_forget_old_values():
+    w = Window(window_s=1.0)
+    for k in range(100):
+        w.add(k * 0.01, float(k))
+    s = w.summary(0.99)
+    assert s["n"] == 100 and s["p50"] == pytest.approx(49.5) and s["max"] == 99.0
+    assert w.summary(1.5)["n"] == 50  # values older than 1 s are gone
+
+
+def test_sequence_tracker_loss_reorder_duplicates():
+    t = SequenceTracker()
+    assert [t.accept(s) for s in (1, 2, 4, 3, 4, 7)] == [True, True, True, False, False, True]
+    assert (t.received, t.reordered, t.duplicates, t.lost) == (5, 1, 1, 2)  # 5 and 6 never came
+
+
+def test_clock_offset_takes_the_minimum_rtt_sample():
+    c = ClockOffset()
+    # remote clock = local + 100 s; symmetric 1 ms path, then an asymmetric slow sample
+    c.add(0.000, 100.001, 100.002, 0.003)
+    rtt, _ = c.add(1.000, 101.004, 101.005, 1.007)
+    assert rtt == pytest.approx(0.006)
+    assert c.offset_s == pytest.approx(100.0)
+
+
+def test_link_monitor_rtt_subtracts_the_hold_time():
+    m = LinkMonitor()
+    # sent at 10.000, arrived remotely at 500.0004 (remote clock), held 3 ms, back at 10.0038
+    m.on_state(10.0038, 10.000, 500.0004, 500.0034, True)
+    assert m.last_rtt_ms == pytest.approx(0.8)
+    s = m.summary(10.0038)
+    assert s["rtt_ms"]["p50"] == pytest.approx(0.8)
+    assert s["one_way_ms"]["up"]["p50"] == pytest.approx(0.4) and "symmetric" in s["one_way_ms"]["assumption"]
+
+
+def test_histogram_and_jitter():
+    h = Histogram()
+    for v in (0.05, 0.3, 0.3, 7.0, 5000.0):
+        h.add(v)
+    assert sum(h.counts) == 5 and h.counts[0] == 1 and h.counts[-1] == 1
+    j = Jitter()
+    for k in range(100):
+        j.add(k * 0.005, k * 0.005 + (0.001 if k % 2 else 0.0))
+    assert j.jitter_s == pytest.approx(0.001, rel=0.05)
+
+
+class FakeClock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+    def sleep(self, dt):
+        self.t += dt
+
+
+def test_rate_keeps_the_period_and_counts_overruns():
+    clock = FakeClock()
+    rate = Rate(0.005, clock=clock, sleep=clock.sleep)
+    for _ in range(10):
+        rate.wait()
+        clock.t += 0.001  # a light cycle
+    assert rate.overruns == 0 and rate.summary(clock.t)["period_ms"]["p50"] == pytest.approx(5.0)
+    clock.t += 0.02  # a stall: one overrun, no burst of catch-up cycles
+    t_before = clock.t
+    rate.wait()
+    rate.wait()
+    assert rate.overruns == 1 and clock.t == pytest.approx(t_before + 0.005)

@@ -1,0 +1,98 @@
+"""Wire messages: round trips, and every kind of bad payload rejected with a countable reason."""
+
+import math
+
+import msgpack
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from common.messages import Command, DecodeError, Event, LatencyReport, RejectCounter, SimObject, State
+
+
+def command(**kw):
+    base = dict(seq=7, master="m1", stamp_ns=123, y_m=(0.5, -0.25, 0.0, 1.0), enable=True, estop=False, rtt_ms=0.4)
+    base.update(kw)
+    return Command(**base)
+
+
+def state(**kw):
+    four = (0.1, 0.2, 0.3, 0.4)
+    base = dict(seq=1, slave="s", stamp_ns=10, cmd_seq=7, cmd_stamp_ns=123, cmd_rx_ns=9, hold_ns=1, y_s_m=four,
+                ydot_s_mps=four, p_c_pa=(1e6,) * 4, p_r_pa=(2e6,) * 4, f_s_n=(-100.0,) * 4, d_m=0.5,
+                spool=(0.0,) * 4, safety="running", faults=())
+    base.update(kw)
+    return State(**base)
+
+
+def test_round_trips():
+    for msg in (command(), state(), state(faults=("no command", "stroke silent")), SimObject("foam"),
+                Event("slave/s", 5, "stopped", "no command", 7, 0.5), LatencyReport("master", 5, {"rtt_ms": {"n": 0}})):
+        assert type(msg).decode(msg.encode()) == msg
+
+
+def test_payload_is_a_plain_versioned_map():
+    body = msgpack.unpackb(command().encode())
+    assert body["v"] == 1 and body["y_m"] == [0.5, -0.25, 0.0, 1.0] and body["master"] == "m1"
+
+
+def _raw(**changes):
+    body = msgpack.unpackb(command().encode())
+    body.update(changes)
+    return msgpack.packb(body)
+
+
+@pytest.mark.parametrize("payload, reason", [
+    (b"\xc1", "not msgpack"),
+    (msgpack.packb([1, 2]), "not a map"),
+    (_raw(v=2), "bad version"),
+    (_raw(extra=1), "bad keys"),
+    (msgpack.packb({"v": 1, "seq": 1}), "bad keys"),
+    (_raw(seq=-1), "bad seq"),
+    (_raw(seq=True), "bad seq"),
+    (_raw(seq=1.0), "bad seq"),
+    (_raw(y_m=[0.0, 0.0, 0.0]), "bad y_m"),
+    (_raw(y_m=[2.0, 0.0, 0.0, 0.0]), "bad y_m"),
+    (_raw(y_m=[math.nan, 0.0, 0.0, 0.0]), "bad y_m"),
+    (_raw(y_m=["0", 0.0, 0.0, 0.0]), "bad y_m"),
+    (_raw(enable=1), "bad enable"),
+    (_raw(master="x" * 65), "bad master"),
+    (_raw(rtt_ms=math.inf), "bad rtt_ms"),
+    (b"\x00" * 5000, "too large"),
+])
+def test_bad_payloads_are_rejected_with_a_reason(payload, reason):
+    with pytest.raises(DecodeError) as info:
+        Command.decode(payload)
+    assert info.value.reason == reason
+
+
+def test_reject_counter():
+    counter = RejectCounter()
+    for payload in (b"\xc1", b"\xc1", _raw(v=3)):
+        try:
+            Command.decode(payload)
+        except DecodeError as exc:
+            counter.count(exc)
+    assert counter.by_reason == {"not msgpack": 2, "bad version": 1} and counter.total == 3
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.binary(max_size=300))
+def test_random_bytes_never_escape_as_another_error(data):
+    for cls in (Command, State, Event, LatencyReport, SimObject):
+        try:
+            cls.decode(data)
+        except DecodeError:
+            pass
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.dictionaries(st.sampled_from(["v", "seq", "master", "stamp_ns", "y_m", "enable", "estop", "rtt_ms", "x"]),
+                       st.one_of(st.integers(-2, 2**64 - 1), st.floats(), st.booleans(), st.text(max_size=70),
+                                 st.lists(st.floats(), max_size=5)), max_size=9))
+def test_random_maps_are_valid_commands_or_rejected(body):
+    try:
+        cmd = Command.decode(msgpack.packb(body))
+    except DecodeError:
+        return
+    assert all(-1.0 <= y <= 1.0 and math.isfinite(y) for y in cmd.y_m) and cmd.seq >= 0
