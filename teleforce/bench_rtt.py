@@ -118,7 +118,7 @@ def full_stack(duration_s: float) -> dict:
                 p.terminate()
             for p in procs:
                 p.wait(timeout=10)
-    return {"rtt_ms": result["rtt_ms"], "one_way_ms": result["one_way_ms"], "loop": result["loop"],
+    return {"rtt_ms": result["rtt_lifetime_ms"], "one_way_ms": result["one_way_ms"], "loop": result["loop"],
             "commands_sent": result["commands_sent"], "states_received": result["states_received"]}
 
 

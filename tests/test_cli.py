@@ -42,3 +42,14 @@ def test_bad_config_is_reported(tmp_path, capsys):
     cfg.write_text("[lawz]\n")
     assert main(["experiment", "paper", "--out", str(tmp_path / "o"), "--config", str(cfg)]) == 2
     assert "unknown table" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args", [["demo"], ["sim"], ["slave"], ["master"], ["bench", "rtt"]])
+def test_help_of_the_roles(args):
+    proc = teleforce(*args, "--help")
+    assert proc.returncode == 0 and "usage: teleforce" in proc.stdout
+
+
+def test_bad_endpoint_is_a_clear_error():
+    proc = teleforce("slave", "--listen", "127.0.0.1:7447", timeout=30)
+    assert proc.returncode == 2 and "expected PROTOCOL/ADDRESS:PORT" in proc.stderr

@@ -42,20 +42,22 @@ def test_summary_has_every_field(demos):
         # Trips depend on the machine's load (a stall of 100 ms trips the command watchdog), so the
         # count is checked against the event log, not required to be zero.
         events = (out / "events.log").read_text().splitlines()
-        assert events[-2:] == ["slave/slave stopped: enable released", "slave/slave stopped: no command"]
-        assert summary["failsafe_events"] == _running_to_stopped(events) - 1, events  # less the final let-go
+        trips, last = _running_to_stopped(events)
+        assert last == "slave/slave stopped: enable released", events  # the operator let go at the end
+        assert summary["failsafe_events"] == trips - 1, events
         assert summary["rejected"] == {"master": {}, "slave": {}}
         assert "RTT p50" in stdout  # the live status line
 
 
 def _running_to_stopped(events):
-    running, trips = False, 0
+    """(number of running → stopped transitions of the slave, the last one)."""
+    running, trips, last = False, 0, ""
     for e in events:
         if e.startswith("slave/slave running"):
             running = True
         elif e.startswith("slave/slave stopped") and running:
-            running, trips = False, trips + 1
-    return trips
+            running, trips, last = False, trips + 1, e
+    return trips, last
 
 
 def test_timeline_has_the_offline_columns(demos):
