@@ -180,3 +180,17 @@ def test_slave_and_sim_stop_cleanly_on_sigint(system):
     _, _, processes = system
     assert processes.stop("sim") == 0
     assert processes.stop("slave") == 0
+
+
+def test_sim_slave_and_master_find_each_other_with_no_network_flags(processes, tmp_path):
+    """The defaults: the slave listens on tcp/127.0.0.1:7447, the others connect; CAN on the default bus."""
+    processes.start("slave", "slave")
+    processes.start("sim", "sim")
+    stats = tmp_path / "master.json"
+    master = processes.start("master", "master", "--duration-s", "4", "--stats", str(stats))
+    master.wait(timeout=30)
+    assert master.returncode == 0, processes.log("master")
+    import json
+
+    result = json.loads(stats.read_text())
+    assert result["states_received"] > 200 and result["rtt_lifetime_ms"]["n"] > 200
