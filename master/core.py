@@ -3,7 +3,8 @@
 Each cycle (500 Hz by default): take the newest state, reject malformed or stale ones (counted);
 measure the round trip from its echo (master clock only; the slave's hold time subtracted);
 run the reaction law on each new state; and build the command. No fresh state for
-``state_timeout_s`` → torque to zero (centring spring only) and an alarm.
+``state_timeout_s`` → torque to zero (centring spring only), an alarm, and enable dropped until
+the operator re-enables (``master.safety``); an e-stop input latches.
 
 The reaction law runs on the fork glove, the paper's axis. Swing, boom and arm get no reaction
 torque yet: their thresholds need their own f_pre curves and, for boom and arm, gravity
@@ -18,8 +19,9 @@ from common.axes import AXES, GLOVE
 from common.latency import LinkMonitor
 from common.messages import Command, DecodeError, RejectCounter, State
 from master.law_config import ControlLawConfig
-from master.operator import OperatorInput
+from master.operator import LinkStatus, OperatorInput
 from master.reaction import AxisReaction, ReactionSample
+from master.safety import OperatorLatch
 
 ZERO = (0.0,) * len(AXES)
 
@@ -45,6 +47,7 @@ class MasterCore:
         self.sample: ReactionSample | None = None
         self.t_r = ZERO
         self.alarm = "no state"
+        self.latch = OperatorLatch()
 
     def on_state(self, now_ns: int, payload: bytes) -> State | None:
         """Decode and account a state; returns it when it is new (the one to use)."""
@@ -85,7 +88,14 @@ class MasterCore:
         return self.t_r
 
     def command(self, now_ns: int, op: OperatorInput) -> Command:
+        switches = self.latch.update(op.enable, op.estop, self.fresh(now_ns))
         self.seq += 1
         self.sent += 1
         return Command(seq=self.seq, master=self.cfg.master_id, stamp_ns=now_ns, y_m=op.y_m,
-                       enable=op.enable, estop=op.estop, rtt_ms=round(self.link.last_rtt_ms, 4))
+                       enable=switches.enable, estop=switches.estop, rtt_ms=round(self.link.last_rtt_ms, 4))
+
+    def status(self) -> LinkStatus:
+        s = self.state
+        return LinkStatus(alarm=self.alarm, need_reenable=self.latch.need_reenable,
+                          estop_latched=self.latch.estop_latched,
+                          slave_safety=s.safety if s else "unknown", slave_faults=s.faults if s else ())

@@ -76,12 +76,14 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                                              sample))
                     grasps.add(step.gesture.phase, t_s, sample.t_r, sample.k_tm, sample.object_class,
                                sample.d_star_m, sample.f_s_star_n, s.d_m, _D(s.d_m), s.f_s_n[GLOVE])
-            device.feedback(now, core.torques(now_ns))
+            device.feedback(now, core.torques(now_ns), core.status())
             if core.alarm != last_alarm:
-                log.info("%s", core.alarm or "state fresh")
-                event_pub.put(Event(source, now_ns, "alarm" if core.alarm else "clear", core.alarm or "state fresh",
-                                    core.seq, core.link.last_rtt_ms).encode())
+                core.latch.events.append(("alarm" if core.alarm else "clear", core.alarm or "state fresh"))
                 last_alarm = core.alarm
+            for kind, reason in core.latch.events:
+                log.info("%s: %s (cmd seq %d, RTT %.2f ms)", kind, reason, core.seq, core.link.last_rtt_ms)
+                event_pub.put(Event(source, now_ns, kind, reason, core.seq, core.link.last_rtt_ms).encode())
+            core.latch.events.clear()
             if now - last_report >= 0.5:
                 last_report = now
                 latency_pub.put(LatencyReport("master", now_ns, _stats(core, rate, now)).encode())

@@ -1,7 +1,8 @@
 """The operator device the master talks to: stick commands in, reaction torques out.
 
-Real force-feedback joysticks implement the same Protocol; ``ScriptedDevice`` is the simulated
-operator playing a scenario (always available, used by the demo and the tests).
+Real force-feedback joysticks implement the same Protocol. ``ScriptedDevice`` is the simulated
+operator playing a scenario (used by the demo); ``LineDevice`` takes its sticks and switches as
+text lines (a terminal operator, and what the fail-safe tests drive).
 """
 
 from __future__ import annotations
@@ -21,11 +22,26 @@ class OperatorInput:
     estop: bool
 
 
+@dataclass(frozen=True, slots=True)
+class LinkStatus:
+    """What the operator device is told each cycle, besides the torque."""
+
+    alarm: str  # "" when the state is fresh
+    need_reenable: bool  # the master dropped enable: release the enabling device and press it again
+    estop_latched: bool
+    slave_safety: str  # "running", "stopped" or "unknown"
+    slave_faults: tuple[str, ...]
+
+    @property
+    def slave_awaits_centre(self) -> bool:
+        return self.slave_safety == "stopped" and "awaiting re-enable at centre" in self.slave_faults
+
+
 class OperatorDevice(Protocol):
     def read(self, now_s: float, d_m: float) -> OperatorInput: ...
 
-    def feedback(self, now_s: float, t_r: tuple[float, ...]) -> None:
-        """Reaction torque per axis (units of τ_0r); all zero means centring spring only."""
+    def feedback(self, now_s: float, t_r: tuple[float, ...], status: LinkStatus) -> None:
+        """Reaction torque per axis (units of τ_0r; all zero: centring spring only) and the link's status."""
         ...
 
     @property
@@ -39,11 +55,15 @@ class ScriptedDevice:
     asks the simulated machine to put it there).
     """
 
+    RELEASE_S = 0.2  # how long the simulated hand lets the enabling device go to re-enable
+
     def __init__(self, steps: list[Step], cfg: OperatorConfig | None = None) -> None:
         self.steps = steps
         self.op = ScriptedOperator([s.gesture for s in steps], cfg)
         self._t_r = 0.0
         self._t0: float | None = None
+        self._status: LinkStatus | None = None
+        self._released_at: float | None = None
 
     @property
     def step(self) -> Step:
@@ -58,12 +78,97 @@ class ScriptedDevice:
         return self.step.object
 
     def read(self, now_s: float, d_m: float) -> OperatorInput:
+        """Like a trained operator: on a stop, centre the stick and re-enable, then go on."""
+        status = self._status
+        zero = (0.0,) * len(AXES)
+        if status is None or status.alarm:
+            return OperatorInput(zero, enable=False, estop=False)  # wait for the link
+        if status.need_reenable:
+            if self._released_at is None:
+                self._released_at = now_s
+            pressed = now_s - self._released_at >= self.RELEASE_S
+            return OperatorInput(zero, enable=pressed, estop=False)
+        self._released_at = None
         if self._t0 is None:
-            self._t0 = now_s
+            self._t0 = now_s  # the scenario starts once the machine can move
+        if status.slave_awaits_centre:
+            return OperatorInput(zero, enable=True, estop=False)
         y = self.op.command(now_s - self._t0, self._t_r, d_m)
         y_m = [0.0] * len(AXES)
         y_m[GLOVE] = y
         return OperatorInput(tuple(y_m), enable=not self.done, estop=False)
 
-    def feedback(self, now_s: float, t_r: tuple[float, ...]) -> None:
+    def feedback(self, now_s: float, t_r: tuple[float, ...], status: LinkStatus) -> None:
         self._t_r = t_r[GLOVE]
+        self._status = status
+
+
+class LineDevice:
+    """Sticks and switches from text lines, one command per line, read on a thread:
+
+    ``stick Y`` (glove axis), ``axes G S B A`` (all four), ``enable 0|1``, ``estop 0|1``,
+    ``quit``. Values are the non-dimensional Y_m in [−1, 1]. Unknown lines are reported on the
+    error stream and ignored.
+    """
+
+    def __init__(self, lines, errors=None) -> None:
+        import sys
+        import threading
+
+        self._lock = threading.Lock()
+        self._y = [0.0] * len(AXES)
+        self._enable = False
+        self._estop = False
+        self._quit = False
+        self._errors = errors or sys.stderr
+        self._thread = threading.Thread(target=self._read, args=(lines,), daemon=True)
+        self._thread.start()
+
+    def _read(self, lines) -> None:
+        for line in lines:
+            words = line.split()
+            if not words:
+                continue
+            try:
+                self._apply(words)
+            except (ValueError, IndexError) as exc:
+                print(f"operator: ignored {line.strip()!r}: {exc}", file=self._errors, flush=True)
+        with self._lock:
+            self._quit = True
+
+    def _apply(self, words: list[str]) -> None:
+        cmd, args = words[0], words[1:]
+        with self._lock:
+            if cmd == "stick":
+                self._y[GLOVE] = _unit(args[0])
+            elif cmd == "axes":
+                if len(args) != len(AXES):
+                    raise ValueError(f"axes needs {len(AXES)} values")
+                self._y = [_unit(a) for a in args]
+            elif cmd in ("enable", "estop"):
+                if args[0] not in ("0", "1"):
+                    raise ValueError("expected 0 or 1")
+                setattr(self, f"_{cmd}", args[0] == "1")
+            elif cmd == "quit":
+                self._quit = True
+            else:
+                raise ValueError("unknown command (stick, axes, enable, estop, quit)")
+
+    @property
+    def done(self) -> bool:
+        with self._lock:
+            return self._quit
+
+    def read(self, now_s: float, d_m: float) -> OperatorInput:
+        with self._lock:
+            return OperatorInput(tuple(self._y), enable=self._enable, estop=self._estop)
+
+    def feedback(self, now_s: float, t_r: tuple[float, ...], status: LinkStatus) -> None:
+        pass
+
+
+def _unit(text: str) -> float:
+    value = float(text)
+    if not -1.0 <= value <= 1.0:
+        raise ValueError("stick values lie in [-1, 1]")
+    return value

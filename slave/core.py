@@ -4,8 +4,12 @@ Each cycle (200 Hz by default): take the newest command only, reject malformed o
 sequence number is not newer than the last applied (counted, never applied); decode the sensor
 frames; estimate piston velocities; compute f_s = a_c·p_c − a_r·p_r and the finger distance d; run
 a velocity servo per cylinder on ẏ_s,ref = Y_m·ẏ_0s; and build the state with the echo of the
-applied command. Any doubt ends in neutral valves: no valid command for ``cmd_timeout_s``, enable
-released, e-stop, or a sensor frame older than ``sensor_timeout_s``.
+applied command. Any doubt ends in neutral valves, latched until the operator re-enables at
+centre (``slave.safety``): no valid command for ``cmd_timeout_s``, enable released, e-stop, the
+owning master gone, sensor frames older than ``sensor_timeout_s`` or out of range, the master's
+round trip above ``rtt_stop_budget_ms``, the valve drivers reporting they went neutral on their
+own, or the loop itself stalled longer than the drivers' timeout. The swing may ramp to neutral over ``swing_ramp_s``
+(at most 0.2 s) instead of stopping at once; every other axis stops at once.
 """
 
 from __future__ import annotations
@@ -13,14 +17,19 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from common.axes import AXES, GLOVE
+from common.config import require
 from common.latency import SequenceTracker, Window
 from common.messages import Command, DecodeError, RejectCounter, State
 from slave.can_codec import CanCodec, FrameError
 from slave.geometry import CylinderGeometry, GloveGeometry, default_cylinders
+from slave.safety import RUNNING, SafetyLatch, Transition
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
 
 NEUTRAL = (0.0,) * len(AXES)
 SENSOR_FRAMES = ("stroke", "p_cap", "p_rod")
+SWING = AXES.index("swing")
+STROKE_MARGIN_M = 0.005  # a stroke reading this far beyond the cylinder's stroke is a sensor fault
+PRESSURE_LIMIT_PA = 60e6  # at or above: a saturated or broken transmitter
 
 
 @dataclass(frozen=True, slots=True)
@@ -29,6 +38,9 @@ class SlaveConfig:
     rate_hz: float = 200.0
     cmd_timeout_s: float = 0.1
     sensor_timeout_s: float = 0.05
+    rtt_stop_budget_ms: float = 250.0
+    swing_ramp_s: float = 0.0
+    neutral_band: float = 0.05  # |Y_m| at or below this counts as centred for a re-enable
     servo: ServoConfig = field(default_factory=ServoConfig)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     glove: GloveGeometry = field(default_factory=GloveGeometry)
@@ -37,6 +49,11 @@ class SlaveConfig:
     def __post_init__(self) -> None:
         if not self.cylinders:
             object.__setattr__(self, "cylinders", default_cylinders(self.glove))
+        require(self.rate_hz > 0.0, "rate_hz must be > 0")
+        require(self.cmd_timeout_s > 0.0 and self.sensor_timeout_s > 0.0, "timeouts must be > 0")
+        require(self.rtt_stop_budget_ms > 0.0, "rtt_stop_budget_ms must be > 0")
+        require(0.0 <= self.swing_ramp_s <= 0.2, "swing_ramp_s must lie in [0, 0.2] (stop category 1 at most 200 ms)")
+        require(0.0 < self.neutral_band < 0.5, "neutral_band must lie in (0, 0.5)")
 
 
 class SlaveCore:
@@ -55,9 +72,23 @@ class SlaveCore:
         self.cmd_rx_ns = 0
         self._sensors: dict[str, tuple[float, ...]] = {}
         self._sensor_ns: dict[str, int] = {}
+        self._range_ok: dict[str, bool] = {}
         self._stroke_stamp_s: float | None = None
         self.spools = NEUTRAL
-        self.faults: tuple[str, ...] = ("no command",)
+        self.latch = SafetyLatch(cfg.neutral_band)
+        self.owner: str | None = None  # the master whose commands are applied
+        self._ramp_from = 0.0
+        self._stopped_ns = 0
+
+    @property
+    def faults(self) -> tuple[str, ...]:
+        return self.latch.faults
+
+    def owner_gone(self, master_id: str) -> None:
+        """The liveliness token of ``master_id`` disappeared."""
+        if master_id == self.owner:
+            self.latch.trigger("owner_lost")
+            self.owner = None
 
     def on_commands(self, arrivals: list[tuple[bytes, int]]) -> None:
         """All commands that arrived since the last cycle: account for each, apply the newest."""
@@ -82,8 +113,11 @@ class SlaveCore:
 
     def on_frame(self, now_ns: int, frame_id: int, data: bytes, stamp_s: float) -> None:
         """One CAN frame; ``stamp_s`` is its receive stamp (sample timing for the velocity)."""
+        if frame_id == self.codec.VALVE_STATUS:
+            self._on_status(data)
+            return
         if not self.codec.is_sensor(frame_id):
-            return  # our own valve commands, the drivers' status
+            return  # our own valve commands
         try:
             kind, values = self.codec.decode_sensor(frame_id, data)
         except FrameError as exc:
@@ -98,33 +132,66 @@ class SlaveCore:
             self._stroke_stamp_s = stamp_s
         self._sensors[kind] = values
         self._sensor_ns[kind] = now_ns
+        if kind == "stroke":
+            self._range_ok["stroke"] = all(-STROKE_MARGIN_M <= y <= c.stroke_m + STROKE_MARGIN_M
+                                           for y, c in zip(values, self.cfg.cylinders))
+        else:
+            self._range_ok[kind] = all(0.0 <= p < PRESSURE_LIMIT_PA for p in values)
 
-    def _check(self, now_ns: int) -> tuple[str, ...]:
+    def _on_status(self, data: bytes) -> None:
+        """The valve drivers went neutral on their own (our frames late, stalled or corrupt): a
+        resumed stream must not reopen the valves without the operator, so stop and latch."""
+        try:
+            status = self.codec.decode_valve_status(data)
+        except Exception:
+            self.frame_errors.count(DecodeError("bad status"))
+            return
+        if status.driver_state != "active" and self.latch.state == RUNNING:
+            self.latch.trigger("valve_driver")
+
+    def stalled(self, gap_s: float) -> None:
+        """The loop itself did not run for ``gap_s`` (a frozen or starved process)."""
+        self.latch.trigger("loop_stall")
+
+    def _active_faults(self, now_ns: int) -> tuple[str, ...]:
         faults = []
         cmd = self.cmd
         if cmd is None or now_ns - self.cmd_rx_ns > self.cfg.cmd_timeout_s * 1e9:
-            faults.append("no command")
-        elif cmd.estop:
-            faults.append("e-stop")
-        elif not cmd.enable:
-            faults.append("enable released")
-        for kind in SENSOR_FRAMES:
-            t = self._sensor_ns.get(kind)
-            if t is None or now_ns - t > self.cfg.sensor_timeout_s * 1e9:
-                faults.append(f"{kind} silent")
+            faults.append("cmd_timeout")
+        else:
+            if cmd.estop:
+                faults.append("estop")
+            if not cmd.enable:
+                faults.append("enable_released")
+            if cmd.rtt_ms > self.cfg.rtt_stop_budget_ms:
+                faults.append("rtt_budget")
+        if any(self._sensor_ns.get(k) is None or now_ns - self._sensor_ns[k] > self.cfg.sensor_timeout_s * 1e9
+               for k in SENSOR_FRAMES):
+            faults.append("sensor_timeout")
+        if not all(self._range_ok.values()):
+            faults.append("sensor_range")
         return tuple(faults)
 
-    def step(self, now_ns: int, period_s: float) -> tuple[float, ...]:
-        """The spools to send this cycle."""
-        self.faults = self._check(now_ns)
+    def step(self, now_ns: int, period_s: float) -> tuple[tuple[float, ...], Transition | None]:
+        """The spools to send this cycle, and the safety transition if one happened."""
+        cmd = self.cmd
+        transition = self.latch.update(self._active_faults(now_ns), cmd, cmd.seq if cmd else -1)
         ydot = tuple(est.ydot_mps for est in self.estimators)
-        if self.faults:
+        if transition is not None and transition.state == RUNNING:
+            self.owner = cmd.master
+        if self.latch.state == RUNNING:
+            self.spools = tuple(servo.update(y, v, period_s) for servo, y, v in zip(self.servos, cmd.y_m, ydot))
+            return self.spools, transition
+        if transition is not None:  # just stopped
+            self._stopped_ns, self._ramp_from = now_ns, self.spools[SWING]
             for servo in self.servos:
                 servo.reset()
-            self.spools = NEUTRAL
-        else:
-            self.spools = tuple(servo.update(y, v, period_s) for servo, y, v in zip(self.servos, self.cmd.y_m, ydot))
-        return self.spools
+        spools = list(NEUTRAL)
+        if self.cfg.swing_ramp_s > 0.0:
+            left = 1.0 - (now_ns - self._stopped_ns) * 1e-9 / self.cfg.swing_ramp_s
+            spools[SWING] = self._ramp_from * max(0.0, left)
+        self.spools = tuple(spools)
+        return self.spools, transition
 
     def state(self, send_ns: int) -> State:
         """The state to publish, stamped ``send_ns`` (take it just before sending)."""
@@ -142,10 +209,11 @@ class SlaveCore:
             cmd_rx_ns=self.cmd_rx_ns, hold_ns=send_ns - self.cmd_rx_ns if cmd else 0,
             y_s_m=tuple(stroke), ydot_s_mps=ydot, p_c_pa=tuple(p_c), p_r_pa=tuple(p_r), f_s_n=f_s,
             d_m=self.cfg.glove.finger_distance_m(stroke[GLOVE]), spool=self.spools,
-            safety="stopped" if self.faults else "running", faults=self.faults)
+            safety=self.latch.state, faults=self.faults)
 
     def stats(self) -> dict:
         return {"commands": self.commands.summary(), "commands_applied": self.applied,
                 "rejected": dict(self.rejected.by_reason), "frame_errors": dict(self.frame_errors.by_reason),
                 "cmd_interval_ms": self.cmd_interval_ms.summary(self.cmd_rx_ns * 1e-9),
-                "master_rtt_ms": self.cmd.rtt_ms if self.cmd else -1.0}
+                "master_rtt_ms": self.cmd.rtt_ms if self.cmd else -1.0, "owner": self.owner or "",
+                "safety": self.latch.state, "faults": list(self.faults)}

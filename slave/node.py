@@ -11,6 +11,7 @@ import json
 import logging
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 from common.keys import Keys
@@ -22,6 +23,7 @@ from slave.can_codec import CanCodec
 from slave.core import NEUTRAL, SlaveConfig, SlaveCore
 
 log = logging.getLogger("teleforce.slave")
+STALL_S = 0.05  # a cycle gap longer than the valve drivers' timeout: the drivers have gone neutral
 
 
 def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys: Keys,
@@ -35,30 +37,38 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
         latency_pub = session.publisher(keys.latency("slave"), real_time=False)
         event_pub = session.publisher(keys.event, real_time=False)
         session.token(keys.alive("slave", cfg.slave_id))
+        gone: deque[str] = deque()  # masters whose liveliness token disappeared (Zenoh thread → loop)
+        session.watch_alive(keys.alive_all("master"), lambda key, alive: None if alive else gone.append(key))
         rate = Rate(1.0 / cfg.rate_hz)
         alive = 0
         last_report = time.monotonic()
-        last_faults: tuple[str, ...] = ()
+        last_faults: tuple[str, ...] = core.faults
         log.info("slave %s: %s, CAN %s %s", cfg.slave_id, zenoh_cfg.listen or zenoh_cfg.connect,
                  can_cfg.interface, can_cfg.channel)
+        previous = time.monotonic()
         try:
             while not stop.is_set():
                 now = rate.wait()
                 now_ns = time.monotonic_ns()
+                if now - previous > STALL_S:
+                    core.stalled(now - previous)
+                previous = now
                 core.on_commands(cmd_inbox.take_all())
                 for frame_id, data, stamp_s in port.drain():
                     core.on_frame(now_ns, frame_id, data, stamp_s)
-                spools = core.step(now_ns, rate.period_s)
+                while gone:
+                    core.owner_gone(gone.popleft().rsplit("/", 1)[-1])
+                spools, transition = core.step(now_ns, rate.period_s)
                 alive = (alive + 1) & 0xF
                 port.send(codec.VALVE_CMD, codec.encode_valve_cmd(spools, alive))
                 state = core.state(time.monotonic_ns())  # stamped as it leaves: the hold is exact
                 state_pub.put(state.encode())
-                if core.faults != last_faults:
-                    kind = "stopped" if core.faults else "running"
+                if transition is not None or core.faults != last_faults:
+                    # Every transition, and every change of what a stop waits for, is an event.
                     reason = ", ".join(core.faults) or "all clear"
-                    log.info("%s: %s", kind, reason)
-                    event_pub.put(Event(source, now_ns, kind, reason[:256], state.cmd_seq,
-                                        core.cmd.rtt_ms if core.cmd else -1.0).encode())
+                    rtt = core.cmd.rtt_ms if core.cmd else -1.0
+                    log.info("%s: %s (cmd seq %d, RTT %.2f ms)", core.latch.state, reason, state.cmd_seq, rtt)
+                    event_pub.put(Event(source, now_ns, core.latch.state, reason[:256], state.cmd_seq, rtt).encode())
                     last_faults = core.faults
                 if now - last_report >= 0.5:
                     last_report = now

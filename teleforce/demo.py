@@ -127,7 +127,7 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
             if status:
                 print()
             failsafe_events = watch.stopped_events
-            if watch.last_stop_reason == "enable released" and failsafe_events:
+            if "enable_released" in watch.last_stop_reason.split(", ") and failsafe_events:
                 failsafe_events -= 1  # the operator ended the session: the deadman let go at the end
             (out / "events.log").write_text("\n".join(watch.events) + "\n")
     finally:

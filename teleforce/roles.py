@@ -93,7 +93,8 @@ def cmd_slave(args: argparse.Namespace) -> int:
     from slave.node import run_slave
 
     _logging(args, "slave")
-    cfg = SlaveConfig(slave_id=args.id, rate_hz=args.rate_hz, cmd_timeout_s=args.cmd_timeout_s)
+    cfg = SlaveConfig(slave_id=args.id, rate_hz=args.rate_hz, cmd_timeout_s=args.cmd_timeout_s,
+                      rtt_stop_budget_ms=args.rtt_budget_ms, swing_ramp_s=args.swing_ramp_s)
     run_slave(cfg, zenoh_config(args, listens=True), can_config(args), Keys(args.machine), _stop_on_signals(),
               stats_path=args.stats)
     return 0
@@ -114,7 +115,12 @@ def cmd_master(args: argparse.Namespace) -> int:
     if args.control:
         law = replace(law, mode=args.control)
     cfg = MasterConfig(master_id=args.id, rate_hz=args.rate_hz, state_timeout_s=args.state_timeout_s, law=law)
-    device = ScriptedDevice(paper_scenario())
+    if args.operator == "lines":
+        from master.operator import LineDevice
+
+        device = LineDevice(sys.stdin)
+    else:
+        device = ScriptedDevice(paper_scenario())
     stop = _stop_on_signals()
     if args.duration_s is not None:
         threading.Timer(args.duration_s, stop.set).start()
@@ -145,10 +151,16 @@ def add_role_parsers(sub) -> None:
         description="The slave: a fixed-rate loop taking the newest command (stale or malformed ones are "
                     "counted and dropped), a velocity servo per cylinder, valve frames out and sensor frames in "
                     "over CAN, the state published over Zenoh with the echo of the applied command. Valves go "
-                    "neutral without a fresh valid command, without sensors, on e-stop or enable released.")
+                    "neutral, latched until a centred, enabled command, on: no fresh valid command, e-stop, "
+                    "enable released, the owning master gone, sensors silent or out of range, the RTT over "
+                    "budget, the valve drivers gone neutral, a stalled loop.")
     slave.add_argument("--id", default="slave", help="this slave's id (default slave)")
     slave.add_argument("--rate-hz", type=float, default=200.0, help="loop rate (default 200)")
     slave.add_argument("--cmd-timeout-s", type=float, default=0.1, help="command timeout (default 0.1 s)")
+    slave.add_argument("--rtt-budget-ms", type=float, default=250.0,
+                       help="stop when the master's measured round trip exceeds this (default 250 ms)")
+    slave.add_argument("--swing-ramp-s", type=float, default=0.0,
+                       help="ramp the swing to neutral over this time on a stop, at most 0.2 s (default 0: at once)")
     slave.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
     add_zenoh_flags(slave, listens=True)
     add_can_flags(slave)
@@ -161,14 +173,17 @@ def add_role_parsers(sub) -> None:
                     "the state is stale). --operator scripted is the simulated operator playing the paper's "
                     "grasping scenario.")
     master.add_argument("--id", default="master", help="this master's id (default master)")
-    master.add_argument("--operator", choices=("scripted",), default="scripted",
-                        help="operator device (default scripted: the simulated operator)")
+    master.add_argument("--operator", choices=("scripted", "lines"), default="scripted",
+                        help="operator device: scripted (default), the simulated operator playing the paper's "
+                             "scenario; lines, sticks and switches as lines on stdin: 'stick Y', 'axes G S B A', "
+                             "'enable 0|1', 'estop 0|1', 'quit'")
     master.add_argument("--control", choices=("conventional", "improved"), help="override the config's mode")
     master.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table")
     master.add_argument("--rate-hz", type=float, default=500.0, help="loop rate (default 500)")
     master.add_argument("--state-timeout-s", type=float, default=0.1, help="state timeout (default 0.1 s)")
     master.add_argument("--record", type=Path, metavar="DIR", help="write timeline.csv and master.json into DIR")
-    master.add_argument("--exit-when-done", action="store_true", help="exit when the scripted scenario ends")
+    master.add_argument("--exit-when-done", action="store_true",
+                        help="exit when the operator is done (the scenario ends, or stdin closes / 'quit')")
     master.add_argument("--duration-s", type=float, metavar="S", help="stop after S seconds")
     master.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
     add_zenoh_flags(master, listens=False)

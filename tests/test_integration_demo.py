@@ -43,7 +43,7 @@ def test_summary_has_every_field(demos):
         # count is checked against the event log, not required to be zero.
         events = (out / "events.log").read_text().splitlines()
         trips, last = _running_to_stopped(events)
-        assert last == "slave/slave stopped: enable released", events  # the operator let go at the end
+        assert "enable_released" in last, events  # the operator let go at the end
         assert summary["failsafe_events"] == trips - 1, events
         assert summary["rejected"] == {"master": {}, "slave": {}}
         assert "RTT p50" in stdout  # the live status line

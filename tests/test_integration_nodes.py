@@ -121,7 +121,7 @@ def drive(client, y, seconds, rate_hz=100):
 
 def test_commands_reach_the_valves_and_sensors_become_state(system):
     client, listener, _ = system
-    drive(client, 0.0, 0.5)
+    drive(client, 0.0, 0.5)  # enable at centre first: the slave starts latched
     y0 = client.last_state()["y_s_m"][0]
     t0 = time.monotonic()
     drive(client, 0.5, 1.5)
@@ -141,7 +141,9 @@ def test_commands_reach_the_valves_and_sensors_become_state(system):
 
 def test_malformed_and_replayed_commands_are_counted_and_ignored(system):
     client, listener, _ = system
+    drive(client, 0.0, 0.3)  # enable at centre: the slave's latch lets go
     drive(client, 0.3, 0.5)
+    assert client.last_state()["safety"] == "running"
     raw = client.session.declare_publisher("teleforce/ex5/cmd")
     t0 = time.monotonic()
     for _ in range(10):
@@ -167,10 +169,12 @@ def test_malformed_and_replayed_commands_are_counted_and_ignored(system):
 
 def test_valves_go_neutral_when_commands_stop(system):
     client, listener, _ = system
+    drive(client, 0.0, 0.3)
     drive(client, 0.5, 1.0)
+    assert client.last_state()["safety"] == "running"
     t_last = time.monotonic()
     wait_for(lambda: client.last_state()["safety"] == "stopped", 2, "the slave to stop")
-    assert "no command" in client.last_state()["faults"]
+    assert "cmd_timeout" in client.last_state()["faults"]
     time.sleep(0.2)
     neutral = listener.since(t_last + 0.15, "VALVE_CMD")
     assert neutral and all(v["glove_spool"] == 0.0 for v in neutral)

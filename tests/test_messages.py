@@ -26,8 +26,8 @@ def state(**kw):
 
 
 def test_round_trips():
-    for msg in (command(), state(), state(faults=("no command", "stroke silent")), SimObject("foam"),
-                Event("slave/s", 5, "stopped", "no command", 7, 0.5), LatencyReport("master", 5, {"rtt_ms": {"n": 0}})):
+    for msg in (command(), state(), state(faults=("cmd_timeout", "sensor_timeout")), SimObject("foam"),
+                Event("slave/s", 5, "stopped", "cmd_timeout", 7, 0.5), LatencyReport("master", 5, {"rtt_ms": {"n": 0}})):
         assert type(msg).decode(msg.encode()) == msg
 
 

@@ -24,7 +24,7 @@ from slave.sim.objects import paper_objects
 from slave.sim.valve_driver import ValveDriver
 
 log = logging.getLogger("teleforce.sim")
-STATUS_EVERY = 10  # cycles between VALVE_STATUS frames
+STATUS_EVERY = 1  # cycles between VALVE_STATUS frames: every cycle, so a stop shows at once
 
 
 def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop: threading.Event,

@@ -1,0 +1,270 @@
+"""Fail-safe zeroing with real processes, measured on the CAN bus by an independent listener.
+
+Each fault is injected into the real process or stream (SIGKILL, SIGSTOP, an e-stop typed at
+the master's operator input, the sensor modules frozen); the time to neutral is measured from
+the injection to the first frame on the bus that shows it (the frames' kernel receive stamps).
+Every timing test runs several trials and prints the median and the max.
+"""
+
+import signal
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import can
+import cantools
+import msgpack
+import pytest
+import zenoh
+
+from conftest import ENV, free_can_port, free_tcp_port, wait_for
+
+DBC = Path(__file__).resolve().parent.parent / "slave" / "teleforce.dbc"
+TRIALS = 3
+
+
+class Bus:
+    """Every frame on the simulated CAN bus, decoded with the DBC, with its receive stamp."""
+
+    def __init__(self, port):
+        self.db = cantools.database.load_file(str(DBC))
+        self.bus = can.Bus(interface="udp_multicast_lo", channel="239.74.163.2", port=port)
+        self.frames = []
+        self.lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            msg = self.bus.recv(timeout=0.1)
+            if msg is not None:
+                m = self.db.get_message_by_frame_id(msg.arbitration_id)
+                with self.lock:
+                    self.frames.append((msg.timestamp, m.name, m.decode(msg.data, decode_choices=False)))
+
+    def first(self, name, since, predicate):
+        with self.lock:
+            for t, n, v in self.frames:
+                if n == name and t >= since and predicate(v):
+                    return t
+        return None
+
+    def all(self, name, since):
+        with self.lock:
+            return [v for t, n, v in self.frames if n == name and t >= since]
+
+    def close(self):
+        self._stop.set()
+        self._thread.join()
+        self.bus.shutdown()
+
+
+def neutral(v):
+    return all(v[f"{a}_spool"] == 0.0 for a in ("glove", "swing", "boom", "arm"))
+
+
+def moving(v):
+    return v["glove_spool"] > 0.1
+
+
+class States:
+    """The slave's state stream, decoded from the protocol document."""
+
+    def __init__(self, endpoint):
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"peer"')
+        conf.insert_json5("connect/endpoints", f'["{endpoint}"]')
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("connect/retry", "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}")
+        self.session = zenoh.open(conf)
+        self.last = None
+        self.session.declare_subscriber("teleforce/ex5/state", self._on)
+
+    def _on(self, sample):
+        self.last = msgpack.unpackb(sample.payload.to_bytes())
+
+    def close(self):
+        self.session.close()
+
+
+class Rig:
+    def __init__(self, processes):
+        self.p = processes
+        self.endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+        self.can_port = free_can_port()
+        self.bus = Bus(self.can_port)
+        self.start_slave()
+        self.p.start("sim", "sim", "--connect", self.endpoint, "--can-port", str(self.can_port))
+        self.states = States(self.endpoint)
+        self.master = None
+
+    def start_slave(self):
+        if hasattr(self, "states"):
+            self.states.last = None  # what the previous slave said no longer counts
+        return self.p.start("slave", "slave", "--listen", self.endpoint, "--can-port", str(self.can_port))
+
+    def start_master(self):
+        log = open(self.p.tmp / "master.log", "a")
+        self.master = subprocess.Popen([sys.executable, "-m", "teleforce.cli", "master", "--operator", "lines",
+                                        "--connect", self.endpoint], stdin=subprocess.PIPE, stdout=log,
+                                       stderr=subprocess.STDOUT, text=True, env=ENV)
+        return self.master
+
+    def say(self, *lines):
+        for line in lines:
+            self.master.stdin.write(line + "\n")
+        self.master.stdin.flush()
+
+    def safety(self):
+        s = self.states.last
+        return (s["safety"], tuple(s["faults"])) if s else ("unknown", ())
+
+    def engage(self, stick=0.5):
+        """Operator: stick at centre, enable released and pressed again, then the stick out."""
+        self.say("stick 0", "enable 0")
+        wait_for(lambda: self.states.last is not None, 15, "the slave's state")
+        for _ in range(10):  # like an operator: press again until the link is back and it takes
+            self.say("enable 0")
+            time.sleep(0.2)
+            self.say("enable 1")
+            try:
+                wait_for(lambda: self.safety()[0] == "running", 1.0, "running")
+                break
+            except AssertionError:
+                continue
+        assert self.safety()[0] == "running", self.safety()
+        self.say(f"stick {stick}")
+        since = time.time()
+        wait_for(lambda: self.bus.first("VALVE_CMD", since, moving) is not None, 5, "the glove valve to open")
+
+    def stays_neutral(self, seconds):
+        since = time.time()
+        time.sleep(seconds)
+        frames = self.bus.all("VALVE_CMD", since)
+        return len(frames) > 0.5 * seconds * 200 and all(neutral(v) for v in frames)
+
+    def close(self):
+        if self.master is not None and self.master.poll() is None:
+            self.master.kill()
+            self.master.wait()
+        self.states.close()
+        self.bus.close()
+
+
+@pytest.fixture
+def rig(processes):
+    r = Rig(processes)
+    try:
+        yield r
+    finally:
+        r.close()
+
+
+def report(capsys, what, figures_ms, bound_ms):
+    with capsys.disabled():
+        print(f"\n  {what}: median {statistics.median(figures_ms):.1f} ms, max {max(figures_ms):.1f} ms "
+              f"over {len(figures_ms)} trials (bound {bound_ms:.0f} ms): "
+              + ", ".join(f"{f:.1f}" for f in figures_ms))
+
+
+def test_master_sigkill_neutral_within_50_ms(rig, capsys):
+    figures = []
+    for _ in range(TRIALS):
+        rig.start_master()
+        rig.engage()
+        t0 = time.time()
+        rig.master.kill()
+        rig.master.wait()
+        wait_for(lambda: rig.bus.first("VALVE_CMD", t0, neutral) is not None, 2, "neutral valves")
+        figures.append((rig.bus.first("VALVE_CMD", t0, neutral) - t0) * 1e3)
+        assert "owner_lost" in rig.safety()[1] or "cmd_timeout" in rig.safety()[1]
+    report(capsys, "master SIGKILL → all spools neutral", figures, 50)
+    assert max(figures) <= 50.0
+
+
+def test_master_sigstop_neutral_then_latched_until_centre(rig, capsys):
+    figures = []
+    rig.start_master()
+    for _ in range(TRIALS):
+        rig.engage()
+        t0 = time.time()
+        rig.master.send_signal(signal.SIGSTOP)
+        wait_for(lambda: rig.bus.first("VALVE_CMD", t0, neutral) is not None, 2, "neutral valves")
+        figures.append((rig.bus.first("VALVE_CMD", t0, neutral) - t0) * 1e3)
+        time.sleep(0.3)
+        rig.master.send_signal(signal.SIGCONT)  # the stick is still at 0.5
+        assert rig.stays_neutral(0.5)
+        rig.say("enable 0")
+        time.sleep(0.1)
+        rig.say("enable 1")  # re-enabled, but with the stick off-centre
+        assert rig.stays_neutral(0.5)
+        assert rig.safety()[0] == "stopped"
+    report(capsys, "master SIGSTOP → all spools neutral", figures, 150)
+    assert max(figures) <= 100.0 + 50.0
+    rig.engage()  # centre, re-enable: it moves again
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGSTOP])
+def test_slave_dies_or_freezes_and_the_valve_drivers_go_neutral(rig, capsys, sig):
+    figures = []
+    rig.start_master()
+    for trial in range(TRIALS):
+        rig.engage()
+        since = time.time() - 0.05
+        assert rig.bus.first("VALVE_STATUS", since, lambda v: v["driver_state"] == 0) is not None
+        slave = rig.p.procs["slave"][0]
+        t0 = time.time()
+        slave.send_signal(sig)
+        wait_for(lambda: rig.bus.first("VALVE_STATUS", t0, lambda v: v["driver_state"] != 0) is not None, 2,
+                 "the valve drivers to go neutral")
+        figures.append((rig.bus.first("VALVE_STATUS", t0, lambda v: v["driver_state"] != 0) - t0) * 1e3)
+        if sig == signal.SIGSTOP:
+            slave.send_signal(signal.SIGCONT)
+            time.sleep(0.2)
+            assert rig.safety()[0] == "stopped"  # it woke up to stale commands: latched
+        rig.p.stop("slave")
+        rig.start_slave()
+    report(capsys, f"slave {signal.Signals(sig).name} → valve drivers neutral", figures, 70)
+    assert max(figures) <= 50.0 + 20.0
+
+
+def test_estop_neutral_within_a_period_and_latched(rig, capsys):
+    figures = []
+    rig.start_master()
+    for _ in range(TRIALS):
+        rig.engage()
+        t0 = time.time()
+        rig.say("estop 1")
+        wait_for(lambda: rig.bus.first("VALVE_CMD", t0, neutral) is not None, 2, "neutral valves")
+        figures.append((rig.bus.first("VALVE_CMD", t0, neutral) - t0) * 1e3)
+        assert "estop" in rig.safety()[1]
+        rig.say("estop 0")
+        assert rig.stays_neutral(0.3)  # released, not re-enabled
+        rig.say("enable 0")
+        time.sleep(0.1)
+        rig.say("enable 1")  # re-enabled with the stick still at 0.5
+        assert rig.stays_neutral(0.3)
+        rig.say("stick 0", "estop 0")
+    report(capsys, "e-stop → all spools neutral", figures, 25)
+    assert max(figures) <= 5.0 + 20.0
+
+
+def test_sensor_silence_neutral_with_reason(rig, capsys):
+    figures = []
+    rig.start_master()
+    sim = rig.p.procs["sim"][0]
+    for _ in range(TRIALS):
+        rig.engage()
+        t0 = time.time()
+        sim.send_signal(signal.SIGSTOP)
+        wait_for(lambda: rig.bus.first("VALVE_CMD", t0, neutral) is not None, 2, "neutral valves")
+        figures.append((rig.bus.first("VALVE_CMD", t0, neutral) - t0) * 1e3)
+        wait_for(lambda: "sensor_timeout" in rig.safety()[1], 2, "the reason sensor_timeout")
+        sim.send_signal(signal.SIGCONT)
+        assert rig.stays_neutral(0.3)  # sensors back: still latched
+    report(capsys, "sensor frames stopped → all spools neutral", figures, 75)
+    assert max(figures) <= 50.0 + 5.0 + 20.0

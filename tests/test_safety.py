@@ -1,0 +1,157 @@
+"""The fail-safe state machines in fake time: every trigger, the latch, re-enable only at centre."""
+
+import pytest
+
+from common.messages import Command
+from master.safety import OperatorLatch
+from slave.can_codec import CanCodec
+from slave.core import SlaveConfig, SlaveCore
+from slave.safety import RUNNING, STOPPED, SafetyLatch
+
+MS = 1_000_000
+CODEC = CanCodec()
+
+
+def cmd(seq, y=0.0, enable=True, estop=False, rtt_ms=0.5, master="m"):
+    return Command(seq=seq, master=master, stamp_ns=seq, y_m=(y, 0.0, 0.0, 0.0), enable=enable, estop=estop,
+                   rtt_ms=rtt_ms)
+
+
+class TestLatch:
+    def test_starts_stopped_and_needs_a_centred_enabled_command(self):
+        latch = SafetyLatch()
+        assert latch.state == STOPPED
+        assert latch.update((), cmd(1, y=0.5), 1) is None  # off-centre: no
+        assert latch.update((), cmd(2, enable=False), 2) is None
+        assert latch.update((), cmd(3, estop=True), 3) is None
+        t = latch.update((), cmd(4, y=0.05), 4)  # inside the neutral band
+        assert t is not None and t.state == RUNNING and latch.state == RUNNING
+
+    def test_any_fault_stops_and_latches_until_re_enable_at_centre(self):
+        latch = SafetyLatch()
+        latch.update((), cmd(1), 1)
+        t = latch.update(("cmd_timeout",), cmd(1), 1)
+        assert t.state == STOPPED and t.reasons == ("cmd_timeout",)
+        assert latch.update((), cmd(1), 1) is None  # the same (old) command cannot clear it
+        assert latch.faults == ("cmd_timeout", "awaiting re-enable at centre")
+        assert latch.update((), cmd(2, y=0.6), 2) is None  # the stick held off-centre when the link returns
+        assert latch.state == STOPPED
+        assert latch.update((), cmd(3, y=0.0), 3).state == RUNNING
+
+    def test_edge_fault(self):
+        latch = SafetyLatch()
+        latch.update((), cmd(1), 1)
+        latch.trigger("owner_lost")
+        assert latch.update((), cmd(2), 2).reasons == ("owner_lost",)
+
+    def test_reasons_accumulate_while_stopped(self):
+        latch = SafetyLatch()
+        latch.update((), cmd(1), 1)
+        latch.update(("estop",), cmd(2, estop=True), 2)
+        latch.update(("estop", "sensor_timeout"), cmd(3, estop=True), 3)
+        assert latch.faults == ("estop", "sensor_timeout")
+
+
+def sensors(core, now_ns, stroke=0.1, p=1e6):
+    for frame_id, data in CODEC.encode_sensors([stroke] * 4, [p] * 4, [p] * 4):
+        core.on_frame(now_ns, frame_id, data, now_ns * 1e-9)
+
+
+def running_core(**cfg):
+    core = SlaveCore(SlaveConfig(**cfg), CODEC)
+    sensors(core, 0)
+    core.on_command(0, cmd(1).encode())
+    spools, t = core.step(1 * MS, 0.005)
+    assert t.state == RUNNING
+    return core
+
+
+class TestSlaveCore:
+    def test_each_level_fault_stops(self):
+        cases = {
+            "cmd_timeout": lambda c: None,
+            "estop": lambda c: c.on_command(101 * MS, cmd(2, estop=True).encode()),
+            "enable_released": lambda c: c.on_command(101 * MS, cmd(2, enable=False).encode()),
+            "rtt_budget": lambda c: c.on_command(101 * MS, cmd(2, rtt_ms=400.0).encode()),
+        }
+        for reason, act in cases.items():
+            core = running_core()
+            sensors(core, 100 * MS)
+            act(core)
+            spools, t = core.step(102 * MS, 0.005)
+            assert t is not None and reason in t.reasons and spools == (0.0,) * 4, reason
+
+    def test_sensor_timeout_and_range(self):
+        core = running_core()
+        core.on_command(60 * MS, cmd(2, y=0.5).encode())
+        _, t = core.step(60 * MS, 0.005)  # sensors last seen at 0: 60 ms ago
+        assert t.reasons == ("sensor_timeout",)
+        core = running_core()
+        sensors(core, 10 * MS, stroke=0.6)  # beyond every stroke
+        _, t = core.step(11 * MS, 0.005)
+        assert t.reasons == ("sensor_range",)
+
+    def test_owner_lost(self):
+        core = running_core()
+        assert core.owner == "m"
+        core.owner_gone("someone-else")
+        sensors(core, 5 * MS)
+        core.on_command(5 * MS, cmd(2).encode())
+        assert core.step(6 * MS, 0.005)[1] is None
+        core.owner_gone("m")
+        _, t = core.step(7 * MS, 0.005)
+        assert t.reasons == ("owner_lost",) and core.owner is None
+
+    def test_stale_commands_are_never_applied(self):
+        core = running_core()
+        core.on_command(2 * MS, cmd(5, y=0.3).encode())
+        core.on_command(3 * MS, cmd(4, y=-1.0).encode())  # older seq
+        core.on_command(3 * MS, cmd(5, y=-1.0).encode())  # replayed seq
+        assert core.cmd.y_m[0] == 0.3 and core.rejected.by_reason == {"stale seq": 2}
+
+    def test_swing_ramps_when_configured(self):
+        core = running_core(swing_ramp_s=0.1)
+        sensors(core, 2 * MS)
+        core.on_command(2 * MS, Command(seq=2, master="m", stamp_ns=2, y_m=(0.0, 0.8, 0.0, 0.0), enable=True,
+                                        estop=False, rtt_ms=0.5).encode())
+        spools, _ = core.step(3 * MS, 0.005)
+        assert spools[1] > 0.5
+        sensors(core, 4 * MS)
+        core.on_command(4 * MS, cmd(3, estop=True).encode())
+        stop, _ = core.step(4 * MS, 0.005)
+        assert stop[1] == pytest.approx(spools[1]) and stop[0] == 0.0
+        sensors(core, 54 * MS)
+        half, _ = core.step(54 * MS, 0.005)
+        assert half[1] == pytest.approx(spools[1] * 0.5, rel=1e-6)
+        sensors(core, 104 * MS)
+        assert core.step(104 * MS, 0.005)[0][1] == 0.0
+
+    def test_ramp_is_at_most_200_ms(self):
+        from common.config import ConfigError
+
+        with pytest.raises(ConfigError):
+            SlaveConfig(swing_ramp_s=0.3)
+
+
+class TestOperatorLatch:
+    def test_stale_state_drops_enable_until_pressed_again(self):
+        latch = OperatorLatch()
+        assert latch.update(True, False, state_fresh=True).enable is False  # held from before: not a press
+        latch.update(False, False, True)
+        assert latch.update(True, False, True).enable is True  # pressed with the link up
+        assert latch.update(True, False, state_fresh=False).enable is False
+        assert latch.update(True, False, state_fresh=True).enable is False  # still held: stays dropped
+        latch.update(False, False, True)
+        assert latch.update(True, False, True).enable is True
+
+    def test_estop_latches_until_released_and_re_enabled(self):
+        latch = OperatorLatch()
+        latch.update(False, False, True)
+        latch.update(True, False, True)
+        s = latch.update(True, True, True)
+        assert s.estop and not s.enable
+        assert latch.update(True, False, True).estop  # released, but not re-enabled
+        latch.update(False, False, True)
+        s = latch.update(True, False, True)
+        assert not s.estop and s.enable
+        assert [k for k, _ in latch.events] == ["clear", "estop", "clear"]
