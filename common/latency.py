@@ -14,6 +14,15 @@ import numpy as np
 ONE_WAY_ASSUMPTION = "symmetric path at the minimum-RTT sample (clock offset from that sample)"
 
 
+def percentiles(values) -> dict:
+    """n, p50, p95, p99 and max of a collection of numbers ({"n": 0} when empty)."""
+    if not values:
+        return {"n": 0}
+    p50, p95, p99 = np.percentile(np.fromiter(values, float), [50, 95, 99])
+    return {"n": len(values), "p50": round(float(p50), 4), "p95": round(float(p95), 4),
+            "p99": round(float(p99), 4), "max": round(float(max(values)), 4)}
+
+
 class Window:
     """Values of the last ``window_s`` seconds: p50/p95/p99/max over them."""
 
@@ -33,11 +42,7 @@ class Window:
 
     def summary(self, now_s: float) -> dict:
         self._trim(now_s)
-        if not self._v:
-            return {"n": 0}
-        p50, p95, p99 = np.percentile(np.fromiter(self._v, float), [50, 95, 99])
-        return {"n": len(self._v), "p50": round(float(p50), 4), "p95": round(float(p95), 4),
-                "p99": round(float(p99), 4), "max": round(max(self._v), 4)}
+        return percentiles(self._v)
 
 
 class Lifetime:
@@ -50,11 +55,7 @@ class Lifetime:
         self._v.append(value)
 
     def summary(self) -> dict:
-        if not self._v:
-            return {"n": 0}
-        p50, p95, p99 = np.percentile(np.fromiter(self._v, float), [50, 95, 99])
-        return {"n": len(self._v), "p50": round(float(p50), 4), "p95": round(float(p95), 4),
-                "p99": round(float(p99), 4), "max": round(max(self._v), 4)}
+        return percentiles(self._v)
 
 
 class Histogram:

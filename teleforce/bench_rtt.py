@@ -21,10 +21,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from common import transport
 from common.axes import AXES
+from common.latency import percentiles
 from common.messages import State
 
 ROLE_ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -45,10 +44,7 @@ def free_port() -> int:
 
 
 def _summary(rtts_s: list[float]) -> dict:
-    a = np.array(rtts_s) * 1e3
-    return {"n": int(a.size), "p50": round(float(np.percentile(a, 50)), 4),
-            "p95": round(float(np.percentile(a, 95)), 4), "p99": round(float(np.percentile(a, 99)), 4),
-            "max": round(float(a.max()), 4)}
+    return percentiles([r * 1e3 for r in rtts_s])
 
 
 # -- raw UDP -----------------------------------------------------------------------------------

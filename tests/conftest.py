@@ -8,8 +8,12 @@ import subprocess
 import sys
 import time
 
+import threading
+from pathlib import Path
+
 import pytest
 
+DBC = Path(__file__).resolve().parent.parent / "slave" / "teleforce.dbc"
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
 
@@ -81,3 +85,52 @@ def wait_for(predicate, timeout_s, what):
             return
         time.sleep(0.02)
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+class CanRecorder:
+    """An independent listener: every frame on the simulated CAN bus, decoded with the DBC by
+    plain python-can and cantools, with its kernel receive stamp (wall clock, s)."""
+
+    def __init__(self, port):
+        import can
+        import cantools
+
+        self.db = cantools.database.load_file(str(DBC))
+        self.bus = can.Bus(interface="udp_multicast_lo", channel="239.74.163.2", port=port)
+        self.frames = []
+        self.lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            msg = self.bus.recv(timeout=0.1)
+            if msg is not None:
+                m = self.db.get_message_by_frame_id(msg.arbitration_id)
+                with self.lock:
+                    self.frames.append((msg.timestamp, m.name, m.decode(msg.data, decode_choices=False)))
+
+    def first(self, name, since, predicate):
+        """Receive stamp of the first ``name`` frame at or after ``since`` that satisfies predicate."""
+        with self.lock:
+            for t, n, v in self.frames:
+                if n == name and t >= since and predicate(v):
+                    return t
+        return None
+
+    def since(self, name, since):
+        with self.lock:
+            return [v for t, n, v in self.frames if n == name and t >= since]
+
+    def latest(self, name):
+        with self.lock:
+            for t, n, v in reversed(self.frames):
+                if n == name:
+                    return v
+        return None
+
+    def close(self):
+        self._stop.set()
+        self._thread.join()
+        self.bus.shutdown()

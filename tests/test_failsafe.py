@@ -10,57 +10,15 @@ import signal
 import statistics
 import subprocess
 import sys
-import threading
 import time
-from pathlib import Path
 
-import can
-import cantools
 import msgpack
 import pytest
 import zenoh
 
-from conftest import ENV, free_can_port, free_tcp_port, wait_for
+from conftest import ENV, CanRecorder, free_can_port, free_tcp_port, wait_for
 
-DBC = Path(__file__).resolve().parent.parent / "slave" / "teleforce.dbc"
 TRIALS = 3
-
-
-class Bus:
-    """Every frame on the simulated CAN bus, decoded with the DBC, with its receive stamp."""
-
-    def __init__(self, port):
-        self.db = cantools.database.load_file(str(DBC))
-        self.bus = can.Bus(interface="udp_multicast_lo", channel="239.74.163.2", port=port)
-        self.frames = []
-        self.lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self):
-        while not self._stop.is_set():
-            msg = self.bus.recv(timeout=0.1)
-            if msg is not None:
-                m = self.db.get_message_by_frame_id(msg.arbitration_id)
-                with self.lock:
-                    self.frames.append((msg.timestamp, m.name, m.decode(msg.data, decode_choices=False)))
-
-    def first(self, name, since, predicate):
-        with self.lock:
-            for t, n, v in self.frames:
-                if n == name and t >= since and predicate(v):
-                    return t
-        return None
-
-    def all(self, name, since):
-        with self.lock:
-            return [v for t, n, v in self.frames if n == name and t >= since]
-
-    def close(self):
-        self._stop.set()
-        self._thread.join()
-        self.bus.shutdown()
 
 
 def neutral(v):
@@ -96,7 +54,7 @@ class Rig:
         self.p = processes
         self.endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
         self.can_port = free_can_port()
-        self.bus = Bus(self.can_port)
+        self.bus = CanRecorder(self.can_port)
         self.start_slave()
         self.p.start("sim", "sim", "--connect", self.endpoint, "--can-port", str(self.can_port))
         self.states = States(self.endpoint)
@@ -144,7 +102,7 @@ class Rig:
     def stays_neutral(self, seconds):
         since = time.time()
         time.sleep(seconds)
-        frames = self.bus.all("VALVE_CMD", since)
+        frames = self.bus.since("VALVE_CMD", since)
         return len(frames) > 0.5 * seconds * 200 and all(neutral(v) for v in frames)
 
     def close(self):

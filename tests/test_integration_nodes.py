@@ -7,17 +7,13 @@ Nothing of teleforce is imported here except the DBC's path.
 
 import threading
 import time
-from pathlib import Path
 
-import can
-import cantools
 import msgpack
 import pytest
 import zenoh
 
-from conftest import free_can_port, free_tcp_port, wait_for
+from conftest import CanRecorder, free_can_port, free_tcp_port, wait_for
 
-DBC = Path(__file__).resolve().parent.parent / "slave" / "teleforce.dbc"
 
 
 class Client:
@@ -62,45 +58,11 @@ class Client:
         self.session.close()
 
 
-class CanListener:
-    """Decodes every frame on the simulated bus with the DBC, in a thread."""
-
-    def __init__(self, port):
-        self.db = cantools.database.load_file(str(DBC))
-        self.bus = can.Bus(interface="udp_multicast_lo", channel="239.74.163.2", port=port)
-        self.frames = []
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self):
-        while not self.stop.is_set():
-            msg = self.bus.recv(timeout=0.1)
-            if msg is not None:
-                name = self.db.get_message_by_frame_id(msg.arbitration_id).name
-                self.frames.append((time.monotonic(), name, self.db.decode_message(msg.arbitration_id, msg.data,
-                                                                                     decode_choices=False)))
-
-    def latest(self, name):
-        for t, n, values in reversed(self.frames):
-            if n == name:
-                return t, values
-        return None
-
-    def since(self, t0, name):
-        return [v for t, n, v in self.frames if n == name and t >= t0]
-
-    def close(self):
-        self.stop.set()
-        self.thread.join()
-        self.bus.shutdown()
-
-
 @pytest.fixture
 def system(processes):
     port, can_port = free_tcp_port(), free_can_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    listener = CanListener(can_port)
+    listener = CanRecorder(can_port)
     processes.start("slave", "slave", "--listen", endpoint, "--can-port", str(can_port))
     processes.start("sim", "sim", "--connect", endpoint, "--can-port", str(can_port))
     client = Client(endpoint)
@@ -123,7 +85,7 @@ def test_commands_reach_the_valves_and_sensors_become_state(system):
     client, listener, _ = system
     drive(client, 0.0, 0.5)  # enable at centre first: the slave starts latched
     y0 = client.last_state()["y_s_m"][0]
-    t0 = time.monotonic()
+    t0 = time.time()
     drive(client, 0.5, 1.5)
     state = client.last_state()
     assert state["safety"] == "running", state["faults"]
@@ -131,11 +93,11 @@ def test_commands_reach_the_valves_and_sensors_become_state(system):
     assert state["y_s_m"][0] > y0 + 0.05  # 1.5 s at about 0.05 m/s
     assert 0.03 < state["ydot_s_mps"][0] < 0.07
     assert state["cmd_seq"] > client.seq - 10 and state["hold_ns"] < 50e6
-    valve = listener.since(t0 + 0.3, "VALVE_CMD")
+    valve = listener.since("VALVE_CMD", t0 + 0.3)
     assert valve and min(v["glove_spool"] for v in valve) > 0.2
-    _, stroke = listener.latest("STROKE")
+    stroke = listener.latest("STROKE")
     assert stroke["glove_stroke"] == pytest.approx(state["y_s_m"][0], abs=0.005)
-    _, status = listener.latest("VALVE_STATUS")
+    status = listener.latest("VALVE_STATUS")
     assert status["driver_state"] == 0  # active
 
 
@@ -145,7 +107,7 @@ def test_malformed_and_replayed_commands_are_counted_and_ignored(system):
     drive(client, 0.3, 0.5)
     assert client.last_state()["safety"] == "running"
     raw = client.session.declare_publisher("teleforce/ex5/cmd")
-    t0 = time.monotonic()
+    t0 = time.time()
     for _ in range(10):
         raw.put(b"\xc1garbage")  # not msgpack
         raw.put(msgpack.packb({"v": 1, "seq": client.seq + 1000, "master": "x", "stamp_ns": 1,
@@ -154,7 +116,7 @@ def test_malformed_and_replayed_commands_are_counted_and_ignored(system):
         client.send(0.3)
         time.sleep(0.01)
     drive(client, 0.3, 1.0)
-    assert all(v["glove_spool"] >= 0.0 for v in listener.since(t0, "VALVE_CMD"))  # nothing replayed was applied
+    assert all(v["glove_spool"] >= 0.0 for v in listener.since("VALVE_CMD", t0))  # nothing replayed was applied
     with client.lock:
         client.reports.clear()
     wait_for(lambda: client.reports, 3, "a slave latency report")
@@ -172,11 +134,11 @@ def test_valves_go_neutral_when_commands_stop(system):
     drive(client, 0.0, 0.3)
     drive(client, 0.5, 1.0)
     assert client.last_state()["safety"] == "running"
-    t_last = time.monotonic()
+    t_last = time.time()
     wait_for(lambda: client.last_state()["safety"] == "stopped", 2, "the slave to stop")
     assert "cmd_timeout" in client.last_state()["faults"]
     time.sleep(0.2)
-    neutral = listener.since(t_last + 0.15, "VALVE_CMD")
+    neutral = listener.since("VALVE_CMD", t_last + 0.15)
     assert neutral and all(v["glove_spool"] == 0.0 for v in neutral)
 
 
