@@ -50,6 +50,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
         last_report = time.monotonic()
         last_alarm = "no state"
         t0 = time.monotonic()
+        done_at: float | None = None
         log.info("master %s: %s, control %s", cfg.master_id, zenoh_cfg.connect or zenoh_cfg.listen, cfg.law.mode)
         while not stop.is_set():
             now = rate.wait()
@@ -88,7 +89,10 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                 last_report = now
                 latency_pub.put(LatencyReport("master", now_ns, _stats(core, rate, now)).encode())
             if exit_when_done and device.done:
-                break
+                if done_at is None:
+                    done_at = now  # keep sending enable released a moment: the slave stops on it,
+                elif now - done_at >= 0.2:  # not on the loss of our liveliness token
+                    break
         stats = _stats(core, rate, time.monotonic())
     if record is not None:
         record.mkdir(parents=True, exist_ok=True)

@@ -61,7 +61,10 @@ class GraspRecord:
 
     The class and k_tm reported are those of the grasp that was felt, as they stood when it
     ended (the classifier back to none); later contacts in the same phase, such as a brief
-    reaction while opening the glove, do not overwrite them.
+    reaction while opening the glove, do not overwrite them. The paper's grasps close the glove,
+    so the reaction felt is a positive T_r in a contact that began pushing (f_s > 0): the glove
+    run into its open end stop on the way to the next object, and its rebound, are not the
+    object's.
     """
 
     def __init__(self, perception_threshold: float) -> None:
@@ -69,10 +72,15 @@ class GraspRecord:
         self.felt: dict[str, dict] = {}
         self.classes: dict[str, tuple[int, str]] = {}
         self._settled: set[str] = set()
+        self._contact_pushing: bool | None = None  # how the current contact began
 
     def add(self, phase: str, t_s: float, t_r: float, k_tm: int, object_class: ObjectClass,
             d_star_m: float, f_s_star_n: float, d_m: float, D: float, f_s_n: float,
             object_compression_m: float | None = None) -> None:
+        if object_class is ObjectClass.NONE:
+            self._contact_pushing = None
+        elif self._contact_pushing is None:
+            self._contact_pushing = f_s_n > 0.0
         grasp = GRASPS.get(phase)
         if grasp is None:
             return
@@ -83,7 +91,7 @@ class GraspRecord:
         elif grasp in self.felt:
             self._settled.add(grasp)  # the felt grasp is over
             return
-        if grasp not in self.felt and abs(t_r) >= self.threshold:
+        if grasp not in self.felt and t_r >= self.threshold and self._contact_pushing:
             entry = {"t_s": round(t_s, 4), "compression_m": d_star_m - d_m, "D": D, "f_s_n": f_s_n,
                      "f_s_rise_n": f_s_n - f_s_star_n}
             if object_compression_m is not None:

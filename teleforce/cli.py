@@ -45,6 +45,32 @@ def _cmd_experiment_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _floats(text: str) -> list[float]:
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    if not values or any(v < 0 for v in values):
+        raise argparse.ArgumentTypeError("expected one or more numbers >= 0")
+    return values
+
+
+def _cmd_experiment_latency(args: argparse.Namespace) -> int:
+    if args.live:
+        from teleforce.experiments.latency_live import run_live_sweep
+
+        run_live_sweep(args.out, args.delays, args.control, args.trials, args.jitter_ms, args.loss,
+                       law_config(args.config), duration_s=args.live_duration_s)
+        print(f"wrote {args.out}/results.csv, report.md and plots")
+        return 0
+    from teleforce.experiments.latency import run_sweep
+
+    results = run_sweep(args.out, args.delays, args.control, args.trials, args.jitter_ms, args.loss,
+                        law_config(args.config), rtt_budget_ms=args.rtt_budget_ms)
+    print(f"wrote {args.out}/results.csv, report.md and plots ({len(results)} runs)")
+    return 0
+
+
 def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
     from teleforce.experiments.calibrate import calibrate
 
@@ -134,6 +160,29 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     paper.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     paper.set_defaults(func=_cmd_experiment_paper)
+
+    lat = exp_sub.add_parser(
+        "latency", help="sweep network delay, jitter and loss; report what the operator feels",
+        description="Run the paper's scenario with the operator's hand-stick model under added network "
+                    "delay (round trip, split between the directions), jitter and loss, for each control "
+                    "and trial. --simulated (default) models the network inside one process in simulated "
+                    "time: fast and seeded. --live runs the real processes in network namespaces with a "
+                    "user-space relay in the Zenoh link (root). Writes results.csv, report.md and plots.")
+    lat.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
+    lat.add_argument("--delays", type=_floats, default=[0, 50, 100, 150, 200, 250, 300], metavar="MS,MS,...",
+                     help="added round-trip delays in ms (default 0,50,...,300)")
+    lat.add_argument("--jitter-ms", type=float, default=0.0, help="jitter, σ per direction, ms (default 0)")
+    lat.add_argument("--loss", type=float, default=0.0, help="message loss per direction, %% (default 0)")
+    lat.add_argument("--control", type=lambda t: [c for c in t.split(",") if c], default=["conventional", "improved"],
+                     metavar="LIST", help="controls, comma-separated (default conventional,improved)")
+    lat.add_argument("--trials", type=int, default=1, help="trials per condition (default 1)")
+    lat.add_argument("--rtt-budget-ms", type=float, default=250.0, help="the slave's RTT stop budget (default 250)")
+    lat.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table")
+    mode = lat.add_mutually_exclusive_group()
+    mode.add_argument("--simulated", action="store_true", help="simulated time, one process (default)")
+    mode.add_argument("--live", action="store_true", help="real processes through the relay, in real time")
+    lat.add_argument("--live-duration-s", type=float, default=20.0, help="--live: seconds per condition (default 20)")
+    lat.set_defaults(func=_cmd_experiment_latency)
 
     cal = sub.add_parser("calibrate", help="calibrations from the paper",
                          description="Calibrations from the paper.")

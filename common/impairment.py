@@ -1,0 +1,112 @@
+"""Network impairment: delay, jitter, loss, bursty blackouts and a bandwidth cap, on a schedule.
+
+One model serves both the simulated latency experiments (messages delivered in simulated time)
+and the live relay (packets forwarded in real time), so both inject exactly the same network.
+``decide`` is a pure function of the schedule, the time, the packet size and a seeded RNG.
+
+Jitter is Gaussian with standard deviation ``jitter_ms`` around the constant delay, truncated at
+zero extra delay below the constant minus two standard deviations (a stated, bounded
+distribution); loss is independent per packet (Bernoulli); a blackout drops everything for its
+duration; the bandwidth cap queues packets behind each other at ``bandwidth_kbps``.
+A schedule file (TOML) lists stages ``[[stage]]`` with ``at_s`` and any of the fields below; each
+stage holds from its time until the next.
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass, field, replace
+
+from common.config import ConfigError, finite, from_mapping, load_toml, require
+
+
+@dataclass(frozen=True, slots=True)
+class Impairment:
+    delay_ms: float = 0.0  # one way
+    jitter_ms: float = 0.0  # standard deviation of the extra delay
+    loss: float = 0.0  # probability a packet is dropped, 0..1
+    blackout_s: float = 0.0  # at the start of this stage, drop everything this long
+    bandwidth_kbps: float = 0.0  # 0: unlimited
+
+    def __post_init__(self) -> None:
+        for name in ("delay_ms", "jitter_ms", "loss", "blackout_s", "bandwidth_kbps"):
+            finite(getattr(self, name), name)
+            require(getattr(self, name) >= 0.0, f"{name} must be >= 0")
+        require(self.loss <= 1.0, "loss is a probability in [0, 1]")
+
+
+@dataclass(frozen=True, slots=True)
+class Stage:
+    at_s: float
+    impairment: Impairment
+
+
+@dataclass(frozen=True, slots=True)
+class Schedule:
+    stages: tuple[Stage, ...] = field(default_factory=lambda: (Stage(0.0, Impairment()),))
+
+    def __post_init__(self) -> None:
+        require(len(self.stages) > 0, "a schedule needs at least one stage")
+        times = [s.at_s for s in self.stages]
+        require(times == sorted(times) and times[0] == 0.0, "stages must start at 0 s and be in time order")
+
+    @classmethod
+    def constant(cls, impairment: Impairment) -> "Schedule":
+        return cls((Stage(0.0, impairment),))
+
+    def at(self, t_s: float) -> tuple[Stage, Impairment]:
+        current = self.stages[0]
+        for stage in self.stages:
+            if stage.at_s <= t_s:
+                current = stage
+        return current, current.impairment
+
+
+def load_schedule(path) -> Schedule:
+    """``[[stage]]`` tables with ``at_s`` and Impairment fields, e.g. a blackout at 10 s."""
+    data = load_toml(path)
+    stages = data.get("stage")
+    if not isinstance(stages, list) or not stages:
+        raise ConfigError(f"{path}: expected one or more [[stage]] tables")
+    out = []
+    for i, table in enumerate(stages):
+        table = dict(table)
+        at = table.pop("at_s", None)
+        if not isinstance(at, (int, float)) or isinstance(at, bool):
+            raise ConfigError(f"{path}: stage {i}: at_s (seconds) is required")
+        out.append(Stage(float(at), from_mapping(Impairment, table, f"stage[{i}]")))
+    return Schedule(tuple(out))
+
+
+class Channel:
+    """One direction of a link: when (if ever) a packet sent now arrives."""
+
+    def __init__(self, schedule: Schedule, seed: int = 0) -> None:
+        self.schedule = schedule
+        self._rng = random.Random(seed)
+        self._link_free_s = 0.0  # bandwidth cap: when the link finishes the previous packet
+        self.sent = self.dropped = 0
+
+    def decide(self, now_s: float, size_bytes: int) -> float | None:
+        """Arrival time of a packet sent at now_s, or None if it is lost."""
+        self.sent += 1
+        stage, imp = self.schedule.at(now_s)
+        if imp.blackout_s > 0.0 and now_s < stage.at_s + imp.blackout_s:
+            self.dropped += 1
+            return None
+        if imp.loss > 0.0 and self._rng.random() < imp.loss:
+            self.dropped += 1
+            return None
+        start = now_s
+        if imp.bandwidth_kbps > 0.0:
+            start = max(now_s, self._link_free_s)
+            self._link_free_s = start + size_bytes * 8.0 / (imp.bandwidth_kbps * 1e3)
+        extra = 0.0
+        if imp.jitter_ms > 0.0:
+            extra = max(-2.0 * imp.jitter_ms, self._rng.gauss(0.0, imp.jitter_ms))
+        return start + max(0.0, imp.delay_ms + extra) * 1e-3
+
+
+def with_delay(schedule: Schedule, delay_ms: float) -> Schedule:
+    """The same schedule with every stage's constant delay set to delay_ms."""
+    return Schedule(tuple(Stage(s.at_s, replace(s.impairment, delay_ms=delay_ms)) for s in schedule.stages))

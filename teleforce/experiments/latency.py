@@ -1,0 +1,163 @@
+"""``teleforce experiment latency``: sweeps of delay, jitter and loss, with a report.
+
+Each condition (added round-trip delay × control × trial, at the given jitter and loss) runs the
+paper's scenario with the operator's hand–stick model (``latency_sim``). Output: ``results.csv``
+(one row per condition and trial), PNG plots and ``report.md`` embedding them.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from master.law_config import ControlLawConfig
+from teleforce.experiments.latency_sim import Condition, run_condition
+
+RESULT_COLUMNS = ("delay_ms", "jitter_ms", "loss_pct", "control", "trial", "rtt_p50_ms", "rtt_p99_ms",
+                  "foam_compression_felt_m", "foam_felt_t_s", "peak_torque", "oscillation_energy",
+                  "passivity_min_j", "failsafe_trips", "completed", "sim_time_s")
+TRACE_DELAYS = 3  # T_r traces at this many delays (lowest, middle, highest)
+
+
+def progress(done: int, total: int, label: str, started: float) -> None:
+    width = 30
+    filled = int(width * done / total)
+    elapsed = time.monotonic() - started
+    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {label:40} {elapsed:5.1f} s")
+    sys.stderr.flush()
+    if done == total:
+        sys.stderr.write("\n")
+
+
+def run_sweep(out: Path, delays_ms: list[float], controls: list[str], trials: int = 1, jitter_ms: float = 0.0,
+              loss_pct: float = 0.0, law: ControlLawConfig | None = None, rtt_budget_ms: float = 250.0,
+              show_progress: bool = True) -> list[dict]:
+    law = law or ControlLawConfig()
+    out.mkdir(parents=True, exist_ok=True)
+    conditions = [Condition(control, d, jitter_ms, loss_pct / 100.0, trial, rtt_budget_ms)
+                  for d in delays_ms for control in controls for trial in range(trials)]
+    trace_delays = _trace_delays(delays_ms)
+    results, traces = [], {}
+    started = time.monotonic()
+    for k, cond in enumerate(conditions):
+        if show_progress:
+            progress(k, len(conditions), f"{cond.control} {cond.delay_ms:g} ms trial {cond.trial}", started)
+        r = run_condition(cond, law, keep_trace=True)
+        trace = r.pop("trace")
+        if cond.trial == 0:
+            traces[(cond.control, cond.delay_ms)] = trace
+        results.append(r)
+    if show_progress:
+        progress(len(conditions), len(conditions), "done", started)
+    with (out / "results.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=RESULT_COLUMNS)
+        writer.writeheader()
+        for r in results:
+            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    plots = _plots(out, results, traces, controls, trace_delays)
+    _report(out, results, plots, controls, jitter_ms, loss_pct, trials, rtt_budget_ms, time.monotonic() - started)
+    return results
+
+
+def _trace_delays(delays: list[float]) -> list[float]:
+    ordered = sorted(set(delays))
+    if len(ordered) <= TRACE_DELAYS:
+        return ordered
+    return [ordered[0], ordered[len(ordered) // 2], ordered[-1]]
+
+
+def _mean(rows: list[dict], key: str) -> float:
+    values = [r[key] for r in rows if not (isinstance(r[key], float) and math.isnan(r[key]))]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def _plots(out: Path, results: list[dict], traces: dict, controls: list[str], trace_delays: list[float]) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    delays = sorted({r["delay_ms"] for r in results})
+    files = []
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    for control in controls:
+        rows = [[r for r in results if r["control"] == control and r["delay_ms"] == d] for d in delays]
+        ax1.plot(delays, [_mean(rs, "foam_compression_felt_m") * 100 for rs in rows], "o-", label=control)
+        ax2.plot(delays, [_mean(rs, "oscillation_energy") for rs in rows], "o-", label=control)
+    ax1.set_xlabel("added round-trip delay [ms]")
+    ax1.set_ylabel("foam compression when felt [cm]")
+    ax1.set_title("How far the foam is crushed before it is felt")
+    ax2.set_xlabel("added round-trip delay [ms]")
+    ax2.set_ylabel("stick oscillation power above 1.5 Hz")
+    ax2.set_title("Stability measure (higher: more oscillation)")
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "compression-vs-delay.png", dpi=100)
+    plt.close(fig)
+    files.append("compression-vs-delay.png")
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for d in trace_delays:
+        rtts = traces.get((controls[0], d), {}).get("rtt_ms", [])
+        if rtts:
+            ax.hist(rtts, bins=40, alpha=0.6, label=f"added {d:g} ms")
+    ax.set_xlabel("measured round trip [ms]")
+    ax.set_ylabel("states")
+    ax.set_title(f"Measured RTT ({controls[0]} control)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "rtt-histograms.png", dpi=100)
+    plt.close(fig)
+    files.append("rtt-histograms.png")
+
+    fig, axes = plt.subplots(len(trace_delays), 1, figsize=(11, 2.4 * len(trace_delays)), sharex=True, squeeze=False)
+    for ax, d in zip(axes[:, 0], trace_delays):
+        for control in controls:
+            tr = traces.get((control, d))
+            if tr:
+                ax.plot(tr["t_s"], tr["T_r"], lw=0.8, label=control)
+        ax.axhline(0.17, color="k", ls=":", lw=0.8)
+        ax.set_ylabel(f"T_r\n+{d:g} ms")
+        ax.set_ylim(-1.05, 1.05)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="upper left", fontsize=8)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle("Reaction torque T_r through the scenario at several delays (dotted: T_s)")
+    fig.tight_layout()
+    fig.savefig(out / "torque-traces.png", dpi=100)
+    plt.close(fig)
+    files.append("torque-traces.png")
+    return files
+
+
+def _report(out: Path, results: list[dict], plots: list[str], controls: list[str], jitter_ms: float,
+            loss_pct: float, trials: int, rtt_budget_ms: float, wall_s: float) -> None:
+    delays = sorted({r["delay_ms"] for r in results})
+    lines = ["# Latency sweep", "",
+             f"Simulated time; the paper's scenario with the operator's hand–stick model; added round-trip "
+             f"delay split evenly between the two directions; jitter σ {jitter_ms:g} ms per direction "
+             f"(Gaussian, clipped at −2σ); loss {loss_pct:g} % per message; {trials} trial(s) per condition; "
+             f"the slave's RTT stop budget {rtt_budget_ms:g} ms. Swept in {wall_s:.1f} s of wall time.", "",
+             "| delay (ms) | control | RTT p50 (ms) | foam compression when felt (cm) | oscillation power | "
+             "passivity min (J) | fail-safe trips | scenario completed |",
+             "|---:|---|---:|---:|---:|---:|---:|---|"]
+    for d in delays:
+        for control in controls:
+            rs = [r for r in results if r["delay_ms"] == d and r["control"] == control]
+            done = sum(bool(r["completed"]) for r in rs)
+            lines.append(f"| {d:g} | {control} | {_mean(rs, 'rtt_p50_ms'):.1f} | "
+                         f"{_mean(rs, 'foam_compression_felt_m') * 100:.1f} | {_mean(rs, 'oscillation_energy'):.2e} | "
+                         f"{_mean(rs, 'passivity_min_j'):.2f} | {sum(r['failsafe_trips'] for r in rs)} | "
+                         f"{done}/{len(rs)} |")
+    lines += ["", "A blank compression means the foam was never felt: above the RTT budget the slave's "
+              "fail-safe keeps the machine stopped.", ""]
+    for p in plots:
+        lines += [f"![{p}]({p})", ""]
+    (out / "report.md").write_text("\n".join(lines) + "\n")

@@ -1,0 +1,207 @@
+"""One latency condition in simulated time: the paper's scenario with a delayed, lossy network.
+
+The machine, the slave's servo and fail-safe latch, the master's reaction law and the operator
+(scripted intention through the hand–stick model of ``master.arm_model``) run in one process;
+commands and states cross two ``common.impairment.Channel``s, so they arrive late, out of order
+or not at all, exactly as the live relay would deliver them. The slave applies only the newest
+command by seq, times out after cmd_timeout and stops when the master's measured RTT exceeds the
+budget; the master measures RTT from the echo, as the live system does. Seeded: a condition and
+trial give the same result every run.
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from common.axes import AXES, GLOVE
+from common.glove import normalised_distance
+from common.impairment import Channel, Impairment, Schedule
+from common.latency import LinkMonitor
+from master.arm_model import ArmConfig, ArmModel, PassivityObserver, oscillation_energy
+from master.law_config import ControlLawConfig
+from master.operator_sim import ScriptedOperator
+from master.reaction import AxisReaction
+from master.scenario import GraspRecord, paper_scenario
+from slave.geometry import default_cylinders
+from slave.safety import RUNNING, SafetyLatch
+from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
+from slave.sim.machine import SimulatedMachine
+from slave.sim.objects import paper_objects
+
+PERIOD_S = 0.01
+CMD_TIMEOUT_S = 0.1
+STATE_TIMEOUT_S = 0.1
+MAX_SIM_S = 150.0
+
+
+@dataclass(frozen=True, slots=True)
+class Condition:
+    control: str
+    delay_ms: float  # added round-trip time: each direction is delayed by half of it
+    jitter_ms: float = 0.0  # standard deviation of each direction's extra delay
+    loss: float = 0.0  # 0..1
+    trial: int = 0
+    rtt_budget_ms: float = 250.0
+
+
+@dataclass(frozen=True, slots=True)
+class _Cmd:
+    seq: int
+    stamp_s: float
+    y_m: float
+    enable: bool
+    rtt_ms: float
+
+
+@dataclass(frozen=True, slots=True)
+class _State:
+    seq: int
+    stamp_s: float
+    cmd_seq: int
+    cmd_stamp_s: float
+    cmd_rx_s: float
+    ydot_s_mps: float
+    f_s_n: float
+    d_m: float
+    running: bool
+
+
+def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None = None,
+                  keep_trace: bool = False) -> dict:
+    seed = cond.trial
+    law = replace(law, mode=cond.control)
+    imp = Impairment(delay_ms=cond.delay_ms / 2.0, jitter_ms=cond.jitter_ms, loss=cond.loss)
+    up = Channel(Schedule.constant(imp), seed=2 * seed + 1)
+    down = Channel(Schedule.constant(imp), seed=2 * seed + 2)
+    objects = paper_objects()
+    machine = SimulatedMachine(seed=seed)
+    glove_cyl = default_cylinders(machine.cfg.glove)[GLOVE]
+    servo = VelocityServo(ServoConfig())
+    estimator = VelocityEstimator(EstimatorConfig())
+    latch = SafetyLatch()
+    reaction = AxisReaction(law)
+    link = LinkMonitor()
+    arm_model = ArmModel(arm or ArmConfig(), PERIOD_S)
+    passivity = PassivityObserver()
+    steps = paper_scenario({n: o.width_m for n, o in objects.items()})
+    op = ScriptedOperator([s.gesture for s in steps])
+    record = GraspRecord(op.cfg.perception_threshold)
+
+    up_q: list = []
+    down_q: list = []
+    cmd: _Cmd | None = None
+    cmd_rx_s = -1.0
+    state: _State | None = None
+    state_rx_s = -1.0
+    t_r = 0.0
+    seq = 0
+    trips = 0
+    placed: str | None = None
+    y_trace, tr_trace, t_trace, phase_trace = [], [], [], []
+    t = 0.0
+    while not op.done and t < MAX_SIM_S:
+        step = steps[min(op.index, len(steps) - 1)]
+        if step.object != placed:
+            try:
+                machine.place_object(objects[step.object] if step.object else None)
+                placed = step.object
+            except ValueError:
+                pass  # the glove is not open enough yet: the next cycle tries again
+        # ---- machine side: the slave's cycle --------------------------------------------
+        stroke, p_c, p_r = machine.sense()
+        ydot = estimator.update(float(stroke[GLOVE]), PERIOD_S)
+        f_s = glove_cyl.driving_force_n(float(p_c[GLOVE]), float(p_r[GLOVE]))
+        d = machine.cfg.glove.finger_distance_m(float(stroke[GLOVE]))
+        while up_q and up_q[0][0] <= t:
+            arrival, _, c = heapq.heappop(up_q)
+            if cmd is None or c.seq > cmd.seq:
+                cmd, cmd_rx_s = c, arrival
+        faults = []
+        if cmd is None or t - cmd_rx_s > CMD_TIMEOUT_S:
+            faults.append("cmd_timeout")
+        elif cmd.rtt_ms > cond.rtt_budget_ms:
+            faults.append("rtt_budget")
+        elif not cmd.enable:
+            faults.append("enable_released")
+        transition = latch.update(tuple(faults), _as_command(cmd), cmd.seq if cmd else -1)
+        if transition is not None and transition.state != RUNNING and t > 1.0:
+            trips += 1
+        running = latch.state == RUNNING
+        spool = servo.update(cmd.y_m, ydot, PERIOD_S) if running else 0.0
+        if not running:
+            servo.reset()
+        machine.command([spool] + [0.0] * (len(AXES) - 1))
+        s = _State(seq, t, cmd.seq if cmd else -1, cmd.stamp_s if cmd else 0.0, cmd_rx_s, ydot, f_s, d, running)
+        arrival = down.decide(t, 400)
+        if arrival is not None:
+            heapq.heappush(down_q, (arrival, seq, s))
+        # ---- operator station: the master's cycle ---------------------------------------
+        new_state = None
+        while down_q and down_q[0][0] <= t:
+            arrival, _, st = heapq.heappop(down_q)
+            if state is None or st.seq > state.seq:
+                state, state_rx_s, new_state = st, arrival, st
+                link.on_state(arrival, st.cmd_stamp_s, st.cmd_rx_s, st.stamp_s, st.cmd_seq >= 0)
+        y_m = cmd_y = arm_model.x_m / arm_model.cfg.y_0m_m
+        if new_state is not None:
+            sample = reaction.step(state_rx_s, cmd_y, new_state.ydot_s_mps, new_state.f_s_n, new_state.d_m)
+            t_r = sample.t_r
+            D = normalised_distance(new_state.d_m)
+            record.add(step.gesture.phase, t, t_r, sample.k_tm, sample.object_class, sample.d_star_m,
+                       sample.f_s_star_n, new_state.d_m, D, new_state.f_s_n, machine.object_compression_m())
+        fresh = state is not None and t - state_rx_s <= STATE_TIMEOUT_S
+        torque = t_r if fresh else 0.0
+        seen_d = state.d_m if state is not None else machine.cfg.glove.d_open_m
+        if state is not None and not state.running:
+            intent = 0.0  # a stopped machine waits for the sticks at centre: the operator centres them
+        else:
+            intent = op.command(t, torque, seen_d)
+        y_m = arm_model.step(intent, torque)
+        passivity.add(arm_model.motor_force_n(torque), arm_model.v_mps, PERIOD_S)
+        seq += 1
+        c = _Cmd(seq, t, y_m, True, link.last_rtt_ms)
+        arrival = up.decide(t, 100)
+        if arrival is not None:
+            heapq.heappush(up_q, (arrival, seq, c))
+        if step.gesture.phase.startswith("C"):
+            y_trace.append(y_m)
+        if keep_trace:
+            t_trace.append(t)
+            tr_trace.append(torque)
+            phase_trace.append(step.gesture.phase)
+        machine.advance(PERIOD_S)
+        t += PERIOD_S
+
+    grasps = record.summary()
+    foam = grasps["foam"]["felt_at"]
+    rtt = link.rtt_lifetime.summary()
+    result = {
+        "delay_ms": cond.delay_ms, "jitter_ms": cond.jitter_ms, "loss_pct": cond.loss * 100.0,
+        "control": cond.control, "trial": cond.trial,
+        "rtt_p50_ms": rtt.get("p50", float("nan")), "rtt_p99_ms": rtt.get("p99", float("nan")),
+        "foam_compression_felt_m": foam["object_compression_m"] if foam else float("nan"),
+        "foam_felt_t_s": foam["t_s"] if foam else float("nan"),
+        "peak_torque": float(max((abs(x) for x in tr_trace), default=0.0)) if keep_trace else float("nan"),
+        "oscillation_energy": oscillation_energy(np.array(y_trace), PERIOD_S),
+        "passivity_min_j": passivity.min_j,
+        "failsafe_trips": trips,
+        "completed": op.done,
+        "sim_time_s": round(t, 2),
+    }
+    if keep_trace:
+        result["trace"] = {"t_s": t_trace, "T_r": tr_trace, "phase": phase_trace,
+                           "rtt_ms": list(link.rtt_lifetime._v)}
+    return result
+
+
+def _as_command(c: _Cmd | None):
+    """The latch reads enable, estop, seq and the sticks of a command."""
+    if c is None:
+        return None
+    from common.messages import Command
+
+    return Command(seq=c.seq, master="sim", stamp_ns=0, y_m=(c.y_m, 0.0, 0.0, 0.0), enable=c.enable, estop=False,
+                   rtt_ms=max(-1.0, c.rtt_ms))

@@ -1,0 +1,87 @@
+"""Latency experiments in simulated time: the impairment model, the arm model, the sweep's report."""
+
+import csv
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from common.impairment import Channel, Impairment, Schedule, Stage, load_schedule
+from master.arm_model import ArmConfig, ArmModel, PassivityObserver, oscillation_energy
+
+
+def test_channel_delay_jitter_loss_blackout_bandwidth():
+    ch = Channel(Schedule.constant(Impairment(delay_ms=50)))
+    assert ch.decide(1.0, 100) == pytest.approx(1.05)
+    ch = Channel(Schedule.constant(Impairment(delay_ms=50, jitter_ms=5)), seed=1)
+    extra = np.array([ch.decide(0.0, 100) for _ in range(5000)]) - 0.05
+    assert abs(extra.std() - 0.005) < 0.0008 and extra.min() >= -0.010 - 1e-12
+    ch = Channel(Schedule.constant(Impairment(loss=0.2)), seed=2)
+    lost = sum(ch.decide(0.0, 10) is None for _ in range(10000))
+    assert 1800 < lost < 2200 and ch.dropped == lost
+    ch = Channel(Schedule((Stage(0.0, Impairment()), Stage(10.0, Impairment(blackout_s=0.5)))))
+    assert ch.decide(10.2, 10) is None and ch.decide(10.6, 10) == pytest.approx(10.6)
+    ch = Channel(Schedule.constant(Impairment(bandwidth_kbps=80)))  # 100 bytes take 10 ms
+    assert ch.decide(0.0, 100) == pytest.approx(0.0) and ch.decide(0.0, 100) == pytest.approx(0.01)
+
+
+def test_schedule_file(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text("[[stage]]\nat_s = 0\ndelay_ms = 20\n\n[[stage]]\nat_s = 5\nblackout_s = 0.3\n")
+    s = load_schedule(f)
+    assert s.at(1.0)[1].delay_ms == 20 and s.at(6.0)[1].blackout_s == 0.3
+
+
+def test_arm_model_follows_intention_and_yields_to_torque():
+    arm = ArmModel(ArmConfig(reaction_s=0.0), 0.001)
+    for _ in range(3000):
+        y = arm.step(0.5, 0.0)
+    assert y == pytest.approx(0.5 * 200 / 220, rel=0.01)  # grip spring against the centring spring
+    for _ in range(3000):
+        y_pushed = arm.step(0.5, 1.0)
+    assert y_pushed < y - 0.2  # the motor pushes the hand back
+
+
+def test_passivity_observer_and_oscillation_measure():
+    p = PassivityObserver()
+    p.add(motor_force_n=-2.0, velocity_mps=0.1, dt_s=0.01)  # motor resists the motion: absorbs
+    assert p.energy_j > 0 and p.min_j == 0.0
+    p.add(motor_force_n=2.0, velocity_mps=0.2, dt_s=0.01)  # motor drives the hand: generates
+    assert p.min_j < 0
+    t = np.arange(0, 10, 0.01)
+    slow, fast = np.sin(2 * np.pi * 0.3 * t), np.sin(2 * np.pi * 0.3 * t) + 0.1 * np.sin(2 * np.pi * 4 * t)
+    assert oscillation_energy(fast, 0.01) > 100 * oscillation_energy(slow, 0.01)
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("latency")
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "experiment", "latency", "--simulated",
+                           "--out", str(out), "--delays", "0,100,200"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    with (out / "results.csv").open() as fh:
+        return out, list(csv.DictReader(fh))
+
+
+def test_sweep_outputs(sweep):
+    out, rows = sweep
+    assert len(rows) == 6 and {r["control"] for r in rows} == {"conventional", "improved"}
+    report = (out / "report.md").read_text()
+    for png in ("compression-vs-delay.png", "rtt-histograms.png", "torque-traces.png"):
+        assert (out / png).read_bytes()[:4] == b"\x89PNG" and f"({png})" in report
+
+
+def test_measured_rtt_follows_the_added_delay(sweep):
+    for r in sweep[1]:
+        assert float(r["rtt_p50_ms"]) == pytest.approx(float(r["delay_ms"]), abs=1.0)
+
+
+def test_improved_feels_the_foam_earlier_at_every_delay_and_later_with_more_delay(sweep):
+    rows = sweep[1]
+    comp = {(r["control"], float(r["delay_ms"])): float(r["foam_compression_felt_m"]) for r in rows}
+    for d in (0.0, 100.0, 200.0):
+        assert comp[("improved", d)] < 0.25 * comp[("conventional", d)]
+    assert comp[("improved", 200.0)] > comp[("improved", 0.0)]  # delay: crushed further before it is felt
+    assert all(not math.isnan(v) for v in comp.values())
