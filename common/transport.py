@@ -31,6 +31,7 @@ class ZenohConfig:
     connect: tuple[str, ...] = ()
     config_file: str = ""  # json5 file applied first; the fields above override it
     multicast_scouting: bool = False
+    gossip: bool = True  # off: connect only to the endpoints given (a relay in the path stays in it)
     lease_ms: int = 1000
     keep_alive: int = 4
 
@@ -49,6 +50,8 @@ def build_config(cfg: ZenohConfig) -> zenoh.Config:
     if cfg.connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+    if not cfg.gossip:
+        conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("transport/link/tx/lease", str(cfg.lease_ms))
     conf.insert_json5("transport/link/tx/keep_alive", str(cfg.keep_alive))
     # Whole section: a single sub-key of this null-default section is refused.

@@ -32,6 +32,8 @@ def add_zenoh_flags(p: argparse.ArgumentParser, listens: bool) -> None:
     g.add_argument("--connect", action="append", metavar="ENDPOINT", default=None,
                    help="endpoint to connect to, repeatable" + ("" if listens else f" (default {DEFAULT_SLAVE_ENDPOINT})"))
     g.add_argument("--zenoh-config", type=Path, metavar="FILE", help="Zenoh json5 config applied before the flags")
+    g.add_argument("--no-gossip", action="store_true",
+                   help="connect only to the given endpoints, never to peers learnt from others (keeps a relay in the path)")
     g.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
 
 
@@ -53,7 +55,7 @@ def zenoh_config(args: argparse.Namespace, listens: bool) -> ZenohConfig:
     if connect is None:
         connect = [] if listens else [DEFAULT_SLAVE_ENDPOINT]
     return ZenohConfig(mode=args.mode, listen=tuple(listen), connect=tuple(connect),
-                       config_file=str(args.zenoh_config or ""))
+                       config_file=str(args.zenoh_config or ""), gossip=not args.no_gossip)
 
 
 def can_config(args: argparse.Namespace):
@@ -188,3 +190,59 @@ def add_role_parsers(sub) -> None:
     master.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
     add_zenoh_flags(master, listens=False)
     master.set_defaults(func=cmd_master)
+    add_relay_parser(sub)
+
+
+def cmd_relay(args: argparse.Namespace) -> int:
+    import asyncio
+    from dataclasses import replace
+
+    from common.impairment import Impairment, Schedule, load_schedule
+    from teleforce.relay import parse_address, serve
+
+    _logging(args, "relay")
+    if args.schedule is not None:
+        base = load_schedule(args.schedule)
+    else:
+        base = Schedule.constant(Impairment(jitter_ms=args.jitter_ms, loss=args.loss / 100.0,
+                                            bandwidth_kbps=args.bandwidth_kbps))
+    # The added round trip is split between the two directions.
+    one_way = Schedule(tuple(replace(st, impairment=replace(st.impairment, delay_ms=(
+        st.impairment.delay_ms if args.schedule is not None else args.delay_ms) / 2.0)) for st in base.stages))
+    stop = _stop_on_signals()
+    try:
+        asyncio.run(_relay_until(serve, parse_address(args.listen), parse_address(args.target), one_way, stop,
+                                 args.seed))
+    except ValueError as exc:
+        print(f"teleforce relay: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+async def _relay_until(serve, listen, target, schedule, stop: threading.Event, seed: int) -> None:
+    import asyncio
+
+    done = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    threading.Thread(target=lambda: (stop.wait(), loop.call_soon_threadsafe(done.set)), daemon=True).start()
+    await serve(listen, target, schedule, schedule, seed=seed, stop=done)
+
+
+def add_relay_parser(sub) -> None:
+    relay = sub.add_parser(
+        "relay", help="a TCP relay that adds delay, jitter, loss and blackouts to a Zenoh link",
+        description="Listen on HOST:PORT and relay every connection to the target HOST:PORT, delaying each "
+                    "direction by half the added round trip, with jitter, loss (on TCP: a retransmission "
+                    "delay), bandwidth cap, or a schedule file of stages ([[stage]] at_s = ..., delay_ms "
+                    "(round trip), jitter_ms, loss, blackout_s, bandwidth_kbps). Point the master's --connect "
+                    "at the relay and the relay's --target at the slave.")
+    relay.add_argument("--listen", required=True, metavar="HOST:PORT")
+    relay.add_argument("--target", required=True, metavar="HOST:PORT")
+    relay.add_argument("--delay-ms", type=float, default=0.0, help="added round-trip delay (default 0)")
+    relay.add_argument("--jitter-ms", type=float, default=0.0, help="jitter σ per direction (default 0)")
+    relay.add_argument("--loss", type=float, default=0.0, help="segment loss, %% (default 0)")
+    relay.add_argument("--bandwidth-kbps", type=float, default=0.0, help="bandwidth cap (default: none)")
+    relay.add_argument("--schedule", type=Path, metavar="FILE", help="TOML schedule of stages (overrides the above)")
+    relay.add_argument("--seed", type=int, default=0)
+    relay.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    relay.set_defaults(func=cmd_relay)

@@ -1,0 +1,105 @@
+"""``teleforce relay``: a user-space TCP relay that impairs a Zenoh link (delay, jitter, loss,
+blackouts, bandwidth), for hosts without ``tc netem``.
+
+Put it in the path: the master connects to the relay, the relay connects to the slave. Each
+direction gets its own ``common.impairment.Channel`` (with half the added round trip). A TCP
+stream cannot lose bytes, so on TCP a lost segment costs a retransmission (``RTO_S`` more delay)
+and a blackout stalls the stream until it ends; bytes stay in order (a late chunk holds back the
+ones behind it), exactly what a TCP link does on a lossy network.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+
+from common.impairment import Channel, Schedule
+
+log = logging.getLogger("teleforce.relay")
+RTO_S = 0.2  # TCP's minimum retransmission timeout on Linux
+
+
+class StreamChannel:
+    """In-order delivery times for a byte stream through an impairment Channel."""
+
+    def __init__(self, channel: Channel) -> None:
+        self.channel = channel
+        self._last_s = 0.0
+
+    def arrival(self, now_s: float, size: int) -> float:
+        stage, imp = self.channel.schedule.at(now_s)
+        when = self.channel.decide(now_s, size)
+        if when is None:  # lost: a blackout holds the stream, a dropped segment is resent
+            if imp.blackout_s > 0.0 and now_s < stage.at_s + imp.blackout_s:
+                when = stage.at_s + imp.blackout_s + imp.delay_ms * 1e-3
+            else:
+                when = now_s + RTO_S + imp.delay_ms * 1e-3
+        self._last_s = max(self._last_s, when)
+        return self._last_s
+
+
+async def _pump(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, channel: StreamChannel,
+                t0: float) -> None:
+    queue: asyncio.Queue = asyncio.Queue()
+
+    async def deliver() -> None:
+        while True:
+            item = await queue.get()
+            if item is None:
+                break
+            when, data = item
+            delay = when - (time.monotonic() - t0)
+            if delay > 0:
+                await asyncio.sleep(delay)
+            writer.write(data)
+            await writer.drain()
+
+    task = asyncio.create_task(deliver())
+    try:
+        while data := await reader.read(65536):
+            await queue.put((channel.arrival(time.monotonic() - t0, len(data)), data))
+    finally:
+        await queue.put(None)
+        try:
+            await task
+        except (ConnectionError, asyncio.CancelledError):
+            pass
+        writer.close()
+
+
+async def serve(listen: tuple[str, int], target: tuple[str, int], up: Schedule, down: Schedule,
+                seed: int = 0, stop: asyncio.Event | None = None) -> None:
+    """Relay every connection to ``listen`` onto ``target``; ``up`` impairs listen → target."""
+    t0 = time.monotonic()
+    counter = [0]
+
+    async def handle(client_r: asyncio.StreamReader, client_w: asyncio.StreamWriter) -> None:
+        counter[0] += 1
+        k = counter[0]
+        try:
+            server_r, server_w = await asyncio.open_connection(*target)
+        except OSError as exc:
+            log.warning("cannot reach %s:%d: %s", *target, exc)
+            client_w.close()
+            return
+        log.info("connection %d: %s → %s:%d", k, client_w.get_extra_info("peername"), *target)
+        a = StreamChannel(Channel(up, seed=2 * seed + 2 * k))
+        b = StreamChannel(Channel(down, seed=2 * seed + 2 * k + 1))
+        await asyncio.gather(_pump(client_r, server_w, a, t0), _pump(server_r, client_w, b, t0),
+                             return_exceptions=True)
+
+    server = await asyncio.start_server(handle, *listen)
+    log.info("relay %s:%d → %s:%d", *listen, *target)
+    async with server:
+        if stop is None:
+            await server.serve_forever()
+        else:
+            await stop.wait()
+
+
+def parse_address(text: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"expected HOST:PORT, got {text!r}")
+    return host, int(port)

@@ -1,0 +1,107 @@
+"""Two hosts in network namespaces, the Zenoh link through the impairing relay (needs root).
+
+The slave and the simulated machine run on the `machine` host, the master and the relay on the
+`operator` host; commands and states cross the veth pair through the relay. Nothing shares a
+namespace but the processes of one host.
+"""
+
+import json
+import re
+import signal
+import time
+from datetime import datetime
+
+import pytest
+
+from teleforce.lab import Lab, can_create_namespaces
+
+ok, why = can_create_namespaces()
+pytestmark = [pytest.mark.netns, pytest.mark.skipif(not ok, reason=f"needs network namespaces: {why}")]
+SLAVE_PORT, RELAY_PORT = 7447, 7000
+
+
+@pytest.fixture
+def lab(tmp_path):
+    with Lab(subnet=78) as lab:
+        machine = lab.address["machine"]
+        lab.start("machine", ["slave", "--listen", f"tcp/{machine}:{SLAVE_PORT}"], tmp_path / "slave.log")
+        lab.start("machine", ["sim", "--connect", f"tcp/{machine}:{SLAVE_PORT}", "--no-zenoh"], tmp_path / "sim.log")
+        yield lab, tmp_path
+
+
+def start_master(lab, tmp, name):
+    master = lab.start("operator", ["master", "--operator", "lines", "--no-gossip", "--connect",
+                                    f"tcp/127.0.0.1:{RELAY_PORT}", "--stats", str(tmp / f"{name}.json")],
+                       tmp / f"{name}.log", stdin=__import__("subprocess").PIPE)
+    return master
+
+
+def say(master, *lines):
+    for line in lines:
+        master.stdin.write(line + "\n")
+    master.stdin.flush()
+
+
+def engage(master):
+    say(master, "stick 0", "enable 0")
+    for _ in range(8):  # like an operator: press again until the link is up
+        time.sleep(0.4)
+        say(master, "enable 0")
+        time.sleep(0.2)
+        say(master, "enable 1")
+    say(master, "stick 0.3")
+
+
+def finish(master):
+    master.send_signal(signal.SIGINT)
+    master.wait(timeout=20)
+
+
+@pytest.mark.parametrize("delay_ms", [0, 50, 150])
+def test_measured_rtt_follows_the_injected_delay(lab, delay_ms):
+    lab, tmp = lab
+    relay = lab.start("operator", ["relay", "--listen", f"127.0.0.1:{RELAY_PORT}", "--target",
+                                   f"{lab.address['machine']}:{SLAVE_PORT}", "--delay-ms", str(delay_ms)],
+                      tmp / "relay.log")
+    master = start_master(lab, tmp, "master")
+    time.sleep(1.0)
+    engage(master)
+    time.sleep(3.0)
+    finish(master)
+    stats = json.loads((tmp / "master.json").read_text())
+    rtt = stats["rtt_lifetime_ms"]
+    assert rtt["n"] > 200, (tmp / "master.log").read_text()[-2000:]
+    print(f"\n  added {delay_ms} ms: measured RTT p50 {rtt['p50']:.2f} ms, p99 {rtt['p99']:.2f} ms")
+    assert rtt["p50"] == pytest.approx(delay_ms + 1.0, abs=4.0)  # the stack adds about half a millisecond
+    assert "connection" in (tmp / "relay.log").read_text()  # the link went through the relay
+    relay.send_signal(signal.SIGINT)
+
+
+def _log_times(text, pattern):
+    return [datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S,%f").timestamp()
+            for m in re.finditer(r"^(\S+ \S+) slave INFO " + pattern, text, re.M)]
+
+
+def test_blackout_trips_the_failsafe_and_the_machine_stays_stopped(lab):
+    lab, tmp = lab
+    schedule = tmp / "blackout.toml"
+    schedule.write_text("[[stage]]\nat_s = 0\n\n[[stage]]\nat_s = 6\nblackout_s = 0.5\n\n[[stage]]\nat_s = 6.5\n")
+    lab.start("operator", ["relay", "--listen", f"127.0.0.1:{RELAY_PORT}", "--target",
+                           f"{lab.address['machine']}:{SLAVE_PORT}", "--schedule", str(schedule)], tmp / "relay.log")
+    master = start_master(lab, tmp, "master")
+    time.sleep(1.0)
+    engage(master)  # about 4.8 s: running before the blackout at 6 s
+    time.sleep(3.0)  # through the blackout, stick still out and enable held
+    log = (tmp / "slave.log").read_text()
+    stops = _log_times(log, r"stopped: .*cmd_timeout")
+    runs = _log_times(log, r"running")
+    assert runs and stops and max(stops) > max(runs), log[-3000:]  # tripped after it last ran
+    reenable_at = time.time()
+    say(master, "stick 0", "enable 0")
+    time.sleep(0.3)
+    say(master, "enable 1")
+    time.sleep(1.0)
+    log = (tmp / "slave.log").read_text()
+    runs_after = [t for t in _log_times(log, r"running") if t > max(stops)]
+    assert runs_after and min(runs_after) >= reenable_at - 0.01, log[-3000:]  # only the re-enable restarted it
+    finish(master)
