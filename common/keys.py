@@ -36,6 +36,14 @@ class Keys:
         return f"{self.root}/state"
 
     @property
+    def reaction(self) -> str:
+        return f"{self.root}/reaction"
+
+    @property
+    def everything(self) -> str:
+        return f"{self.root}/**"
+
+    @property
     def event(self) -> str:
         return f"{self.root}/event"
 

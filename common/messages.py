@@ -163,6 +163,26 @@ class State(Message):
 
 
 @dataclass(frozen=True, slots=True)
+class Reaction(Message):
+    """master → anyone, per state used: what the control law computed from it (display, replay)."""
+
+    master: str
+    mode: str  # the control law: conventional or improved
+    state_seq: int  # the state this was computed from
+    state_rx_ns: int  # master's monotonic clock when that state arrived (the law's time)
+    y_m: float  # the glove stick command Y_m the law used
+    gain: float  # T
+    f_pre_n: float
+    t_r: tuple[float, ...]  # reaction torque per axis, units of τ_0r
+    k_tm: int
+    object_class: str  # none, undetermined, soft, hard
+
+    SPEC: ClassVar = {"master": _str(), "mode": _str(), "state_seq": _int(0, U63), "state_rx_ns": _int(0, U63),
+                      "y_m": _float(-1.0, 1.0), "gain": _float(0.0, 1.0), "f_pre_n": _float(-1e7, 1e7),
+                      "t_r": _floats(-1.0, 1.0), "k_tm": _int(1, 1000), "object_class": _str()}
+
+
+@dataclass(frozen=True, slots=True)
 class Event(Message):
     """Either side, on every transition worth a log line: fail-safe trips, alarms, rejections."""
 

@@ -4,7 +4,8 @@ Each cycle (500 Hz by default): take the newest state, reject malformed or stale
 measure the round trip from its echo (master clock only; the slave's hold time subtracted);
 run the reaction law on each new state; and build the command. No fresh state for
 ``state_timeout_s`` → torque to zero (centring spring only), an alarm, and enable dropped until
-the operator re-enables (``master.safety``); an e-stop input latches.
+the operator re-enables (``master.safety``); an e-stop input latches. The latency policy
+(``master.latency_policy``) warns, degrades (sticks and torque scaled down) or stops on the RTT.
 
 The reaction law runs on the fork glove, the paper's axis. Swing, boom and arm get no reaction
 torque yet: their thresholds need their own f_pre curves and, for boom and arm, gravity
@@ -21,6 +22,7 @@ from common.messages import Command, DecodeError, RejectCounter, State
 from master.law_config import ControlLawConfig
 from master.operator import LinkStatus, OperatorInput
 from master.reaction import AxisReaction, ReactionSample
+from master.latency_policy import LatencyPolicy, LatencyPolicyConfig
 from master.safety import OperatorLatch
 
 ZERO = (0.0,) * len(AXES)
@@ -32,6 +34,7 @@ class MasterConfig:
     rate_hz: float = 500.0
     state_timeout_s: float = 0.1
     law: ControlLawConfig = field(default_factory=ControlLawConfig)
+    latency: LatencyPolicyConfig = field(default_factory=LatencyPolicyConfig)
 
 
 class MasterCore:
@@ -48,6 +51,7 @@ class MasterCore:
         self.t_r = ZERO
         self.alarm = "no state"
         self.latch = OperatorLatch()
+        self.policy = LatencyPolicy(cfg.latency)
 
     def on_state(self, now_ns: int, payload: bytes) -> State | None:
         """Decode and account a state; returns it when it is new (the one to use)."""
@@ -85,17 +89,25 @@ class MasterCore:
             return ZERO
         self.alarm = ""
         self.link.on_use(now_ns * 1e-9, (now_ns - self.state_rx_ns) * 1e-9)
-        return self.t_r
+        scale = self.policy.scale
+        return self.t_r if scale == 1.0 else tuple(t * scale for t in self.t_r)
 
     def command(self, now_ns: int, op: OperatorInput) -> Command:
-        switches = self.latch.update(op.enable, op.estop, self.fresh(now_ns))
+        before = self.policy.level
+        level = self.policy.update(self.link.last_rtt_ms)
+        if level != before:
+            self.latch.events.append(("latency", f"RTT {self.link.last_rtt_ms:.1f} ms: {before} -> {level}"))
+        # Above the stop threshold the link counts as lost: enable drops until the operator re-enables.
+        switches = self.latch.update(op.enable, op.estop, self.fresh(now_ns) and not self.policy.stop)
+        scale = self.policy.scale
+        y_m = op.y_m if scale == 1.0 else tuple(y * scale for y in op.y_m)
         self.seq += 1
         self.sent += 1
-        return Command(seq=self.seq, master=self.cfg.master_id, stamp_ns=now_ns, y_m=op.y_m,
+        return Command(seq=self.seq, master=self.cfg.master_id, stamp_ns=now_ns, y_m=y_m,
                        enable=switches.enable, estop=switches.estop, rtt_ms=round(self.link.last_rtt_ms, 4))
 
     def status(self) -> LinkStatus:
         s = self.state
-        return LinkStatus(alarm=self.alarm, need_reenable=self.latch.need_reenable,
+        return LinkStatus(alarm=self.alarm, need_reenable=self.latch.need_reenable, latency_level=self.policy.level,
                           estop_latched=self.latch.estop_latched,
                           slave_safety=s.safety if s else "unknown", slave_faults=s.faults if s else ())

@@ -18,7 +18,7 @@ from common.axes import GLOVE
 from common.glove import D_OPEN_M
 from common.glove import normalised_distance as _D
 from common.keys import Keys
-from common.messages import Event, LatencyReport, SimObject
+from common.messages import Event, LatencyReport, Reaction, SimObject
 from common.rate import Rate
 from common.transport import ZenohConfig, open_session
 from master.core import MasterConfig, MasterCore
@@ -43,6 +43,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
         latency_pub = session.publisher(keys.latency("master"), real_time=False)
         event_pub = session.publisher(keys.event, real_time=False)
         object_pub = session.publisher(keys.sim_object, real_time=False)
+        reaction_pub = session.publisher(keys.reaction, real_time=False)
         session.token(keys.alive("master", cfg.master_id))
         published_object: str | None = None
         last_object_put = 0.0
@@ -68,6 +69,8 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
             cmd_pub.put(core.command(time.monotonic_ns(), op).encode())  # stamped as it leaves
             if new_state is not None:
                 sample = core.react(now_ns, op.y_m[GLOVE])
+                reaction_pub.put(Reaction(cfg.master_id, cfg.law.mode, new_state.seq, core.state_rx_ns, op.y_m[GLOVE], sample.gain,
+                                          sample.f_pre_n, core.t_r, sample.k_tm, sample.object_class.value).encode())
                 if record is not None and scripted is not None and not scripted.done:
                     step = scripted.step
                     s = new_state
@@ -105,6 +108,6 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
 def _stats(core: MasterCore, rate: Rate, now: float) -> dict:
     return {**core.link.summary(now), "loop": rate.summary(now), "commands_sent": core.sent,
             "states_received": core.link.states.received, "rejected": dict(core.rejected.by_reason),
-            "alarm": core.alarm, "t_r_glove": core.t_r[GLOVE],
+            "alarm": core.alarm, "latency_level": core.policy.level, "t_r_glove": core.t_r[GLOVE],
             "k_tm": core.sample.k_tm if core.sample else 1,
             "object_class": core.sample.object_class.value if core.sample else "none"}

@@ -4,7 +4,8 @@ They talk as on a real site: Zenoh between master and slave (the slave listening
 tcp/127.0.0.1:7447), CAN between slave and machine (udp_multicast on loopback). The master's
 simulated operator plays the paper's grasping scenario in real time; a status line shows the
 link and the grasp live. At the end (or on Ctrl-C) all three are stopped and the run's results
-are written: summary.json and timeline.csv, in the offline experiment's format.
+are written: summary.json and timeline.csv, in the offline experiment's format, and run.mcap,
+every message of the run (``teleforce record``), which ``teleforce replay`` checks.
 """
 
 from __future__ import annotations
@@ -76,7 +77,8 @@ class _Watch:
             m, safety, faults = self.master, self.safety, self.faults
         rtt = m.get("rtt_ms", {})
         p50, p99 = rtt.get("p50"), rtt.get("p99")
-        rtt_text = f"RTT p50 {p50:.2f} ms p99 {p99:.2f} ms" if p50 is not None else "RTT -"
+        rtt_text = (f"RTT p50 {p50:.2f} ms p99 {p99:.2f} ms ({m.get('latency_level', '?')})"
+                    if p50 is not None else "RTT -")
         safety_text = safety if not faults else f"{safety} ({', '.join(faults)})"
         return (f"t {elapsed_s:5.1f} s | {rtt_text} | T_r {m.get('t_r_glove', 0.0):+.2f} k_tm {m.get('k_tm', 1)} "
                 f"{m.get('object_class', 'none'):12} | slave {safety_text}")
@@ -95,7 +97,7 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
         master_cmd += ["--duration-s", str(duration_s)]
     if config is not None:
         master_cmd += ["--config", str(config)]
-    logs = {name: (out / f"{name}.log").open("w") for name in ("slave", "sim", "master")}
+    logs = {name: (out / f"{name}.log").open("w") for name in ("slave", "sim", "master", "record")}
     procs: dict[str, subprocess.Popen] = {}
     watch = _Watch()
     started = time.monotonic()
@@ -106,6 +108,9 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
                                           stdout=logs["slave"], stderr=subprocess.STDOUT, env=ENV)
         procs["sim"] = subprocess.Popen([*base, "sim", "--connect", endpoint, *common, *can],
                                         stdout=logs["sim"], stderr=subprocess.STDOUT, env=ENV)
+        procs["record"] = subprocess.Popen([*base, "record", "--connect", endpoint, *common, "--out",
+                                            str(out / "run.mcap")], stdout=logs["record"], stderr=subprocess.STDOUT,
+                                           env=ENV)
         keys = Keys(machine)
         with open_session(ZenohConfig(connect=(endpoint,), listen=("tcp/127.0.0.1:0",))) as session:
             session.subscribe(keys.latency("master"), watch.on_latency)
@@ -131,7 +136,7 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
                 failsafe_events -= 1  # the operator ended the session: the deadman let go at the end
             (out / "events.log").write_text("\n".join(watch.events) + "\n")
     finally:
-        for name in ("master", "sim", "slave"):
+        for name in ("master", "record", "sim", "slave"):
             p = procs.get(name)
             if p is not None and p.poll() is None:
                 p.send_signal(signal.SIGINT)

@@ -191,6 +191,7 @@ def add_role_parsers(sub) -> None:
     add_zenoh_flags(master, listens=False)
     master.set_defaults(func=cmd_master)
     add_relay_parser(sub)
+    add_record_parsers(sub)
 
 
 def cmd_relay(args: argparse.Namespace) -> int:
@@ -246,3 +247,50 @@ def add_relay_parser(sub) -> None:
     relay.add_argument("--seed", type=int, default=0)
     relay.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     relay.set_defaults(func=cmd_relay)
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from teleforce.record import record
+
+    _logging(args, "record")
+    count = record(args.out, Keys(args.machine), zenoh_config(args, listens=False), _stop_on_signals(),
+                   duration_s=args.duration_s)
+    print(f"recorded {count} messages to {args.out}")
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from teleforce.configs import law_config
+    from teleforce.record import replay
+
+    try:
+        result = replay(args.file, law_config(args.config), Keys(args.machine))
+    except (OSError, ValueError) as exc:
+        print(f"teleforce replay: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(result, indent=2))
+    same = result["compared"] > 0 and result["max_abs_torque_difference"] <= args.tolerance
+    print("replay reproduces the recorded torques" if same else "replay DIFFERS from the recorded torques")
+    return 0 if same else 1
+
+
+def add_record_parsers(sub) -> None:
+    rec = sub.add_parser(
+        "record", help="record all of a machine's Zenoh traffic to an MCAP file",
+        description="Subscribe to teleforce/<machine>/** and write every message, decoded to JSON with a JSON "
+                    "Schema per message type (one channel per key), to an MCAP file any MCAP viewer opens. "
+                    "Stops on Ctrl-C or after --duration-s.")
+    rec.add_argument("--out", type=Path, required=True, metavar="FILE", help="the MCAP file to write")
+    rec.add_argument("--duration-s", type=float, metavar="S", help="stop after S seconds")
+    add_zenoh_flags(rec, listens=False)
+    rec.set_defaults(func=cmd_record)
+    rep = sub.add_parser(
+        "replay", help="feed a recording's states through the control law and compare the torques",
+        description="Read an MCAP file written by `teleforce record`, run every recorded state through the "
+                    "master's control law with the stick command and times the master used, and compare with "
+                    "the recorded torques. Exit status 0 when they agree within --tolerance, 1 when not.")
+    rep.add_argument("file", type=Path, help="the MCAP file")
+    rep.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table (the master's)")
+    rep.add_argument("--machine", default=DEFAULT_MACHINE, help=f"machine name in the keys (default {DEFAULT_MACHINE})")
+    rep.add_argument("--tolerance", type=float, default=1e-9, help="largest torque difference accepted")
+    rep.set_defaults(func=cmd_replay)

@@ -89,3 +89,35 @@ def test_torque_responds_to_the_grasp(demos):
                               if r["phase"] == "A" and float(r["T_r"]) != 0.0][:10]
     assert max(grasping) > 0.9
     assert min(t for t in grasping if t > 0) >= 0.17 - 1e-6
+
+
+def test_the_run_is_recorded_to_mcap_and_replays(demos):
+    import json as _json
+
+    from mcap.reader import make_reader
+
+    summary, out, _ = demos["improved"]
+    topics = {}
+    with open(out / "run.mcap", "rb") as fh:
+        for schema, channel, message in make_reader(fh).iter_messages():
+            assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
+            topics.setdefault(channel.topic, []).append(_json.loads(message.data))
+    root = "teleforce/ex5"
+    assert {f"{root}/cmd", f"{root}/state", f"{root}/reaction", f"{root}/event", f"{root}/latency/master",
+            f"{root}/latency/slave", f"{root}/sim/object"} <= set(topics)
+    assert not [t for t in topics if t.endswith("#raw")]  # every channel decoded
+    assert len(topics[f"{root}/state"]) > 5000 and topics[f"{root}/cmd"][0]["y_m"] is not None
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "replay", str(out / "run.mcap")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    result = _json.loads(proc.stdout[:proc.stdout.rindex("}") + 1])
+    assert result["compared"] > 5000 and result["max_abs_torque_difference"] == 0.0
+
+
+def test_replay_detects_a_different_control_law(demos, tmp_path):
+    summary, out, _ = demos["improved"]
+    cfg = tmp_path / "law.toml"
+    cfg.write_text("[law]\nt_s = 0.3\n")
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "replay", str(out / "run.mcap"), "--config", str(cfg)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1 and "DIFFERS" in proc.stdout

@@ -155,3 +155,15 @@ class TestOperatorLatch:
         s = latch.update(True, False, True)
         assert not s.estop and s.enable
         assert [k for k, _ in latch.events] == ["clear", "estop", "clear"]
+
+
+def test_latency_policy_levels_actions_and_hysteresis():
+    from master.latency_policy import LatencyPolicy
+
+    p = LatencyPolicy()
+    assert [p.update(r) for r in (10, 120, 210, 260)] == ["ok", "warn", "degrade", "stop"]
+    assert p.stop and p.update(240) == "stop"  # within 10 % of the stop threshold: stays
+    assert p.update(200) == "degrade" and p.scale == 0.5 and not p.stop
+    assert p.update(185) == "degrade" and p.update(170) == "warn" and p.scale == 1.0
+    assert p.update(-1.0) == "warn"  # unknown RTT keeps the level
+    assert p.update(50) == "ok"
