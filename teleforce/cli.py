@@ -56,6 +56,13 @@ def _floats(text: str) -> list[float]:
 
 
 def _cmd_experiment_latency(args: argparse.Namespace) -> int:
+    if args.live:
+        from teleforce.experiments.latency_live import run_live_sweep
+
+        results = run_live_sweep(args.out, args.delays, args.control, args.trials, args.jitter_ms, args.loss,
+                                 law_config(args.config), config=args.config, duration_s=args.live_duration_s)
+        print(f"wrote {args.out}/results.csv, report.md and plots ({len(results)} live runs)")
+        return 0
     from teleforce.experiments.latency import run_sweep
 
     results = run_sweep(args.out, args.delays, args.control, args.trials, args.jitter_ms, args.loss,
@@ -158,9 +165,10 @@ def build_parser() -> argparse.ArgumentParser:
         "latency", help="sweep network delay, jitter and loss; report what the operator feels",
         description="Run the paper's scenario with the operator's hand-stick model under added network "
                     "delay (round trip, split between the directions), jitter and loss, for each control "
-                    "and trial, modelling the network inside one process in simulated time: fast and seeded. "
-                    "Writes results.csv, report.md and plots. (To run the real processes across hosts "
-                    "through an impaired link, put `teleforce relay` in the master's path.)")
+                    "and trial. --simulated (default) models the network inside one process in simulated "
+                    "time: fast and seeded. --live runs the real processes on two network-namespace hosts "
+                    "with `teleforce relay` in the Zenoh link, in real time (about a minute per condition; "
+                    "root). Writes results.csv, report.md and plots.")
     lat.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
     lat.add_argument("--delays", type=_floats, default=[0, 50, 100, 150, 200, 250, 300], metavar="MS,MS,...",
                      help="added round-trip delays in ms (default 0,50,...,300)")
@@ -171,7 +179,11 @@ def build_parser() -> argparse.ArgumentParser:
     lat.add_argument("--trials", type=int, default=1, help="trials per condition (default 1)")
     lat.add_argument("--rtt-budget-ms", type=float, default=250.0, help="the slave's RTT stop budget (default 250)")
     lat.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table")
-    lat.add_argument("--simulated", action="store_true", help="simulated time in one process (the only mode so far)")
+    mode = lat.add_mutually_exclusive_group()
+    mode.add_argument("--simulated", action="store_true", help="simulated time, one process (default)")
+    mode.add_argument("--live", action="store_true", help="real processes through the relay, in real time (root)")
+    lat.add_argument("--live-duration-s", type=float, metavar="S",
+                     help="--live: stop each condition after S seconds (default: the whole scenario)")
     lat.set_defaults(func=_cmd_experiment_latency)
 
     cal = sub.add_parser("calibrate", help="calibrations from the paper",

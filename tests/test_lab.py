@@ -105,3 +105,20 @@ def test_blackout_trips_the_failsafe_and_the_machine_stays_stopped(lab):
     runs_after = [t for t in _log_times(log, r"running") if t > max(stops)]
     assert runs_after and min(runs_after) >= reenable_at - 0.01, log[-3000:]  # only the re-enable restarted it
     finish(master)
+
+
+def test_live_sweep_runs_the_real_processes_through_the_relay(tmp_path):
+    import csv
+    import subprocess
+    import sys
+
+    out = tmp_path / "live"
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "experiment", "latency", "--live", "--out", str(out),
+                           "--delays", "60", "--control", "improved", "--live-duration-s", "8"],
+                          capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    with (out / "results.csv").open() as fh:
+        (row,) = list(csv.DictReader(fh))
+    assert float(row["rtt_p50_ms"]) == pytest.approx(61.0, abs=4.0)
+    assert (out / "report.md").exists() and (out / "live-compression-and-rtt.png").exists()
+    assert (out / "improved-60ms-0" / "timeline.csv").exists()  # what the master recorded live

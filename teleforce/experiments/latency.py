@@ -138,10 +138,11 @@ def _plots(out: Path, results: list[dict], traces: dict, controls: list[str], tr
 
 
 def _report(out: Path, results: list[dict], plots: list[str], controls: list[str], jitter_ms: float,
-            loss_pct: float, trials: int, rtt_budget_ms: float, wall_s: float) -> None:
+            loss_pct: float, trials: int, rtt_budget_ms: float, wall_s: float,
+            mode: str = "simulated time; the paper's scenario with the operator's hand–stick model") -> None:
     delays = sorted({r["delay_ms"] for r in results})
     lines = ["# Latency sweep", "",
-             f"Simulated time; the paper's scenario with the operator's hand–stick model; added round-trip "
+             f"{mode[0].upper() + mode[1:]}; added round-trip "
              f"delay split evenly between the two directions; jitter σ {jitter_ms:g} ms per direction "
              f"(Gaussian, clipped at −2σ); loss {loss_pct:g} % per message; {trials} trial(s) per condition; "
              f"the slave's RTT stop budget {rtt_budget_ms:g} ms. Swept in {wall_s:.1f} s of wall time.", "",

@@ -1,0 +1,137 @@
+"""``teleforce experiment latency --live``: the real processes, two namespace hosts, the relay.
+
+Per condition a fresh two-host lab (``teleforce.lab``): the slave and the simulated machine on
+the machine host, the master and ``teleforce relay`` on the operator host; the master's command
+and state link goes through the relay, which adds the condition's delay, jitter and loss; the
+object requests go straight to the simulated machine (they are the experiment's stage hands,
+not teleoperation traffic). The master's simulated operator plays the paper's scenario in real
+time (about a minute per condition). Results come from what the master recorded.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+
+from master.arm_model import oscillation_energy
+from master.law_config import ControlLawConfig
+from master.scenario import PAPER_OBJECT_WIDTHS_M
+from teleforce.experiments.latency import RESULT_COLUMNS, _report, progress
+from teleforce.lab import Lab, can_create_namespaces
+
+SLAVE_PORT, SIM_PORT, RELAY_PORT = 7447, 7448, 7000
+
+
+def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitter_ms: float, loss_pct: float,
+                       config: Path | None, duration_s: float | None) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    machine = lab.address["machine"]
+    lab.start("machine", ["slave", "--listen", f"tcp/{machine}:{SLAVE_PORT}"], out / "slave.log")
+    lab.start("machine", ["sim", "--connect", f"tcp/{machine}:{SLAVE_PORT}", "--listen", f"tcp/{machine}:{SIM_PORT}"],
+              out / "sim.log")
+    relay = lab.start("operator", ["relay", "--listen", f"127.0.0.1:{RELAY_PORT}", "--target",
+                                   f"{machine}:{SLAVE_PORT}", "--delay-ms", str(delay_ms), "--jitter-ms",
+                                   str(jitter_ms), "--loss", str(loss_pct)], out / "relay.log")
+    time.sleep(1.0)
+    args = ["master", "--no-gossip", "--connect", f"tcp/127.0.0.1:{RELAY_PORT}", "--connect",
+            f"tcp/{machine}:{SIM_PORT}", "--control", control, "--record", str(out), "--exit-when-done",
+            "--stats", str(out / "master-stats.json")]
+    if duration_s is not None:
+        args += ["--duration-s", str(duration_s)]
+    if config is not None:
+        args += ["--config", str(config)]
+    master = lab.start("operator", args, out / "master.log")
+    master.wait(timeout=(duration_s or 200.0) + 60.0)
+    relay.send_signal(signal.SIGINT)
+    stats = json.loads((out / "master-stats.json").read_text())
+    grasps = json.loads((out / "master.json").read_text())[control]
+    foam = grasps["foam"]["felt_at"]
+    rtt = stats["rtt_lifetime_ms"]
+    trips = _trips((out / "slave.log").read_text())
+    with (out / "timeline.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    t_r = [abs(float(r["T_r"])) for r in rows]
+    grasping = [r for r in rows if r["phase"].startswith("C")]
+    y = np.array([float(r["Y_m"]) for r in grasping])
+    dt = float(np.mean(np.diff([float(r["t_s"]) for r in grasping]))) if len(grasping) > 1 else 0.005
+    return {"delay_ms": delay_ms, "jitter_ms": jitter_ms, "loss_pct": loss_pct, "control": control, "trial": 0,
+            "rtt_p50_ms": rtt.get("p50", float("nan")), "rtt_p99_ms": rtt.get("p99", float("nan")),
+            # the compression the stroke sensor shows: the object's width less the finger distance
+            "foam_compression_felt_m": PAPER_OBJECT_WIDTHS_M["foam"] - (foam["D"] * 0.76) if foam else float("nan"),
+            "foam_felt_t_s": foam["t_s"] if foam else float("nan"),
+            "peak_torque": max(t_r, default=0.0), "oscillation_energy": oscillation_energy(y, dt),
+            "passivity_min_j": float("nan"),  # no hand model in the loop live: the stick is the script's
+            "failsafe_trips": trips, "completed": grasps["foam_stepwise"]["felt_at"] is not None,
+            "sim_time_s": float("nan")}
+
+
+def _trips(slave_log: str) -> int:
+    """Running → stopped transitions in the slave's log, less the operator's let-go at the end."""
+    running, trips, last = False, 0, ""
+    for line in slave_log.splitlines():
+        if " slave INFO running" in line:
+            running = True
+        elif " slave INFO stopped" in line and running:
+            running, trips, last = False, trips + 1, line
+    return trips - 1 if "enable_released" in last else trips
+
+
+def run_live_sweep(out: Path, delays_ms: list[float], controls: list[str], trials: int, jitter_ms: float,
+                   loss_pct: float, law: ControlLawConfig, config: Path | None = None,
+                   duration_s: float | None = None) -> list[dict]:
+    ok, why = can_create_namespaces()
+    if not ok:
+        raise RuntimeError(f"--live needs network namespaces: {why}")
+    out.mkdir(parents=True, exist_ok=True)
+    conditions = [(d, c, t) for d in delays_ms for c in controls for t in range(trials)]
+    results = []
+    started = time.monotonic()
+    for k, (delay, control, trial) in enumerate(conditions):
+        progress(k, len(conditions), f"live {control} {delay:g} ms trial {trial}", started)
+        with Lab(subnet=79) as lab:
+            r = run_condition_live(lab, out / f"{control}-{delay:g}ms-{trial}", control, delay, jitter_ms, loss_pct,
+                                   config, duration_s)
+        r["trial"] = trial
+        results.append(r)
+    progress(len(conditions), len(conditions), "done", started)
+    with (out / "results.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=RESULT_COLUMNS)
+        writer.writeheader()
+        for r in results:
+            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    plots = _live_plots(out, results, controls)
+    _report(out, results, plots, controls, jitter_ms, loss_pct, trials, 250.0, time.monotonic() - started,
+            mode="live: real processes on two namespace hosts, the Zenoh link through teleforce relay")
+    return results
+
+
+def _live_plots(out: Path, results: list[dict], controls: list[str]) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    delays = sorted({r["delay_ms"] for r in results})
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    for control in controls:
+        rows = [[r for r in results if r["control"] == control and r["delay_ms"] == d] for d in delays]
+        ax1.plot(delays, [sum(r["foam_compression_felt_m"] for r in rs) / len(rs) * 100 for rs in rows], "o-",
+                 label=control)
+        ax2.plot(delays, [sum(r["rtt_p50_ms"] for r in rs) / len(rs) for rs in rows], "o-", label=control)
+    ax2.plot(delays, delays, "k:", lw=0.8, label="added")
+    ax1.set_xlabel("added round-trip delay [ms]")
+    ax1.set_ylabel("foam compression when felt [cm]")
+    ax2.set_xlabel("added round-trip delay [ms]")
+    ax2.set_ylabel("measured RTT p50 [ms]")
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "live-compression-and-rtt.png", dpi=100)
+    plt.close(fig)
+    return ["live-compression-and-rtt.png"]
