@@ -4,9 +4,9 @@ One model serves both the simulated latency experiments (messages delivered in s
 and the live relay (packets forwarded in real time), so both inject exactly the same network.
 ``decide`` is a pure function of the schedule, the time, the packet size and a seeded RNG.
 
-Jitter is Gaussian with standard deviation ``jitter_ms`` around the constant delay, truncated at
-zero extra delay below the constant minus two standard deviations (a stated, bounded
-distribution); loss is independent per packet (Bernoulli); a blackout drops everything for its
+Jitter is an extra delay drawn from a Gaussian of standard deviation ``jitter_ms``, clipped below
+at −2σ, and the total delay is never negative (a stated, bounded distribution); loss is
+independent per packet (Bernoulli); a blackout drops everything for its
 duration; the bandwidth cap queues packets behind each other at ``bandwidth_kbps``.
 A schedule file (TOML) lists stages ``[[stage]]`` with ``at_s`` and any of the fields below; each
 stage holds from its time until the next.

@@ -33,10 +33,8 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
     core = MasterCore(cfg)
     source = f"master/{cfg.master_id}"
     rows: list[dict] = []
-    grasps = GraspRecord(0.17)
     scripted = device if isinstance(device, ScriptedDevice) else None
-    if scripted is not None:
-        grasps = GraspRecord(scripted.op.cfg.perception_threshold)
+    grasps = GraspRecord(scripted.op.cfg.perception_threshold if scripted else cfg.law.t_s)
     with open_session(zenoh_cfg) as session:
         cmd_pub = session.publisher(keys.cmd)
         state_inbox = session.inbox(keys.state)

@@ -56,6 +56,7 @@ class ClosedLoop:
         self._cylinders = [c.geometry for c in self.cfg.machine.cylinders]
         self.t_s = 0.0
         self._last_t_r = 0.0
+        self._ydot = [0.0] * len(AXES)  # the slave's velocity estimates, from the last sense()
 
     @property
     def last_t_r(self) -> float:

@@ -54,11 +54,7 @@ def run_sweep(out: Path, delays_ms: list[float], controls: list[str], trials: in
         results.append(r)
     if show_progress:
         progress(len(conditions), len(conditions), "done", started)
-    with (out / "results.csv").open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=RESULT_COLUMNS)
-        writer.writeheader()
-        for r in results:
-            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    write_results(out / "results.csv", results)
     plots = _plots(out, results, traces, controls, trace_delays)
     _report(out, results, plots, controls, jitter_ms, loss_pct, trials, rtt_budget_ms, time.monotonic() - started)
     return results
@@ -76,32 +72,53 @@ def _mean(rows: list[dict], key: str) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
-def _plots(out: Path, results: list[dict], traces: dict, controls: list[str], trace_delays: list[float]) -> list[str]:
+def plot_against_delay(path: Path, results: list[dict], controls: list[str], right_key: str, right_label: str,
+                       right_title: str, diagonal: bool = False) -> None:
+    """Two panels against the added delay, a line per control: foam compression when felt, and
+    ``right_key`` (``diagonal`` draws y = x on the right, for a measured delay)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     delays = sorted({r["delay_ms"] for r in results})
-    files = []
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     for control in controls:
         rows = [[r for r in results if r["control"] == control and r["delay_ms"] == d] for d in delays]
         ax1.plot(delays, [_mean(rs, "foam_compression_felt_m") * 100 for rs in rows], "o-", label=control)
-        ax2.plot(delays, [_mean(rs, "oscillation_energy") for rs in rows], "o-", label=control)
-    ax1.set_xlabel("added round-trip delay [ms]")
-    ax1.set_ylabel("foam compression when felt [cm]")
+        ax2.plot(delays, [_mean(rs, right_key) for rs in rows], "o-", label=control)
+    if diagonal:
+        ax2.plot(delays, delays, "k:", lw=0.8, label="added")
     ax1.set_title("How far the foam is crushed before it is felt")
-    ax2.set_xlabel("added round-trip delay [ms]")
-    ax2.set_ylabel("stick oscillation power above 1.5 Hz")
-    ax2.set_title("Stability measure (higher: more oscillation)")
+    ax1.set_ylabel("foam compression when felt [cm]")
+    ax2.set_title(right_title)
+    ax2.set_ylabel(right_label)
     for ax in (ax1, ax2):
+        ax.set_xlabel("added round-trip delay [ms]")
         ax.grid(alpha=0.3)
         ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "compression-vs-delay.png", dpi=100)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
-    files.append("compression-vs-delay.png")
+
+
+def write_results(path: Path, results: list[dict]) -> None:
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=RESULT_COLUMNS)
+        writer.writeheader()
+        for r in results:
+            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+
+
+def _plots(out: Path, results: list[dict], traces: dict, controls: list[str], trace_delays: list[float]) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = ["compression-vs-delay.png"]
+    plot_against_delay(out / files[0], results, controls, "oscillation_energy", "stick oscillation power above 1.5 Hz",
+                       "Stability measure (higher: more oscillation)")
 
     fig, ax = plt.subplots(figsize=(8, 4))
     for d in trace_delays:

@@ -21,7 +21,7 @@ import numpy as np
 from master.arm_model import oscillation_energy
 from master.law_config import ControlLawConfig
 from master.scenario import PAPER_OBJECT_WIDTHS_M
-from teleforce.experiments.latency import RESULT_COLUMNS, _report, progress
+from teleforce.experiments.latency import _report, plot_against_delay, progress, write_results
 from teleforce.lab import Lab, can_create_namespaces
 
 SLAVE_PORT, SIM_PORT, RELAY_PORT = 7447, 7448, 7000
@@ -99,11 +99,7 @@ def run_live_sweep(out: Path, delays_ms: list[float], controls: list[str], trial
         r["trial"] = trial
         results.append(r)
     progress(len(conditions), len(conditions), "done", started)
-    with (out / "results.csv").open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=RESULT_COLUMNS)
-        writer.writeheader()
-        for r in results:
-            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    write_results(out / "results.csv", results)
     plots = _live_plots(out, results, controls)
     _report(out, results, plots, controls, jitter_ms, loss_pct, trials, 250.0, time.monotonic() - started,
             mode="live: real processes on two namespace hosts, the Zenoh link through teleforce relay")
@@ -111,27 +107,6 @@ def run_live_sweep(out: Path, delays_ms: list[float], controls: list[str], trial
 
 
 def _live_plots(out: Path, results: list[dict], controls: list[str]) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    delays = sorted({r["delay_ms"] for r in results})
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
-    for control in controls:
-        rows = [[r for r in results if r["control"] == control and r["delay_ms"] == d] for d in delays]
-        ax1.plot(delays, [sum(r["foam_compression_felt_m"] for r in rs) / len(rs) * 100 for rs in rows], "o-",
-                 label=control)
-        ax2.plot(delays, [sum(r["rtt_p50_ms"] for r in rs) / len(rs) for rs in rows], "o-", label=control)
-    ax2.plot(delays, delays, "k:", lw=0.8, label="added")
-    ax1.set_xlabel("added round-trip delay [ms]")
-    ax1.set_ylabel("foam compression when felt [cm]")
-    ax2.set_xlabel("added round-trip delay [ms]")
-    ax2.set_ylabel("measured RTT p50 [ms]")
-    for ax in (ax1, ax2):
-        ax.grid(alpha=0.3)
-        ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "live-compression-and-rtt.png", dpi=100)
-    plt.close(fig)
+    plot_against_delay(out / "live-compression-and-rtt.png", results, controls, "rtt_p50_ms", "measured RTT p50 [ms]",
+                       "Measured round trip through the relay", diagonal=True)
     return ["live-compression-and-rtt.png"]
