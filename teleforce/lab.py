@@ -1,9 +1,11 @@
-"""A two-host lab on one machine: network namespaces joined by a veth pair (needs root).
+"""A lab of hosts on one machine: network namespaces joined by veth pairs (needs root).
 
-``operator`` (the master's host) and ``machine`` (the slave and the simulated machine) each get
-their own namespace, loopback and address on a private /24; processes are started inside them
-with ``ip netns exec``. Everything is torn down on exit, also after a failure. Addresses are
-the lab's own; nothing leaves the machine.
+Two hosts by default, ``operator`` (the master's host) and ``machine`` (the slave and the
+simulated machine), on one private /24; with ``router=True`` a third host, ``router``, sits
+between them on two links (operator–router, router–machine), so operator and machine reach
+each other only through a Zenoh router. Each host gets its own namespace and loopback;
+processes are started inside with ``ip netns exec``. Everything is torn down on exit, also
+after a failure. Addresses are the lab's own; nothing leaves the machine.
 """
 
 from __future__ import annotations
@@ -39,27 +41,39 @@ def _ip(*args: str) -> None:
 
 @dataclass
 class Lab:
-    """Two hosts: ``operator`` at 10.<n>.0.1 and ``machine`` at 10.<n>.0.2."""
+    """``operator`` at 10.<n>.0.1 and ``machine`` at 10.<n>.0.2; with a router, ``router`` at
+    10.<n>.0.2 (operator side) and 10.<n>.1.1 (machine side), and ``machine`` at 10.<n>.1.2."""
 
     subnet: int = 77
+    router: bool = False
     tag: str = field(default_factory=lambda: uuid.uuid4().hex[:6])
     procs: list[subprocess.Popen] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        self.hosts = {"operator": f"tfo{self.tag}", "machine": f"tfm{self.tag}"}
-        self.address = {"operator": f"10.{self.subnet}.0.1", "machine": f"10.{self.subnet}.0.2"}
+        names = ("operator", "router", "machine") if self.router else ("operator", "machine")
+        self.hosts = {h: f"tf{h[0]}{self.tag}" for h in names}
+        n = self.subnet
+        if self.router:
+            self.links = [("operator", f"10.{n}.0.1", "router", f"10.{n}.0.2"),
+                          ("router", f"10.{n}.1.1", "machine", f"10.{n}.1.2")]
+            self.address = {"operator": f"10.{n}.0.1", "router": f"10.{n}.0.2", "router_machine_side": f"10.{n}.1.1",
+                            "machine": f"10.{n}.1.2"}
+        else:
+            self.links = [("operator", f"10.{n}.0.1", "machine", f"10.{n}.0.2")]
+            self.address = {"operator": f"10.{n}.0.1", "machine": f"10.{n}.0.2"}
 
     def __enter__(self) -> "Lab":
         try:
             for ns in self.hosts.values():
                 _ip("netns", "add", ns)
                 _ip("-n", ns, "link", "set", "lo", "up")
-            a, b = f"tva{self.tag}", f"tvb{self.tag}"
-            _ip("link", "add", a, "type", "veth", "peer", "name", b)
-            for veth, host in ((a, "operator"), (b, "machine")):
-                _ip("link", "set", veth, "netns", self.hosts[host])
-                _ip("-n", self.hosts[host], "addr", "add", f"{self.address[host]}/24", "dev", veth)
-                _ip("-n", self.hosts[host], "link", "set", veth, "up")
+            for k, (host_a, addr_a, host_b, addr_b) in enumerate(self.links):
+                a, b = f"tv{k}a{self.tag}", f"tv{k}b{self.tag}"
+                _ip("link", "add", a, "type", "veth", "peer", "name", b)
+                for veth, host, addr in ((a, host_a, addr_a), (b, host_b, addr_b)):
+                    _ip("link", "set", veth, "netns", self.hosts[host])
+                    _ip("-n", self.hosts[host], "addr", "add", f"{addr}/24", "dev", veth)
+                    _ip("-n", self.hosts[host], "link", "set", veth, "up")
         except Exception:
             self.__exit__(None, None, None)
             raise

@@ -50,6 +50,8 @@ def add_can_flags(p: argparse.ArgumentParser) -> None:
 def zenoh_config(args: argparse.Namespace, listens: bool) -> ZenohConfig:
     listen = args.listen
     connect = args.connect
+    if listen is None and args.mode == "client":
+        listen = []  # a client only connects (to a router)
     if listen is None:
         listen = [DEFAULT_SLAVE_ENDPOINT] if listens and not connect else ([] if listens else [LOCAL_LISTEN])
     if connect is None:
@@ -192,6 +194,7 @@ def add_role_parsers(sub) -> None:
     master.set_defaults(func=cmd_master)
     add_relay_parser(sub)
     add_record_parsers(sub)
+    add_router_parser(sub)
 
 
 def cmd_relay(args: argparse.Namespace) -> int:
@@ -294,3 +297,27 @@ def add_record_parsers(sub) -> None:
     rep.add_argument("--machine", default=DEFAULT_MACHINE, help=f"machine name in the keys (default {DEFAULT_MACHINE})")
     rep.add_argument("--tolerance", type=float, default=1e-9, help="largest torque difference accepted")
     rep.set_defaults(func=cmd_replay)
+
+
+def cmd_router(args: argparse.Namespace) -> int:
+    from common.transport import open_session
+
+    _logging(args, "router")
+    args.mode = "router"
+    cfg = zenoh_config(args, listens=True)
+    stop = _stop_on_signals()
+    with open_session(cfg):
+        logging.getLogger("teleforce.router").info("Zenoh router listening on %s", ", ".join(cfg.listen))
+        stop.wait()
+    return 0
+
+
+def add_router_parser(sub) -> None:
+    router = sub.add_parser(
+        "router", help="a Zenoh router (for tests and small sites; use zenohd in production)",
+        description="A Zenoh router in a Python session (router mode, no plugins), for tests and small sites. "
+                    "Across sites, run master and slave in client mode (--mode client --connect tcp/ROUTER:7447): "
+                    "two peers that reach each other only through a router exchange nothing. In production use "
+                    "Eclipse's zenohd router from its own packages.")
+    add_zenoh_flags(router, listens=True)
+    router.set_defaults(func=cmd_router)

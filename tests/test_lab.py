@@ -122,3 +122,27 @@ def test_live_sweep_runs_the_real_processes_through_the_relay(tmp_path):
     assert float(row["rtt_p50_ms"]) == pytest.approx(61.0, abs=4.0)
     assert (out / "report.md").exists() and (out / "live-compression-and-rtt.png").exists()
     assert (out / "improved-60ms-0" / "timeline.csv").exists()  # what the master recorded live
+
+
+def test_three_hosts_through_a_zenoh_router_in_client_mode(tmp_path):
+    """Master and slave in client mode, each on its own host, reaching each other only via the router."""
+    import subprocess
+
+    with Lab(subnet=80, router=True) as lab:
+        a = lab.address
+        lab.start("router", ["router", "--listen", f"tcp/{a['router']}:{SLAVE_PORT}", "--listen",
+                             f"tcp/{a['router_machine_side']}:{SLAVE_PORT}"], tmp_path / "router.log")
+        time.sleep(0.5)
+        lab.start("machine", ["slave", "--mode", "client", "--connect", f"tcp/{a['router_machine_side']}:{SLAVE_PORT}"],
+                  tmp_path / "slave.log")
+        lab.start("machine", ["sim", "--no-zenoh"], tmp_path / "sim.log")
+        master = lab.start("operator", ["master", "--operator", "lines", "--mode", "client", "--connect",
+                                        f"tcp/{a['router']}:{SLAVE_PORT}", "--stats", str(tmp_path / "master.json")],
+                           tmp_path / "master.log", stdin=subprocess.PIPE)
+        time.sleep(1.0)
+        engage(master)
+        time.sleep(2.0)
+        finish(master)
+        stats = json.loads((tmp_path / "master.json").read_text())
+        assert stats["rtt_lifetime_ms"]["n"] > 200, (tmp_path / "master.log").read_text()[-2000:]
+        assert "running" in (tmp_path / "slave.log").read_text()  # the operator drove it through the router
