@@ -97,6 +97,28 @@ def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibrate_perception(args: argparse.Namespace) -> int:
+    from master.perception import PerceptionConfig, SimulatedFeeler, calibrate_simulated
+
+    if not args.simulated:
+        print("teleforce calibrate perception: only --simulated is available: real force-feedback sticks need "
+              "a joystick backend, which this release does not have yet", file=sys.stderr)
+        return 2
+    cfg = PerceptionConfig(step=args.step, step_s=args.step_s, runs=args.runs)
+    stairs = calibrate_simulated(cfg, SimulatedFeeler(threshold=args.operator_threshold, seed=args.seed))
+    t_s = round(stairs.t_s, 4)
+    print(f"readings: {', '.join(f'{r:.2f}' for r in stairs.readings)}; mean T_s = {t_s:.4f} "
+          f"(the simulated operator's threshold: {args.operator_threshold:g}, step {cfg.step:g})")
+    if args.out is not None:
+        data = load_toml(args.out) if args.out.exists() else {}
+        data.setdefault("law", {})["t_s"] = t_s
+        from_mapping(ControlLawConfig, data["law"], "law")
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text("# t_s written by `teleforce calibrate perception`\n" + dump_toml(data))
+        print(f"wrote {args.out} ([law] t_s)")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "rtt":
         from teleforce.bench_rtt import run as run_rtt
@@ -202,6 +224,22 @@ def build_parser() -> argparse.ArgumentParser:
                       help="offset raised per step, in N (default 20)")
     fpre.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     fpre.set_defaults(func=_cmd_calibrate_f_pre)
+
+    perc = cal_sub.add_parser(
+        "perception", help="measure the noticeable torque T_s (the paper's staircase, five runs)",
+        description="The paper's measurement of the noticeable torque: the torque on one axis rises in small "
+                    "fixed steps while the operator moves the sticks; the operator presses a button when they "
+                    "feel it; five runs; the mean is T_s, written to FILE's [law] table. --simulated runs it "
+                    "against the simulated operator (a threshold and a reaction time).")
+    perc.add_argument("--simulated", action="store_true", help="against the simulated operator")
+    perc.add_argument("--out", type=Path, metavar="FILE", help="TOML config to write t_s into (other keys kept)")
+    perc.add_argument("--step", type=float, default=0.01, help="torque step, units of τ_0r (default 0.01)")
+    perc.add_argument("--step-s", type=float, default=0.5, help="seconds per step (default 0.5)")
+    perc.add_argument("--runs", type=int, default=5, help="runs (default 5)")
+    perc.add_argument("--operator-threshold", type=float, default=0.17,
+                      help="--simulated: the simulated operator's perception threshold (default 0.17)")
+    perc.add_argument("--seed", type=int, default=0, help="--simulated: reaction-time seed")
+    perc.set_defaults(func=_cmd_calibrate_perception)
 
     bench = sub.add_parser("bench", help="benchmarks that print figures (JSON)",
                            description="Benchmarks that print figures as JSON. Without WHAT: the simulated "
