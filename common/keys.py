@@ -36,6 +36,10 @@ class Keys:
         return f"{self.root}/state"
 
     @property
+    def estop(self) -> str:
+        return f"{self.root}/estop"
+
+    @property
     def reaction(self) -> str:
         return f"{self.root}/reaction"
 

@@ -209,6 +209,17 @@ class LatencyReport(Message):
 
 
 @dataclass(frozen=True, slots=True)
+class EStop(Message):
+    """Anyone → slave: an emergency stop from outside the master (a display's button)."""
+
+    source: str
+    stamp_ns: int
+    engaged: bool  # true: stop and hold; false: released (the operator must still re-enable at centre)
+
+    SPEC: ClassVar = {"source": _str(), "stamp_ns": _int(0, U63), "engaged": _bool}
+
+
+@dataclass(frozen=True, slots=True)
 class SimObject(Message):
     """To the simulated machine: the object to put between the open forks ("" takes it away)."""
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from common.axes import AXES, GLOVE
 from common.config import require
 from common.latency import SequenceTracker, Window
-from common.messages import Command, DecodeError, RejectCounter, State
+from common.messages import Command, DecodeError, EStop, RejectCounter, State
 from slave.can_codec import CanCodec, FrameError
 from slave.geometry import CylinderGeometry, GloveGeometry, default_cylinders
 from slave.safety import RUNNING, SafetyLatch, Transition
@@ -79,6 +79,15 @@ class SlaveCore:
         self.owner: str | None = None  # the master whose commands are applied
         self._ramp_from = 0.0
         self._stopped_ns = 0
+        self.remote_estop = ""  # who holds an e-stop from outside the master ("": nobody)
+
+    def on_estop(self, payload: bytes) -> None:
+        try:
+            msg = EStop.decode(payload)
+        except DecodeError as exc:
+            self.rejected.count(exc)
+            return
+        self.remote_estop = msg.source if msg.engaged else ""
 
     @property
     def faults(self) -> tuple[str, ...]:
@@ -165,6 +174,8 @@ class SlaveCore:
                 faults.append("enable_released")
             if cmd.rtt_ms > self.cfg.rtt_stop_budget_ms:
                 faults.append("rtt_budget")
+        if self.remote_estop:
+            faults.append("estop_remote")
         if any(self._sensor_ns.get(k) is None or now_ns - self._sensor_ns[k] > self.cfg.sensor_timeout_s * 1e9
                for k in SENSOR_FRAMES):
             faults.append("sensor_timeout")

@@ -33,6 +33,7 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
     source = f"slave/{cfg.slave_id}"
     with open_session(zenoh_cfg) as session, CanPort(can_cfg) as port:
         cmd_inbox = session.inbox(keys.cmd)
+        estop_inbox = session.inbox(keys.estop)
         state_pub = session.publisher(keys.state)
         latency_pub = session.publisher(keys.latency("slave"), real_time=False)
         event_pub = session.publisher(keys.event, real_time=False)
@@ -54,6 +55,8 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
                     core.stalled(now - previous)
                 previous = now
                 core.on_commands(cmd_inbox.take_all())
+                for payload, _ in estop_inbox.take_all():
+                    core.on_estop(payload)
                 for frame_id, data, stamp_s in port.drain():
                     core.on_frame(now_ns, frame_id, data, stamp_s)
                 while gone:

@@ -140,7 +140,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from teleforce.demo import run_demo
 
     summary = run_demo(args.out, control=args.control, duration_s=args.duration, port=args.port,
-                       can_port=args.can_port, machine=args.machine, config=args.config, status=not args.quiet)
+                       can_port=args.can_port, machine=args.machine, config=args.config, status=not args.quiet,
+                       http_port=args.http_port)
     rtt = summary["rtt_ms"]
     print(f"wrote {args.out}/summary.json and timeline.csv (logs: {args.out}/*.log)")
     for obj in ("concrete", "tyre", "foam", "foam_stepwise"):
@@ -266,6 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--port", type=int, default=7447, help="the slave's Zenoh TCP port on 127.0.0.1 (default 7447)")
     demo.add_argument("--can-port", type=int, default=43113, help="udp_multicast CAN port (default 43113)")
     demo.add_argument("--machine", default="ex5", help="machine name in the keys (default ex5)")
+    demo.add_argument("--http-port", type=int, default=8080,
+                      help="the display's port on 127.0.0.1 (default 8080; another free one if taken)")
     demo.add_argument("--quiet", action="store_true", help="no live status line")
     demo.set_defaults(func=_cmd_demo)
 

@@ -84,8 +84,22 @@ class _Watch:
                 f"{m.get('object_class', 'none'):12} | slave {safety_text}")
 
 
+def _free_or_any(port: int) -> int:
+    """``port`` if it is free on 127.0.0.1, else any free one."""
+    import socket
+
+    with socket.socket() as s:
+        try:
+            s.bind(("127.0.0.1", port))
+            return port
+        except OSError:
+            s.bind(("127.0.0.1", 0))
+            return s.getsockname()[1]
+
+
 def run_demo(out: Path, control: str = "improved", duration_s: float | None = None, port: int = 7447,
-             can_port: int = 43113, machine: str = "ex5", config: Path | None = None, status: bool = True) -> dict:
+             can_port: int = 43113, machine: str = "ex5", config: Path | None = None, status: bool = True,
+             http_port: int = 8080) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/127.0.0.1:{port}"
     base = [sys.executable, "-m", "teleforce.cli"]
@@ -97,7 +111,8 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
         master_cmd += ["--duration-s", str(duration_s)]
     if config is not None:
         master_cmd += ["--config", str(config)]
-    logs = {name: (out / f"{name}.log").open("w") for name in ("slave", "sim", "master", "record")}
+    logs = {name: (out / f"{name}.log").open("w") for name in ("slave", "sim", "master", "record", "display")}
+    http_port = _free_or_any(http_port)
     procs: dict[str, subprocess.Popen] = {}
     watch = _Watch()
     started = time.monotonic()
@@ -111,6 +126,10 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
         procs["record"] = subprocess.Popen([*base, "record", "--connect", endpoint, *common, "--out",
                                             str(out / "run.mcap")], stdout=logs["record"], stderr=subprocess.STDOUT,
                                            env=ENV)
+        procs["display"] = subprocess.Popen([*base, "display", "--connect", endpoint, *common, "--http-port",
+                                             str(http_port)], stdout=logs["display"], stderr=subprocess.STDOUT, env=ENV)
+        if status:
+            print(f"display: http://127.0.0.1:{http_port}/", flush=True)
         keys = Keys(machine)
         with open_session(ZenohConfig(connect=(endpoint,), listen=("tcp/127.0.0.1:0",))) as session:
             session.subscribe(keys.latency("master"), watch.on_latency)
@@ -136,7 +155,7 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
                 failsafe_events -= 1  # the operator ended the session: the deadman let go at the end
             (out / "events.log").write_text("\n".join(watch.events) + "\n")
     finally:
-        for name in ("master", "record", "sim", "slave"):
+        for name in ("master", "display", "record", "sim", "slave"):
             p = procs.get(name)
             if p is not None and p.poll() is None:
                 p.send_signal(signal.SIGINT)

@@ -26,7 +26,7 @@ from common import messages as m
 from common.keys import Keys
 from common.transport import ZenohConfig, open_session
 
-TYPES = {"cmd": m.Command, "state": m.State, "event": m.Event, "reaction": m.Reaction,
+TYPES = {"estop": m.EStop, "cmd": m.Command, "state": m.State, "event": m.Event, "reaction": m.Reaction,
          "latency": m.LatencyReport, "sim": m.SimObject}
 
 

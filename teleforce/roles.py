@@ -195,6 +195,7 @@ def add_role_parsers(sub) -> None:
     add_relay_parser(sub)
     add_record_parsers(sub)
     add_router_parser(sub)
+    add_display_parser(sub)
 
 
 def cmd_relay(args: argparse.Namespace) -> int:
@@ -321,3 +322,24 @@ def add_router_parser(sub) -> None:
                     "Eclipse's zenohd router from its own packages.")
     add_zenoh_flags(router, listens=True)
     router.set_defaults(func=cmd_router)
+
+
+def cmd_display(args: argparse.Namespace) -> int:
+    from teleforce.display import serve
+
+    _logging(args, "display")
+    serve(Keys(args.machine), zenoh_config(args, listens=False), args.http_host, args.http_port, _stop_on_signals())
+    return 0
+
+
+def add_display_parser(sub) -> None:
+    display = sub.add_parser(
+        "display", help="the virtual space in a browser: machine pose, grasp, gauges, link, e-stop",
+        description="Serve a web page (http://HTTP_HOST:HTTP_PORT/) showing the machine from its piston strokes, "
+                    "the grasped object coloured by the classifier (pink soft, red hard), live T_r with the T_s "
+                    "mark, k_tm, f_s and D, a strip chart, the link's latency, the safety state with an alarm when "
+                    "the fail-safe has tripped, and an e-stop button. It subscribes over Zenoh like any client.")
+    display.add_argument("--http-host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
+    display.add_argument("--http-port", type=int, default=8080, help="port to serve on (default 8080)")
+    add_zenoh_flags(display, listens=False)
+    display.set_defaults(func=cmd_display)

@@ -1,0 +1,95 @@
+"""The display in a real browser (Debian's headless Chromium through Selenium), fed over Zenoh.
+
+A slave and a simulated machine with the foam between the forks, a master driven by lines, the
+display: the page must colour the object soft (pink) during the grasp, stop the machine with its
+e-stop button (valves neutral on the CAN bus), and show the alarm when the slave is killed.
+"""
+
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import ENV, CanRecorder, free_can_port, free_tcp_port, wait_for
+
+CHROMIUM, CHROMEDRIVER = shutil.which("chromium"), shutil.which("chromedriver")
+selenium = pytest.importorskip("selenium", reason="selenium is not installed")
+pytestmark = pytest.mark.skipif(not (CHROMIUM and CHROMEDRIVER),
+                                reason="needs Debian's chromium and chromium-driver (apt-get install chromium chromium-driver)")
+ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
+
+
+@pytest.fixture
+def browser(tmp_path):
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                 f"--user-data-dir={tmp_path / 'chromium'}", "--window-size=1200,800"):
+        opts.add_argument(flag)
+    driver = webdriver.Chrome(service=Service(executable_path=CHROMEDRIVER), options=opts)
+    try:
+        yield driver
+    finally:
+        driver.quit()
+
+
+def test_display_shows_the_grasp_stops_the_machine_and_raises_the_alarm(processes, browser, tmp_path):
+    from selenium.webdriver.common.by import By
+
+    port, can_port, http = free_tcp_port(), free_can_port(), free_tcp_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    bus = CanRecorder(can_port)
+    try:
+        processes.start("slave", "slave", "--listen", endpoint, "--can-port", str(can_port))
+        processes.start("sim", "sim", "--connect", endpoint, "--can-port", str(can_port), "--object", "foam")
+        processes.start("display", "display", "--connect", endpoint, "--http-port", str(http))
+        log = open(tmp_path / "master.log", "w")
+        master = subprocess.Popen([sys.executable, "-m", "teleforce.cli", "master", "--operator", "lines", "--connect",
+                                   endpoint], stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT, text=True,
+                                  env=ENV)
+        try:
+            time.sleep(2.0)
+            browser.get(f"http://127.0.0.1:{http}/")
+            body = browser.find_element(By.TAG_NAME, "body")
+            wait_for(lambda: body.get_attribute("data-safety") != "no-link", 15, "the page to get the state")
+            for line in ("stick 0", "enable 0"):
+                master.stdin.write(line + "\n")
+            master.stdin.flush()
+            time.sleep(0.5)
+            master.stdin.write("enable 1\n")  # enable with the stick at centre, then move it
+            master.stdin.flush()
+            wait_for(lambda: body.get_attribute("data-safety") == "running", 10, "the machine running")
+            master.stdin.write("stick 0.3\n")
+            master.stdin.flush()
+            obj = browser.find_element(By.ID, "object")
+            wait_for(lambda: obj.get_attribute("data-object-class") == "soft", 30, "the foam to show soft")
+            assert obj.get_attribute("fill") == "#ff8fc7"  # pink
+            ARTIFACTS.mkdir(parents=True, exist_ok=True)
+            browser.save_screenshot(str(ARTIFACTS / "display-foam-soft.png"))
+            assert body.get_attribute("data-safety") == "running"
+
+            t0 = time.time()
+            browser.find_element(By.ID, "estop").click()
+            wait_for(lambda: bus.first("VALVE_CMD", t0, lambda v: all(
+                v[f"{a}_spool"] == 0.0 for a in ("glove", "swing", "boom", "arm"))) is not None, 2, "neutral valves")
+            wait_for(lambda: body.get_attribute("data-safety") == "stopped", 3, "the page to show the stop")
+            assert "estop_remote" in browser.find_element(By.ID, "banner").get_attribute("textContent")
+            browser.save_screenshot(str(ARTIFACTS / "display-estop.png"))
+
+            processes.procs["slave"][0].kill()
+            wait_for(lambda: body.get_attribute("data-safety") == "no-link", 5, "the alarm when the slave is gone")
+            assert "LINK LOST" in browser.find_element(By.ID, "banner").get_attribute("textContent")
+            browser.save_screenshot(str(ARTIFACTS / "display-link-lost.png"))
+        finally:
+            master.kill()
+            master.wait()
+            log.close()
+    finally:
+        bus.close()
