@@ -123,6 +123,12 @@ def cmd_master(args: argparse.Namespace) -> int:
         from master.operator import LineDevice
 
         device = LineDevice(sys.stdin)
+    elif args.operator == "sdl":
+        from master.joystick_sdl import SdlJoystick
+        from teleforce.configs import joystick_config
+
+        device = SdlJoystick(joystick_config(args.config, args.joystick_index))
+        logging.getLogger("teleforce.master").info("joystick: %s", device.name)
     else:
         device = ScriptedDevice(paper_scenario())
     stop = _stop_on_signals()
@@ -177,10 +183,12 @@ def add_role_parsers(sub) -> None:
                     "the state is stale). --operator scripted is the simulated operator playing the paper's "
                     "grasping scenario.")
     master.add_argument("--id", default="master", help="this master's id (default master)")
-    master.add_argument("--operator", choices=("scripted", "lines"), default="scripted",
+    master.add_argument("--operator", choices=("scripted", "lines", "sdl"), default="scripted",
                         help="operator device: scripted (default), the simulated operator playing the paper's "
                              "scenario; lines, sticks and switches as lines on stdin: 'stick Y', 'axes G S B A', "
-                             "'enable 0|1', 'estop 0|1', 'quit'")
+                             "'enable 0|1', 'estop 0|1', 'quit'; sdl, a force-feedback joystick through SDL2 "
+                             "(mapping in the config's [joystick] table)")
+    master.add_argument("--joystick-index", type=int, metavar="N", help="--operator sdl: SDL device index")
     master.add_argument("--control", choices=("conventional", "improved"), help="override the config's mode")
     master.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table")
     master.add_argument("--rate-hz", type=float, default=500.0, help="loop rate (default 500)")

@@ -32,9 +32,9 @@ def test_master_and_slave_never_import_each_other():
         assert not names & {"master", "teleforce"}, path
 
 
-def test_one_module_each_imports_zenoh_and_can():
+def test_one_module_each_imports_zenoh_can_and_each_joystick_driver():
     everything = {p: n for pkg in PACKAGES for p, n in imports_of(pkg).items()}
-    for lib in ("zenoh", "can"):
+    for lib in ("zenoh", "can", "sdl2"):
         users = [p for p, n in everything.items() if lib in n]
         assert len(users) <= 1, (lib, users)
 

@@ -1,0 +1,184 @@
+"""Force-feedback joysticks through SDL2 (pysdl2 with its bundled SDL): the only module that imports sdl2.
+
+Axes and buttons come from SDL's joystick API; the reaction torque goes out through SDL's haptic
+API as a constant force per axis, updated every cycle from T_r (T_r = ±1, the motor's limit, is
+the device's full ±32767), beside a centring spring so the stick returns to centre when let go.
+DirectInput force-feedback sticks such as the SideWinder Force Feedback 2 work this way on Windows
+and Linux. Unplugging the stick is a fail-safe event: the sticks read centre, enable off, and the
+torque stops.
+
+The haptic calls sit behind ``Haptics``; ``FakeHaptics`` records them for tests, since SDL's
+virtual joysticks (used to test the input side) have no motors.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from dataclasses import dataclass, field
+from typing import Protocol
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # no window is ever opened
+import sdl2  # noqa: E402
+
+from common.axes import AXES  # noqa: E402
+from common.config import require  # noqa: E402
+from master.operator import LinkStatus, OperatorInput  # noqa: E402
+
+FULL = 32767
+
+
+@dataclass(frozen=True, slots=True)
+class AxisMap:
+    device_axis: int  # SDL axis index
+    inverted: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class JoystickConfig:
+    """Which device axis drives which cylinder (glove, swing, boom, arm), and the buttons."""
+
+    device_index: int = 0
+    axes: tuple[AxisMap, ...] = field(default_factory=lambda: (AxisMap(1, True), AxisMap(0), AxisMap(3, True),
+                                                               AxisMap(2)))
+    dead_zone: float = 0.05
+    enable_button: int = 0  # the deadman: held to move
+    estop_button: int = 1
+    spring_coefficient: int = 16000  # centring spring strength, SDL units
+
+    def __post_init__(self) -> None:
+        require(len(self.axes) == len(AXES), f"map one device axis to each of {', '.join(AXES)}")
+        require(0.0 <= self.dead_zone < 0.5, "dead_zone must lie in [0, 0.5)")
+
+
+class Haptics(Protocol):
+    def set_constant(self, axis: int, level: int) -> None:
+        """Constant force on one device axis, −32767..32767 (0: none)."""
+        ...
+
+    def close(self) -> None: ...
+
+
+@dataclass
+class FakeHaptics:
+    """Records what would be sent to the motors (for tests)."""
+
+    levels: dict[int, int] = field(default_factory=dict)
+    history: list[tuple[int, int]] = field(default_factory=list)
+    spring_started: bool = True
+
+    def set_constant(self, axis: int, level: int) -> None:
+        self.levels[axis] = level
+        self.history.append((axis, level))
+
+    def close(self) -> None:
+        self.levels.clear()
+
+
+class SdlHaptics:
+    """SDL's haptic device of an open joystick: one constant-force effect per axis and a spring."""
+
+    def __init__(self, joystick, n_axes: int, spring_coefficient: int) -> None:
+        self._dev = sdl2.SDL_HapticOpenFromJoystick(joystick)
+        if not self._dev:
+            raise RuntimeError(f"the joystick has no force feedback: {sdl2.SDL_GetError().decode()}")
+        self._effects: dict[int, int] = {}
+        spring = sdl2.SDL_HapticEffect()
+        spring.type = sdl2.SDL_HAPTIC_SPRING
+        spring.condition.length = sdl2.SDL_HAPTIC_INFINITY
+        for i in range(min(3, n_axes)):
+            spring.condition.right_sat[i] = spring.condition.left_sat[i] = 0xFFFF
+            spring.condition.right_coeff[i] = spring.condition.left_coeff[i] = spring_coefficient
+        self._spring = sdl2.SDL_HapticNewEffect(self._dev, ctypes.byref(spring))
+        if self._spring >= 0:
+            sdl2.SDL_HapticRunEffect(self._dev, self._spring, 1)
+
+    def set_constant(self, axis: int, level: int) -> None:
+        effect = sdl2.SDL_HapticEffect()
+        effect.type = sdl2.SDL_HAPTIC_CONSTANT
+        effect.constant.direction.type = sdl2.SDL_HAPTIC_CARTESIAN
+        effect.constant.direction.dir[axis % 2] = 1
+        effect.constant.length = sdl2.SDL_HAPTIC_INFINITY
+        effect.constant.level = max(-FULL, min(FULL, level))
+        if axis not in self._effects:
+            self._effects[axis] = sdl2.SDL_HapticNewEffect(self._dev, ctypes.byref(effect))
+            sdl2.SDL_HapticRunEffect(self._dev, self._effects[axis], 1)
+        else:
+            sdl2.SDL_HapticUpdateEffect(self._dev, self._effects[axis], ctypes.byref(effect))
+
+    def close(self) -> None:
+        sdl2.SDL_HapticStopAll(self._dev)
+        sdl2.SDL_HapticClose(self._dev)
+
+
+def _init() -> None:
+    if sdl2.SDL_WasInit(sdl2.SDL_INIT_JOYSTICK) == 0:
+        if sdl2.SDL_Init(sdl2.SDL_INIT_JOYSTICK | sdl2.SDL_INIT_HAPTIC) != 0:
+            raise RuntimeError(f"SDL: {sdl2.SDL_GetError().decode()}")
+
+
+class SdlJoystick:
+    """An ``OperatorDevice`` on an SDL joystick, with force feedback through ``haptics``."""
+
+    def __init__(self, cfg: JoystickConfig | None = None, haptics: Haptics | None = None) -> None:
+        _init()
+        self.cfg = cfg or JoystickConfig()
+        if sdl2.SDL_NumJoysticks() <= self.cfg.device_index:
+            raise RuntimeError(f"no joystick at index {self.cfg.device_index} ({sdl2.SDL_NumJoysticks()} found)")
+        self._js = sdl2.SDL_JoystickOpen(self.cfg.device_index)
+        self.name = (sdl2.SDL_JoystickName(self._js) or b"?").decode(errors="replace")
+        self.haptics = haptics if haptics is not None else SdlHaptics(self._js, len(AXES), self.cfg.spring_coefficient)
+        self.unplugged = False
+
+    @property
+    def done(self) -> bool:
+        return False
+
+    def read(self, now_s: float, d_m: float) -> OperatorInput:
+        sdl2.SDL_JoystickUpdate()
+        if not sdl2.SDL_JoystickGetAttached(self._js):
+            self.unplugged = True
+            return OperatorInput((0.0,) * len(AXES), enable=False, estop=False)  # unplugged: stop
+        y = []
+        for m in self.cfg.axes:
+            v = sdl2.SDL_JoystickGetAxis(self._js, m.device_axis) / FULL
+            v = max(-1.0, min(1.0, -v if m.inverted else v))
+            dz = self.cfg.dead_zone
+            y.append(0.0 if abs(v) < dz else (v - dz * (1 if v > 0 else -1)) / (1.0 - dz))
+        button = lambda i: bool(sdl2.SDL_JoystickGetButton(self._js, i))  # noqa: E731
+        return OperatorInput(tuple(y), enable=button(self.cfg.enable_button), estop=button(self.cfg.estop_button))
+
+    def feedback(self, now_s: float, t_r: tuple[float, ...], status: LinkStatus) -> None:
+        """Constant force per mapped axis from T_r; none when the state is stale or the stick is gone."""
+        stale = bool(status.alarm) or self.unplugged
+        for m, t in zip(self.cfg.axes, t_r):
+            level = 0 if stale else int(round(max(-1.0, min(1.0, t)) * FULL))
+            self.haptics.set_constant(m.device_axis, -level if m.inverted else level)
+
+    def close(self) -> None:
+        self.haptics.close()
+        sdl2.SDL_JoystickClose(self._js)
+
+
+def attach_virtual(n_axes: int = 4, n_buttons: int = 4) -> int:
+    """Attach an SDL virtual joystick (for tests and dry runs); returns its device index."""
+    _init()
+    index = sdl2.SDL_JoystickAttachVirtual(sdl2.SDL_JOYSTICK_TYPE_GAMECONTROLLER, n_axes, n_buttons, 0)
+    if index < 0:
+        raise RuntimeError(f"SDL virtual joystick: {sdl2.SDL_GetError().decode()}")
+    return index
+
+
+def set_virtual(js_index: int, axes: dict[int, float] | None = None, buttons: dict[int, bool] | None = None) -> None:
+    """Move a virtual joystick's axes (−1..1) and buttons."""
+    js = sdl2.SDL_JoystickFromInstanceID(sdl2.SDL_JoystickGetDeviceInstanceID(js_index))
+    if not js:
+        js = sdl2.SDL_JoystickOpen(js_index)
+    for axis, value in (axes or {}).items():
+        sdl2.SDL_JoystickSetVirtualAxis(js, axis, int(round(max(-1.0, min(1.0, value)) * FULL)))
+    for button, pressed in (buttons or {}).items():
+        sdl2.SDL_JoystickSetVirtualButton(js, button, 1 if pressed else 0)
+
+
+def detach_virtual(js_index: int) -> None:
+    sdl2.SDL_JoystickDetachVirtual(js_index)

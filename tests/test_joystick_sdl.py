@@ -1,0 +1,72 @@
+"""The SDL2 joystick backend: SDL's own virtual joystick for input, a haptics fake for the motors."""
+
+import pytest
+
+sdl = pytest.importorskip("master.joystick_sdl", reason="pysdl2 is not installed")
+from master.operator import LinkStatus  # noqa: E402
+
+FRESH = LinkStatus(alarm="", need_reenable=False, latency_level="ok", estop_latched=False, slave_safety="running",
+                   slave_faults=())
+STALE = LinkStatus(alarm="state stale", need_reenable=True, latency_level="ok", estop_latched=False,
+                   slave_safety="unknown", slave_faults=())
+
+
+@pytest.fixture
+def stick():
+    index = sdl.attach_virtual(n_axes=4, n_buttons=4)
+    haptics = sdl.FakeHaptics()
+    js = sdl.SdlJoystick(sdl.JoystickConfig(device_index=index), haptics=haptics)
+    yield index, js, haptics
+    js.close()
+    try:
+        sdl.detach_virtual(index)
+    except Exception:
+        pass
+
+
+def test_axes_and_buttons_reach_the_command_with_the_mapping(stick):
+    index, js, _ = stick
+    # default mapping: glove ← axis 1 inverted, swing ← axis 0, boom ← axis 3 inverted, arm ← axis 2
+    sdl.set_virtual(index, axes={0: 0.5, 1: -0.8, 2: 0.02, 3: 1.0}, buttons={0: True, 1: False})
+    op = js.read(0.0, 0.5)
+    dz = js.cfg.dead_zone
+    assert op.y_m[0] == pytest.approx((0.8 - dz) / (1 - dz), abs=1e-3)  # inverted
+    assert op.y_m[1] == pytest.approx((0.5 - dz) / (1 - dz), abs=1e-3)
+    assert op.y_m[2] == pytest.approx(-1.0, abs=1e-3)
+    assert op.y_m[3] == 0.0  # inside the dead zone
+    assert op.enable and not op.estop
+    sdl.set_virtual(index, buttons={0: False, 1: True})
+    op = js.read(0.01, 0.5)
+    assert not op.enable and op.estop
+
+
+def test_constant_force_follows_t_r_and_stops_when_stale(stick):
+    _, js, haptics = stick
+    js.feedback(0.0, (0.5, -0.25, 0.0, 1.0), FRESH)
+    # glove on axis 1 (inverted): −0.5 of full; swing on axis 0: −0.25; arm on axis 2: full
+    assert haptics.levels[1] == -round(0.5 * sdl.FULL) and haptics.levels[0] == -round(0.25 * sdl.FULL)
+    assert haptics.levels[2] == sdl.FULL and haptics.levels[3] == 0
+    js.feedback(0.01, (0.9, 0.9, 0.9, 0.9), STALE)
+    assert set(haptics.levels.values()) == {0}  # centring spring only
+
+
+def test_unplugging_is_a_failsafe_event(stick):
+    index, js, haptics = stick
+    sdl.set_virtual(index, axes={1: -0.9}, buttons={0: True})
+    assert js.read(0.0, 0.5).enable
+    sdl.detach_virtual(index)
+    op = js.read(0.01, 0.5)
+    assert op.y_m == (0.0,) * 4 and not op.enable and js.unplugged
+    js.feedback(0.02, (0.7, 0.0, 0.0, 0.0), FRESH)
+    assert set(haptics.levels.values()) == {0}
+
+
+def test_mapping_from_the_host_config(tmp_path):
+    from teleforce.configs import joystick_config
+
+    f = tmp_path / "station.toml"
+    f.write_text("[joystick]\ndead_zone = 0.1\nenable_button = 3\n"
+                 "axes = [{device_axis = 0}, {device_axis = 1, inverted = true}, {device_axis = 2}, {device_axis = 3}]\n")
+    cfg = joystick_config(f, device_index=2)
+    assert cfg.dead_zone == 0.1 and cfg.enable_button == 3 and cfg.device_index == 2
+    assert cfg.axes[1] == sdl.AxisMap(1, True)
