@@ -7,8 +7,9 @@ DirectInput force-feedback sticks such as the SideWinder Force Feedback 2 work t
 and Linux. Unplugging the stick is a fail-safe event: the sticks read centre, enable off, and the
 torque stops.
 
-The haptic calls sit behind ``Haptics``; ``FakeHaptics`` records them for tests, since SDL's
-virtual joysticks (used to test the input side) have no motors.
+A stick without force-feedback motors (a plain gamepad) falls back to rumble proportional to
+|T_r|, a weak cue. The haptic calls sit behind ``Haptics``; ``FakeHaptics`` records them for
+tests, since SDL's virtual joysticks (used to test the input side) have no motors.
 """
 
 from __future__ import annotations
@@ -111,6 +112,24 @@ class SdlHaptics:
         sdl2.SDL_HapticClose(self._dev)
 
 
+class RumbleHaptics:
+    """The plain-gamepad fallback, no force-feedback motors: rumble proportional to the largest
+    |T_r| as a weak cue (it cannot push the hand back)."""
+
+    def __init__(self, joystick) -> None:
+        self._js = joystick
+        self._levels: dict[int, int] = {}
+        self.last_strength = 0
+
+    def set_constant(self, axis: int, level: int) -> None:
+        self._levels[axis] = abs(level)
+        self.last_strength = min(0xFFFF, 2 * max(self._levels.values()))
+        sdl2.SDL_JoystickRumble(self._js, self.last_strength, self.last_strength, 200)  # renewed every cycle
+
+    def close(self) -> None:
+        sdl2.SDL_JoystickRumble(self._js, 0, 0, 0)
+
+
 def _init() -> None:
     if sdl2.SDL_WasInit(sdl2.SDL_INIT_JOYSTICK) == 0:
         if sdl2.SDL_Init(sdl2.SDL_INIT_JOYSTICK | sdl2.SDL_INIT_HAPTIC) != 0:
@@ -127,7 +146,13 @@ class SdlJoystick:
             raise RuntimeError(f"no joystick at index {self.cfg.device_index} ({sdl2.SDL_NumJoysticks()} found)")
         self._js = sdl2.SDL_JoystickOpen(self.cfg.device_index)
         self.name = (sdl2.SDL_JoystickName(self._js) or b"?").decode(errors="replace")
-        self.haptics = haptics if haptics is not None else SdlHaptics(self._js, len(AXES), self.cfg.spring_coefficient)
+        self.force_feedback = True
+        if haptics is None:
+            try:
+                haptics = SdlHaptics(self._js, len(AXES), self.cfg.spring_coefficient)
+            except RuntimeError:
+                haptics, self.force_feedback = RumbleHaptics(self._js), False  # a gamepad: rumble only
+        self.haptics = haptics
         self.unplugged = False
 
     @property
@@ -147,6 +172,9 @@ class SdlJoystick:
             y.append(0.0 if abs(v) < dz else (v - dz * (1 if v > 0 else -1)) / (1.0 - dz))
         button = lambda i: bool(sdl2.SDL_JoystickGetButton(self._js, i))  # noqa: E731
         return OperatorInput(tuple(y), enable=button(self.cfg.enable_button), estop=button(self.cfg.estop_button))
+
+    def button_pressed(self, button: int) -> bool:
+        return bool(sdl2.SDL_JoystickGetButton(self._js, button))
 
     def feedback(self, now_s: float, t_r: tuple[float, ...], status: LinkStatus) -> None:
         """Constant force per mapped axis from T_r; none when the state is stale or the stick is gone."""

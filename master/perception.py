@@ -92,3 +92,24 @@ def calibrate_simulated(cfg: PerceptionConfig, feeler: SimulatedFeeler, dt_s: fl
         torque = stairs.torque(t, feeler.pressed(t, torque))
         t += dt_s
     return stairs
+
+
+def calibrate_device(cfg: PerceptionConfig, device, axis: int, button: int, clock, sleep, status,
+                     period_s: float = 0.002) -> Staircase:
+    """The staircase on a real stick: ``device`` is a joystick backend (``read``/``feedback`` and
+    ``button_pressed``), the torque goes to ``axis``; the operator presses ``button`` when felt."""
+    from common.axes import AXES
+
+    stairs = Staircase(cfg)
+    t0 = clock()
+    while not stairs.done:
+        t = clock() - t0
+        device.read(t, 0.0)
+        torque = stairs.torque(t, device.button_pressed(button))
+        t_r = [0.0] * len(AXES)
+        t_r[axis] = torque
+        device.feedback(t, tuple(t_r), status)
+        sleep(period_s)
+    zero = (0.0,) * len(AXES)
+    device.feedback(clock() - t0, zero, status)
+    return stairs

@@ -100,12 +100,27 @@ def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
 def _cmd_calibrate_perception(args: argparse.Namespace) -> int:
     from master.perception import PerceptionConfig, SimulatedFeeler, calibrate_simulated
 
-    if not args.simulated:
-        print("teleforce calibrate perception: only --simulated is available: real force-feedback sticks need "
-              "a joystick backend, which this release does not have yet", file=sys.stderr)
-        return 2
     cfg = PerceptionConfig(step=args.step, step_s=args.step_s, runs=args.runs)
-    stairs = calibrate_simulated(cfg, SimulatedFeeler(threshold=args.operator_threshold, seed=args.seed))
+    if args.simulated:
+        stairs = calibrate_simulated(cfg, SimulatedFeeler(threshold=args.operator_threshold, seed=args.seed))
+    else:
+        import time
+
+        from master.joystick_sdl import SdlJoystick
+        from master.operator import LinkStatus
+        from master.perception import calibrate_device
+        from teleforce.configs import joystick_config
+
+        try:
+            stick = SdlJoystick(joystick_config(args.config, args.joystick_index))
+        except RuntimeError as exc:
+            print(f"teleforce calibrate perception: {exc} (or use --simulated)", file=sys.stderr)
+            return 2
+        print(f"{stick.name}: move the sticks; press button {args.button} the moment you feel the push "
+              f"(axis {args.axis}, {cfg.runs} runs)", flush=True)
+        live = LinkStatus("", False, "ok", False, "running", ())
+        stairs = calibrate_device(cfg, stick, args.axis, args.button, time.monotonic, time.sleep, live)
+        stick.close()
     t_s = round(stairs.t_s, 4)
     print(f"readings: {', '.join(f'{r:.2f}' for r in stairs.readings)}; mean T_s = {t_s:.4f} "
           f"(the simulated operator's threshold: {args.operator_threshold:g}, step {cfg.step:g})")
@@ -230,8 +245,9 @@ def build_parser() -> argparse.ArgumentParser:
         "perception", help="measure the noticeable torque T_s (the paper's staircase, five runs)",
         description="The paper's measurement of the noticeable torque: the torque on one axis rises in small "
                     "fixed steps while the operator moves the sticks; the operator presses a button when they "
-                    "feel it; five runs; the mean is T_s, written to FILE's [law] table. --simulated runs it "
-                    "against the simulated operator (a threshold and a reaction time).")
+                    "feel it; five runs; the mean is T_s, written to FILE's [law] table. Without --simulated it runs "
+                    "on a force-feedback stick through SDL2; --simulated runs it against the simulated operator "
+                    "(a threshold and a reaction time).")
     perc.add_argument("--simulated", action="store_true", help="against the simulated operator")
     perc.add_argument("--out", type=Path, metavar="FILE", help="TOML config to write t_s into (other keys kept)")
     perc.add_argument("--step", type=float, default=0.01, help="torque step, units of τ_0r (default 0.01)")
@@ -240,6 +256,10 @@ def build_parser() -> argparse.ArgumentParser:
     perc.add_argument("--operator-threshold", type=float, default=0.17,
                       help="--simulated: the simulated operator's perception threshold (default 0.17)")
     perc.add_argument("--seed", type=int, default=0, help="--simulated: reaction-time seed")
+    perc.add_argument("--config", type=Path, metavar="FILE", help="station config with the [joystick] mapping")
+    perc.add_argument("--joystick-index", type=int, metavar="N", help="SDL device index of the stick")
+    perc.add_argument("--axis", type=int, default=0, help="cylinder axis whose stick pushes (0 = glove)")
+    perc.add_argument("--button", type=int, default=2, help="the button the operator presses when felt (default 2)")
     perc.set_defaults(func=_cmd_calibrate_perception)
 
     bench = sub.add_parser("bench", help="benchmarks that print figures (JSON)",

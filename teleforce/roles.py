@@ -123,6 +123,13 @@ def cmd_master(args: argparse.Namespace) -> int:
         from master.operator import LineDevice
 
         device = LineDevice(sys.stdin)
+    elif args.operator == "evdev":
+        from master.joystick_evdev import EvdevJoystick, open_device
+
+        if not args.evdev_device:
+            print("teleforce master: --operator evdev needs --evdev-device /dev/input/eventN", file=sys.stderr)
+            return 2
+        device = EvdevJoystick(open_device(args.evdev_device))
     elif args.operator == "sdl":
         from master.joystick_sdl import SdlJoystick
         from teleforce.configs import joystick_config
@@ -183,11 +190,13 @@ def add_role_parsers(sub) -> None:
                     "the state is stale). --operator scripted is the simulated operator playing the paper's "
                     "grasping scenario.")
     master.add_argument("--id", default="master", help="this master's id (default master)")
-    master.add_argument("--operator", choices=("scripted", "lines", "sdl"), default="scripted",
+    master.add_argument("--operator", choices=("scripted", "lines", "sdl", "evdev"), default="scripted",
                         help="operator device: scripted (default), the simulated operator playing the paper's "
                              "scenario; lines, sticks and switches as lines on stdin: 'stick Y', 'axes G S B A', "
                              "'enable 0|1', 'estop 0|1', 'quit'; sdl, a force-feedback joystick through SDL2 "
-                             "(mapping in the config's [joystick] table)")
+                             "(mapping in the config's [joystick] table), a plain gamepad rumbling instead; evdev, a Linux "
+                             "force-feedback stick through /dev/input (FF_CONSTANT and FF_SPRING)")
+    master.add_argument("--evdev-device", metavar="PATH", help="--operator evdev: the event device, /dev/input/eventN")
     master.add_argument("--joystick-index", type=int, metavar="N", help="--operator sdl: SDL device index")
     master.add_argument("--control", choices=("conventional", "improved"), help="override the config's mode")
     master.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table")

@@ -70,3 +70,15 @@ def test_mapping_from_the_host_config(tmp_path):
     cfg = joystick_config(f, device_index=2)
     assert cfg.dead_zone == 0.1 and cfg.enable_button == 3 and cfg.device_index == 2
     assert cfg.axes[1] == sdl.AxisMap(1, True)
+
+
+def test_a_stick_without_motors_falls_back_to_rumble():
+    index = sdl.attach_virtual(n_axes=4, n_buttons=4)
+    js = sdl.SdlJoystick(sdl.JoystickConfig(device_index=index))  # SDL's virtual stick has no haptic device
+    try:
+        assert not js.force_feedback and isinstance(js.haptics, sdl.RumbleHaptics)
+        js.feedback(0.0, (0.5, 0.0, 0.0, 0.0), FRESH)
+        assert js.haptics.last_strength == 2 * round(0.5 * sdl.FULL)
+    finally:
+        js.close()
+        sdl.detach_virtual(index)

@@ -34,7 +34,7 @@ def test_master_and_slave_never_import_each_other():
 
 def test_one_module_each_imports_zenoh_can_and_each_joystick_driver():
     everything = {p: n for pkg in PACKAGES for p, n in imports_of(pkg).items()}
-    for lib in ("zenoh", "can", "sdl2"):
+    for lib in ("zenoh", "can", "sdl2", "evdev"):
         users = [p for p, n in everything.items() if lib in n]
         assert len(users) <= 1, (lib, users)
 

@@ -45,6 +45,33 @@ def test_cli_writes_t_s(tmp_path):
     assert proc.returncode == 0, proc.stderr
     law = from_mapping(ControlLawConfig, load_toml(out)["law"])
     assert law.mode == "conventional" and 0.21 <= law.t_s <= 0.22 + 1e-9
-    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "calibrate", "perception"], capture_output=True,
-                          text=True, timeout=60)
-    assert proc.returncode == 2 and "only --simulated" in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "calibrate", "perception", "--joystick-index", "7"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "no joystick at index 7" in proc.stderr
+
+
+def test_the_staircase_through_the_sdl_backend_with_a_virtual_stick():
+    """The real-stick path: torque to the haptics, the press read from the stick's button."""
+    sdl = pytest.importorskip("master.joystick_sdl")
+    from master.operator import LinkStatus
+    from master.perception import calibrate_device
+
+    index = sdl.attach_virtual(n_axes=4, n_buttons=4)
+    haptics = sdl.FakeHaptics()
+    stick = sdl.SdlJoystick(sdl.JoystickConfig(device_index=index), haptics=haptics)
+    clock = [0.0]
+    feeler = SimulatedFeeler(threshold=0.12, seed=3)
+
+    def sleep(dt):  # fake time; the "hand" feels the level sent to the glove axis' motor and presses
+        clock[0] += dt
+        level = abs(haptics.levels.get(stick.cfg.axes[0].device_axis, 0)) / sdl.FULL
+        sdl.set_virtual(index, buttons={2: feeler.pressed(clock[0], level)})
+
+    try:
+        stairs = calibrate_device(PerceptionConfig(), stick, 0, 2, lambda: clock[0], sleep,
+                                  LinkStatus("", False, "ok", False, "running", ()))
+        assert 0.12 <= stairs.t_s <= 0.13 + 1e-9 and len(stairs.readings) == 5
+        assert haptics.levels[stick.cfg.axes[0].device_axis] == 0  # the push is off at the end
+    finally:
+        stick.close()
+        sdl.detach_virtual(index)
