@@ -5,7 +5,6 @@ display: the page must colour the object soft (pink) during the grasp, stop the 
 e-stop button (valves neutral on the CAN bus), and show the alarm when the slave is killed.
 """
 
-import shutil
 import subprocess
 import sys
 import time
@@ -13,27 +12,17 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ENV, CanRecorder, free_can_port, free_tcp_port, wait_for
+from conftest import ENV, CanRecorder, free_can_port, free_tcp_port, have_browser, start_browser, wait_for
 
-CHROMIUM, CHROMEDRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 selenium = pytest.importorskip("selenium", reason="selenium is not installed")
-pytestmark = pytest.mark.skipif(not (CHROMIUM and CHROMEDRIVER),
+pytestmark = pytest.mark.skipif(not have_browser(),
                                 reason="needs Debian's chromium and chromium-driver (apt-get install chromium chromium-driver)")
 ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
 
 
 @pytest.fixture
 def browser(tmp_path):
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 f"--user-data-dir={tmp_path / 'chromium'}", "--window-size=1200,800"):
-        opts.add_argument(flag)
-    driver = webdriver.Chrome(service=Service(executable_path=CHROMEDRIVER), options=opts)
+    driver = start_browser(tmp_path / "chromium")
     try:
         yield driver
     finally:

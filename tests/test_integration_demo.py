@@ -9,11 +9,45 @@ import csv
 import json
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 
-from conftest import ENV, free_can_port, free_tcp_port
+from conftest import ENV, free_can_port, free_tcp_port, have_browser, start_browser
 from master.scenario import TIMELINE_COLUMNS
+
+ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
+
+
+def _watch_display(proc, http_port, profile, shots):
+    """A browser on the demo's display while it runs: the classes the object showed, in order."""
+    from selenium.webdriver.common.by import By
+
+    seen = []
+    driver = start_browser(profile)
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            try:
+                driver.get(f"http://127.0.0.1:{http_port}/")
+                break
+            except Exception:
+                time.sleep(0.5)
+        while proc.poll() is None:
+            try:
+                cls = driver.find_element(By.ID, "object").get_attribute("data-object-class")
+            except Exception:
+                break  # the display has gone with the demo's end
+            if not seen or seen[-1] != cls:
+                seen.append(cls)
+                if cls == "soft" and not (shots / "demo-display-soft.png").exists():
+                    shots.mkdir(parents=True, exist_ok=True)
+                    driver.save_screenshot(str(shots / "demo-display-soft.png"))
+            time.sleep(0.2)
+    finally:
+        driver.quit()
+    return seen
 
 
 @pytest.fixture(scope="module")
@@ -21,16 +55,22 @@ def demos(tmp_path_factory):
     results = {}
     for control in ("improved", "conventional"):
         out = tmp_path_factory.mktemp(control)
-        proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "demo", "--out", str(out), "--control",
-                               control, "--port", str(free_tcp_port()), "--can-port", str(free_can_port())],
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV, timeout=240)
-        assert proc.returncode == 0, proc.stdout[-3000:]
-        results[control] = (json.loads((out / "summary.json").read_text()), out, proc.stdout)
+        http_port = free_tcp_port()
+        proc = subprocess.Popen([sys.executable, "-m", "teleforce.cli", "demo", "--out", str(out), "--control",
+                                 control, "--port", str(free_tcp_port()), "--can-port", str(free_can_port()),
+                                 "--http-port", str(http_port)],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV)
+        seen = None
+        if control == "improved" and have_browser():
+            seen = _watch_display(proc, http_port, out / "chromium", ARTIFACTS)
+        stdout, _ = proc.communicate(timeout=240)
+        assert proc.returncode == 0, stdout[-3000:]
+        results[control] = (json.loads((out / "summary.json").read_text()), out, stdout, seen)
     return results
 
 
 def test_summary_has_every_field(demos):
-    for control, (summary, out, stdout) in demos.items():
+    for control, (summary, out, stdout, _) in demos.items():
         for obj in ("concrete", "tyre", "foam", "foam_stepwise"):
             entry = summary[control][obj]
             assert entry["felt_at"] is not None and {"k_tm", "class"} <= set(entry)
@@ -61,7 +101,7 @@ def _running_to_stopped(events):
 
 
 def test_timeline_has_the_offline_columns(demos):
-    for control, (summary, out, _) in demos.items():
+    for control, (summary, out, _, _) in demos.items():
         with (out / "timeline.csv").open() as fh:
             reader = csv.DictReader(fh)
             assert tuple(reader.fieldnames) == TIMELINE_COLUMNS
@@ -80,7 +120,7 @@ def test_live_result_agrees_with_the_offline_experiment(demos):
 
 
 def test_torque_responds_to_the_grasp(demos):
-    summary, out, _ = demos["improved"]
+    summary, out, _, _ = demos["improved"]
     with (out / "timeline.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     free = [float(r["T_r"]) for r in rows if r["phase"] == "A"]
@@ -98,7 +138,7 @@ def test_the_run_is_recorded_to_mcap_and_replays(demos):
 
     from mcap.reader import make_reader
 
-    summary, out, _ = demos["improved"]
+    summary, out, _, _ = demos["improved"]
     topics = {}
     with open(out / "run.mcap", "rb") as fh:
         for schema, channel, message in make_reader(fh).iter_messages():
@@ -117,9 +157,18 @@ def test_the_run_is_recorded_to_mcap_and_replays(demos):
 
 
 def test_replay_detects_a_different_control_law(demos, tmp_path):
-    summary, out, _ = demos["improved"]
+    summary, out, _, _ = demos["improved"]
     cfg = tmp_path / "law.toml"
     cfg.write_text("[law]\nt_s = 0.3\n")
     proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "replay", str(out / "run.mcap"), "--config", str(cfg)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1 and "DIFFERS" in proc.stdout
+
+
+
+@pytest.mark.skipif(not have_browser(), reason="needs selenium and Debian's chromium and chromium-driver")
+def test_the_display_turns_the_foam_pink_during_the_demo(demos):
+    seen = demos["improved"][3]
+    # concrete hard; then tyre, foam and the stepwise foam each soft: three soft grasps at least
+    assert seen and "hard" in seen and seen.count("soft") >= 3, seen
+    assert (ARTIFACTS / "demo-display-soft.png").exists()

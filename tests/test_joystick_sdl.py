@@ -82,3 +82,18 @@ def test_a_stick_without_motors_falls_back_to_rumble():
     finally:
         js.close()
         sdl.detach_virtual(index)
+
+
+def test_virtual_stick_input_reaches_the_command_stream(stick):
+    """Through the master's cycle: stick → OperatorInput → the Command the master publishes."""
+    from common.messages import Command
+    from master.core import MasterConfig, MasterCore
+
+    index, js, _ = stick
+    core = MasterCore(MasterConfig())
+    sdl.set_virtual(index, axes={1: -0.6, 0: 0.3})
+    cmd = Command.decode(core.command(1_000_000, js.read(0.0, 0.5)).encode())
+    dz = js.cfg.dead_zone
+    assert cmd.y_m[0] == pytest.approx((0.6 - dz) / (1 - dz), abs=1e-3)  # glove: axis 1, inverted
+    assert cmd.y_m[1] == pytest.approx((0.3 - dz) / (1 - dz), abs=1e-3)  # swing: axis 0
+    assert not cmd.enable  # the master enables only after a press with the link up
