@@ -61,7 +61,9 @@ def demos(tmp_path_factory):
                                  "--http-port", str(http_port)],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV)
         seen = None
-        if control == "improved" and have_browser():
+        # The browser watches the conventional run: the classifier colours the object in both
+        # controls, and the improved run's timing-sensitive checks stay free of Chromium's load.
+        if control == "conventional" and have_browser():
             seen = _watch_display(proc, http_port, out / "chromium", ARTIFACTS)
         stdout, _ = proc.communicate(timeout=240)
         assert proc.returncode == 0, stdout[-3000:]
@@ -168,7 +170,7 @@ def test_replay_detects_a_different_control_law(demos, tmp_path):
 
 @pytest.mark.skipif(not have_browser(), reason="needs selenium and Debian's chromium and chromium-driver")
 def test_the_display_turns_the_foam_pink_during_the_demo(demos):
-    seen = demos["improved"][3]
+    seen = demos["conventional"][3]
     # concrete hard; then tyre, foam and the stepwise foam each soft: three soft grasps at least
     assert seen and "hard" in seen and seen.count("soft") >= 3, seen
     assert (ARTIFACTS / "demo-display-soft.png").exists()
