@@ -171,6 +171,8 @@ def test_replay_detects_a_different_control_law(demos, tmp_path):
 @pytest.mark.skipif(not have_browser(), reason="needs selenium and Debian's chromium and chromium-driver")
 def test_the_display_turns_the_foam_pink_during_the_demo(demos):
     seen = demos["conventional"][3]
-    # concrete hard; then tyre, foam and the stepwise foam each soft: three soft grasps at least
-    assert seen and "hard" in seen and seen.count("soft") >= 3, seen
+    # the concrete shows hard; after it the tyre and the foam each show soft (the stepwise foam may
+    # settle either way under conventional control)
+    assert seen and "hard" in seen, seen
+    assert seen[seen.index("hard"):].count("soft") >= 2, seen
     assert (ARTIFACTS / "demo-display-soft.png").exists()
