@@ -91,12 +91,13 @@ class Message:
 
     SPEC: ClassVar[dict[str, Any]]
 
+    def as_dict(self) -> dict:
+        """The fields as plain values (tuples as lists): the wire body without its version."""
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in fields(self)}  # type: ignore[arg-type]
+
     def encode(self) -> bytes:
-        body = {"v": VERSION}
-        for f in fields(self):  # type: ignore[arg-type]
-            value = getattr(self, f.name)
-            body[f.name] = list(value) if isinstance(value, tuple) else value
-        return msgpack.packb(body, use_bin_type=True)
+        return msgpack.packb({"v": VERSION, **self.as_dict()}, use_bin_type=True)
 
     @classmethod
     def decode(cls, payload: bytes):

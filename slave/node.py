@@ -46,6 +46,9 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
         last_faults: tuple[str, ...] = core.faults
         log.info("slave %s: %s, CAN %s %s", cfg.slave_id, zenoh_cfg.listen or zenoh_cfg.connect,
                  can_cfg.interface, can_cfg.channel)
+        def stats(now: float) -> dict:
+            return {**core.stats(), "loop": rate.summary(now), "bus_load": round(port.bus_load(), 4)}
+
         previous = time.monotonic()
         try:
             while not stop.is_set():
@@ -75,13 +78,12 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
                     last_faults = core.faults
                 if now - last_report >= 0.5:
                     last_report = now
-                    stats = {**core.stats(), "loop": rate.summary(now), "bus_load": round(port.bus_load(), 4)}
-                    latency_pub.put(LatencyReport("slave", now_ns, stats).encode())
+                    latency_pub.put(LatencyReport("slave", now_ns, stats(now)).encode())
         finally:
             for _ in range(3):  # neutral on the way out; the valve drivers time out anyway
                 alive = (alive + 1) & 0xF
                 port.send(codec.VALVE_CMD, codec.encode_valve_cmd(NEUTRAL, alive))
-            stats = {**core.stats(), "loop": rate.summary(time.monotonic()), "bus_load": round(port.bus_load(), 4)}
+            final = stats(time.monotonic())
     if stats_path is not None:
-        stats_path.write_text(json.dumps(stats, indent=2) + "\n")
-    return stats
+        stats_path.write_text(json.dumps(final, indent=2) + "\n")
+    return final

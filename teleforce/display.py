@@ -14,7 +14,6 @@ import logging
 import threading
 import time
 from collections import deque
-from dataclasses import fields
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
@@ -36,9 +35,6 @@ class Snapshot:
         self.reaction: dict | None = None
         self.latency: dict[str, dict] = {}
         self.events: deque[dict] = deque(maxlen=20)
-
-    def _record(self, msg) -> dict:
-        return {f.name: (list(v) if isinstance(v := getattr(msg, f.name), tuple) else v) for f in fields(msg)}
 
     def on_state(self, key: str, payload: bytes) -> None:
         self._on(State, payload, "state")
@@ -69,7 +65,7 @@ class Snapshot:
         except DecodeError:
             return
         with self.lock:
-            setattr(self, field, self._record(msg))
+            setattr(self, field, msg.as_dict())
             if field == "state":
                 self.state_at = time.monotonic()
 

@@ -98,7 +98,7 @@ class Recorder:
             self.undecoded += 1
             data, stamp, cls, key = {"base64": base64.b64encode(payload).decode()}, arrived_ns, None, f"{key}#raw"
         else:
-            data = {f.name: (list(v) if isinstance(v := getattr(msg, f.name), tuple) else v) for f in fields(msg)}
+            data = msg.as_dict()
             stamp = _stamp(msg) or arrived_ns
         self._writer.add_message(channel_id=self._channel(key, cls), log_time=arrived_ns, publish_time=stamp,
                                  data=json.dumps(data).encode(), sequence=self.count)

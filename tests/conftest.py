@@ -160,3 +160,28 @@ def start_browser(profile_dir):
                  f"--user-data-dir={profile_dir}", "--window-size=1200,800"):
         opts.add_argument(flag)
     return webdriver.Chrome(service=Service(executable_path=CHROMEDRIVER), options=opts)
+
+
+def plain_zenoh_config(endpoint: str, listen: bool = False):
+    """A zenoh-python config written from the protocol document alone: peer, explicit endpoint."""
+    import zenoh
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("connect/endpoints", f'["{endpoint}"]')
+    if listen:
+        conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("connect/retry", "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}")
+    return conf
+
+
+def link_status(fresh: bool):
+    """The status an operator device sees with the state fresh, or stale (torque must stop)."""
+    from master.operator import LinkStatus
+
+    if fresh:
+        return LinkStatus(alarm="", need_reenable=False, latency_level="ok", estop_latched=False,
+                          slave_safety="running", slave_faults=())
+    return LinkStatus(alarm="state stale", need_reenable=True, latency_level="ok", estop_latched=False,
+                      slave_safety="unknown", slave_faults=())

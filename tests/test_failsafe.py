@@ -16,7 +16,7 @@ import msgpack
 import pytest
 import zenoh
 
-from conftest import ENV, CanRecorder, free_can_port, free_tcp_port, wait_for
+from conftest import ENV, CanRecorder, plain_zenoh_config, free_can_port, free_tcp_port, wait_for
 
 TRIALS = 3
 
@@ -33,12 +33,7 @@ class States:
     """The slave's state stream, decoded from the protocol document."""
 
     def __init__(self, endpoint):
-        conf = zenoh.Config()
-        conf.insert_json5("mode", '"peer"')
-        conf.insert_json5("connect/endpoints", f'["{endpoint}"]')
-        conf.insert_json5("scouting/multicast/enabled", "false")
-        conf.insert_json5("connect/retry", "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}")
-        self.session = zenoh.open(conf)
+        self.session = zenoh.open(plain_zenoh_config(endpoint))
         self.last = None
         self.session.declare_subscriber("teleforce/ex5/state", self._on)
 

@@ -12,7 +12,7 @@ import msgpack
 import pytest
 import zenoh
 
-from conftest import CanRecorder, free_can_port, free_tcp_port, wait_for
+from conftest import CanRecorder, plain_zenoh_config, free_can_port, free_tcp_port, wait_for
 
 
 
@@ -20,12 +20,7 @@ class Client:
     """A master written from the protocol document."""
 
     def __init__(self, endpoint, machine="ex5"):
-        conf = zenoh.Config()
-        conf.insert_json5("mode", '"peer"')
-        conf.insert_json5("connect/endpoints", f'["{endpoint}"]')
-        conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
-        conf.insert_json5("scouting/multicast/enabled", "false")
-        self.session = zenoh.open(conf)
+        self.session = zenoh.open(plain_zenoh_config(endpoint, listen=True))
         self.root = f"teleforce/{machine}"
         self.cmd = self.session.declare_publisher(f"{self.root}/cmd")
         self.states, self.reports = [], []

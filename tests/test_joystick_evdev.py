@@ -5,12 +5,9 @@ import pytest
 ev = pytest.importorskip("master.joystick_evdev", reason="evdev is not installed")
 from evdev import ecodes  # noqa: E402
 
-from master.operator import LinkStatus  # noqa: E402
+from conftest import link_status  # noqa: E402
 
-FRESH = LinkStatus(alarm="", need_reenable=False, latency_level="ok", estop_latched=False, slave_safety="running",
-                   slave_faults=())
-STALE = LinkStatus(alarm="state stale", need_reenable=True, latency_level="ok", estop_latched=False,
-                   slave_safety="unknown", slave_faults=())
+FRESH, STALE = link_status(fresh=True), link_status(fresh=False)
 
 
 @pytest.fixture

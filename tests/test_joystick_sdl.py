@@ -3,12 +3,9 @@
 import pytest
 
 sdl = pytest.importorskip("master.joystick_sdl", reason="pysdl2 is not installed")
-from master.operator import LinkStatus  # noqa: E402
+from conftest import link_status  # noqa: E402
 
-FRESH = LinkStatus(alarm="", need_reenable=False, latency_level="ok", estop_latched=False, slave_safety="running",
-                   slave_faults=())
-STALE = LinkStatus(alarm="state stale", need_reenable=True, latency_level="ok", estop_latched=False,
-                   slave_safety="unknown", slave_faults=())
+FRESH, STALE = link_status(fresh=True), link_status(fresh=False)
 
 
 @pytest.fixture
