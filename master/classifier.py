@@ -7,7 +7,7 @@ A small state machine, one per axis, fed every control cycle with an injected ti
       │ T > 0                        │ T = 0 for release_hold_s (release)
       ▼                              │
     UNDETERMINED (k_tm = 1) ─────────┤
-      │ d* − d > d_t   → SOFT: k_tm = max(1, round(T_g / T_r,conv(k_tm = 1)))
+      │ d* − d > d_t   → SOFT: k_tm = max(1, round(T_g / mean T_r,conv(k_tm = 1)))
       │ f_s − f_s* > f_st → HARD: k_tm = 1
       ▼                              │
     SOFT / HARD (k_tm latched for the rest of the grasp) ──┘
@@ -16,11 +16,14 @@ d* and f_s* are the last finger distance and driving force seen while T = 0: the
 before a reaction appears. Once classified, k_tm stays fixed: recomputing it every cycle would
 make k_tm and T_r chase each other down and up again and the force would never be amplified.
 The release hold keeps noise at the contact edge from splitting one grasp into many.
+T_r,conv in Eq. 6 is its mean over the grasp's last ``eq6_average_s`` (reading in law_config),
+so one noisy cycle does not decide k_tm.
 For a contracting grasp (f_s < 0) the force rise is measured in the direction of f_s.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from enum import Enum
 
@@ -56,6 +59,7 @@ class GraspClassifier:
         self._d_star_m = float("nan")
         self._f_star_n = float("nan")
         self._zero_since_s: float | None = None
+        self._conv: deque[tuple[float, float]] = deque()  # (t_s, T_r,conv) of the grasp's recent cycles
 
     def update(self, t_s: float, gain: float, d_m: float, f_s_n: float,
                t_r_conv_unit: float) -> Classification:
@@ -68,16 +72,18 @@ class GraspClassifier:
                     return self._result()  # still inside the release hold: the same grasp
                 self.reset()
             self._d_star_m, self._f_star_n = d_m, f_s_n
+            self._conv.clear()
             return self._result()
 
         self._zero_since_s = None
         if self._class in (ObjectClass.NONE, ObjectClass.UNDETERMINED):
+            self._remember_conv(t_s, t_r_conv_unit)
             if self._d_star_m != self._d_star_m:  # NaN: a reaction from the very first sample
                 self._d_star_m, self._f_star_n = d_m, f_s_n
             rise_n = (f_s_n - self._f_star_n) * (1.0 if f_s_n >= 0.0 else -1.0)
             if self._d_star_m - d_m > self._cfg.d_t_m:
                 self._class = ObjectClass.SOFT
-                self._k_tm = soft_gain(t_r_conv_unit, self._cfg)
+                self._k_tm = soft_gain(sum(v for _, v in self._conv) / len(self._conv), self._cfg)
             elif rise_n > self._cfg.f_st_n:
                 self._class = ObjectClass.HARD
                 self._k_tm = 1
@@ -85,6 +91,11 @@ class GraspClassifier:
                 self._class = ObjectClass.UNDETERMINED
                 self._k_tm = 1
         return self._result()
+
+    def _remember_conv(self, t_s: float, t_r_conv_unit: float) -> None:
+        self._conv.append((t_s, t_r_conv_unit))
+        while self._conv[0][0] <= t_s - self._cfg.eq6_average_s and len(self._conv) > 1:
+            self._conv.popleft()
 
     def _result(self) -> Classification:
         return Classification(self._k_tm, self._class, self._d_star_m, self._f_star_n)

@@ -13,6 +13,10 @@ Every reading of the paper that control-law.md marks as ambiguous is a switch he
   flips f_pre between +0.68 and −0.88 kN and T chatters while an object is held. Within this band
   (the estimator's noise floor) the piston is taken to be at rest and f_pre is the rest
   threshold c0 of the direction f_s pushes in. 0 gives the literal switch at ẏ_s = 0.
+- ``eq6_average_s``: Eq. 6 divides by T_r,conv(k_tm = 1) "when the object is found soft", a
+  single cycle whose value carries the velocity estimate's noise through K_p·(Y_m − Ẏ_s), so
+  k_tm near a rounding boundary changed with the timing of that one cycle. The default takes
+  the mean of T_r,conv over the grasp's last 50 ms (at most); 0 uses the single cycle.
 - ``noticeable_torque``: ``"step"`` (default) adds sign(f_s)·T_s whenever T > 0, so the start of
   a grasp is felt at once; ``"literal"`` is Eq. 5 as printed, τ_s inside the braces, multiplied
   by T.
@@ -67,6 +71,7 @@ class ControlLawConfig:
     ydot_0s_mps: float = 0.1  # standard piston velocity
     k_tm_max: int = 50  # cap on Eq. 6's gain when T_r,conv(k_tm = 1) is vanishingly small
     release_hold_s: float = 0.2  # T must stay 0 this long before a grasp ends (contact-edge noise)
+    eq6_average_s: float = 0.05  # Eq. 6's T_r,conv is its mean over this much of the grasp so far
     f_pre: FPreCurve = field(default_factory=FPreCurve)
     f_pre_velocity: Literal["mps", "normalised"] = "mps"
     rest_band_mps: float = 0.002
@@ -76,7 +81,7 @@ class ControlLawConfig:
 
     def __post_init__(self) -> None:
         for name in ("f_e_max_n", "f_c_max_n", "tau_0r_nm", "t_s", "t_g", "d_t_m", "f_st_n", "k_p",
-                     "y_0m_m", "y_0s_m", "ydot_0s_mps", "release_hold_s", "k_f_nm_per_n", "rest_band_mps"):
+                     "y_0m_m", "y_0s_m", "ydot_0s_mps", "release_hold_s", "eq6_average_s", "k_f_nm_per_n", "rest_band_mps"):
             finite(getattr(self, name), name)
         require(self.mode in ("conventional", "improved"), f"mode must be conventional or improved, got {self.mode!r}")
         require(self.f_e_max_n > 0.0, "f_e_max_n must be > 0")
@@ -89,6 +94,7 @@ class ControlLawConfig:
         require(min(self.y_0m_m, self.y_0s_m, self.ydot_0s_mps) > 0.0, "standard values must be > 0")
         require(self.k_tm_max >= 1, "k_tm_max must be >= 1")
         require(self.release_hold_s >= 0.0, "release_hold_s must be >= 0")
+        require(0.0 <= self.eq6_average_s <= 1.0, "eq6_average_s must lie in [0, 1] s")
         require(self.k_f_nm_per_n > 0.0, "k_f_nm_per_n must be > 0")
         require(self.rest_band_mps >= 0.0, "rest_band_mps must be >= 0")
         # Eq. 3 divides by (f_e_max − f_pre) and (f_c_max − f_pre): f_pre at rest must lie inside.

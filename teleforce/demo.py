@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import shutil
 import subprocess
 import sys
 import threading
@@ -103,6 +104,8 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
     out.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/127.0.0.1:{port}"
     base = [sys.executable, "-m", "teleforce.cli"]
+    # The recorder and the display only watch: they yield the CPU to the control loops.
+    observer = ["nice", "-n", "10", *base] if shutil.which("nice") else base
     common = ["--machine", machine, "--log-level", "INFO"]
     can = ["--can-port", str(can_port)]
     master_cmd = [*base, "master", "--connect", endpoint, *common, "--control", control, "--record", str(out),
@@ -123,10 +126,10 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
                                           stdout=logs["slave"], stderr=subprocess.STDOUT, env=ENV)
         procs["sim"] = subprocess.Popen([*base, "sim", "--connect", endpoint, *common, *can],
                                         stdout=logs["sim"], stderr=subprocess.STDOUT, env=ENV)
-        procs["record"] = subprocess.Popen([*base, "record", "--connect", endpoint, *common, "--out",
+        procs["record"] = subprocess.Popen([*observer, "record", "--connect", endpoint, *common, "--out",
                                             str(out / "run.mcap")], stdout=logs["record"], stderr=subprocess.STDOUT,
                                            env=ENV)
-        procs["display"] = subprocess.Popen([*base, "display", "--connect", endpoint, *common, "--http-port",
+        procs["display"] = subprocess.Popen([*observer, "display", "--connect", endpoint, *common, "--http-port",
                                              str(http_port)], stdout=logs["display"], stderr=subprocess.STDOUT, env=ENV)
         if status:
             print(f"display: http://127.0.0.1:{http_port}/", flush=True)

@@ -22,10 +22,28 @@ def test_soft_object_gets_eq6_gain_and_latches():
     r = c.update(0.01, 0.05, 0.395, 1500.0, 0.004)
     assert r.object_class is ObjectClass.UNDETERMINED and r.k_tm == 1
     r = c.update(0.02, 0.06, 0.379, 1800.0, 0.006)  # d* − d = 0.021 > d_t
-    assert r.object_class is ObjectClass.SOFT and r.k_tm == 7  # round(0.04 / 0.006)
+    assert r.object_class is ObjectClass.SOFT and r.k_tm == 8  # round(0.04 / mean(0.004, 0.006))
     r = c.update(0.03, 0.5, 0.300, 9000.0, 0.5)  # later force rise and a large T_r: no re-classification
-    assert r.object_class is ObjectClass.SOFT and r.k_tm == 7
+    assert r.object_class is ObjectClass.SOFT and r.k_tm == 8
     assert r.d_star_m == 0.400 and r.f_s_star_n == 1000.0
+
+
+def test_eq6_single_cycle_reading():
+    c = GraspClassifier(ControlLawConfig(eq6_average_s=0.0))
+    c.update(0.00, 0.0, 0.400, 1000.0, 0.0)
+    c.update(0.01, 0.05, 0.395, 1500.0, 0.004)
+    r = c.update(0.02, 0.06, 0.379, 1800.0, 0.006)
+    assert r.object_class is ObjectClass.SOFT and r.k_tm == 7  # round(0.04 / 0.006): the last cycle only
+
+
+def test_eq6_mean_covers_only_the_recent_window_of_this_grasp():
+    c = GraspClassifier(CFG)  # 50 ms window
+    c.update(0.00, 0.0, 0.400, 1000.0, 0.0)
+    c.update(0.01, 0.05, 0.399, 1100.0, 0.040)  # early in the grasp, outside the window by the end
+    for k in range(2, 8):  # 0.02 .. 0.07 s
+        c.update(0.01 * k, 0.05, 0.399 - 0.001 * k, 1100.0, 0.01 if k % 2 else 0.03)  # noisy T_r,conv
+    r = c.update(0.08, 0.05, 0.370, 1200.0, 0.01)  # soft; window (0.03, 0.08]: 0.03 0.01 0.03 0.01 0.01
+    assert r.object_class is ObjectClass.SOFT and r.k_tm == 2  # round(0.04 / 0.018), single cycle would say 4
 
 
 def test_hard_object_keeps_unit_gain():

@@ -113,14 +113,13 @@ def test_timeline_has_the_offline_columns(demos):
 
 
 def test_live_result_agrees_with_the_offline_experiment(demos):
-    improved = demos["improved"][0]["improved"]
+    improved, events = demos["improved"][0]["improved"], demos["improved"][0]["failsafe_events"]
     conventional = demos["conventional"][0]["conventional"]
     assert improved["foam"]["felt_at"]["compression_m"] < 0.1 * conventional["foam"]["felt_at"]["compression_m"]
     assert improved["foam"]["felt_at"]["t_s"] < conventional["foam"]["felt_at"]["t_s"]
     assert improved["concrete"]["k_tm"] == 1 and improved["concrete"]["class"] == "hard"
-    # The tyre's gain sits at Eq. 6's rounding boundary (T_g / T_r,conv about 1.5): live it comes out
-    # 1 to 3 with the timing of the classifying cycle (offline, seeded, it is 2 or 3: test_experiment_paper).
-    assert improved["foam"]["k_tm"] > improved["tyre"]["k_tm"] >= 1
+    assert improved["foam"]["k_tm"] > improved["tyre"]["k_tm"] > improved["concrete"]["k_tm"], \
+        f"k_tm {[improved[o]['k_tm'] for o in ('foam', 'tyre', 'concrete')]}, fail-safe events: {events}"
 
 
 def test_torque_responds_to_the_grasp(demos):
