@@ -1,6 +1,6 @@
 """Wire messages: versioned msgpack maps, validated on decode (see docs/protocol.md).
 
-Every message is a msgpack map with string keys and ``"v": 1``. Decoding checks the version, the
+Every message is a msgpack map with string keys and ``"v": 2``. Decoding checks the version, the
 exact key set, every type (an int is not a bool), list lengths, that numbers are finite and within
 range; anything else raises ``DecodeError`` with a short reason, which the receiving loop counts
 and logs and then ignores. A bad payload never crashes a loop and never moves a valve.
@@ -14,7 +14,7 @@ from typing import Any, ClassVar
 
 import msgpack
 
-VERSION = 1
+VERSION = 2
 N_AXES = 4
 MAX_ID_LEN = 64
 MAX_PAYLOAD = 4096
@@ -129,9 +129,11 @@ class Command(Message):
     enable: bool  # the deadman / enabling device
     estop: bool
     rtt_ms: float  # the round trip the master measured last (−1: not yet), for the slave's budget
+    release: bool = False  # give up ownership of the machine (the valves stop)
 
     SPEC: ClassVar = {"seq": _int(0, U63), "master": _str(), "stamp_ns": _int(0, U63),
-                      "y_m": _floats(-1.0, 1.0), "enable": _bool, "estop": _bool, "rtt_ms": _float(-1.0, 1e7)}
+                      "y_m": _floats(-1.0, 1.0), "enable": _bool, "estop": _bool, "rtt_ms": _float(-1.0, 1e7),
+                      "release": _bool}
 
 
 @dataclass(frozen=True, slots=True)
@@ -154,13 +156,15 @@ class State(Message):
     spool: tuple[float, ...]  # valve commands actually sent (0 = neutral)
     safety: str  # "running" or "stopped"
     faults: tuple[str, ...]  # why, when stopped
+    owner: str = ""  # the master that owns the machine ("": none)
+    cmd_master: str = ""  # the master whose command is echoed ("": none yet)
 
     SPEC: ClassVar = {"seq": _int(0, U63), "slave": _str(), "stamp_ns": _int(0, U63),
                       "cmd_seq": _int(-1, U63), "cmd_stamp_ns": _int(0, U63), "cmd_rx_ns": _int(0, U63),
                       "hold_ns": _int(0, U63), "y_s_m": _floats(-10.0, 10.0), "ydot_s_mps": _floats(-100.0, 100.0),
                       "p_c_pa": _floats(0.0, 1e9), "p_r_pa": _floats(0.0, 1e9), "f_s_n": _floats(-1e7, 1e7),
                       "d_m": _float(-10.0, 10.0), "spool": _floats(-1.0, 1.0), "safety": _str(),
-                      "faults": _strs()}
+                      "faults": _strs(), "owner": _str(), "cmd_master": _str()}
 
 
 @dataclass(frozen=True, slots=True)

@@ -4,13 +4,20 @@ Sessions come from an optional json5 file plus flags (mode, listen, connect). De
 teleoperation: multicast scouting off (explicit endpoints), a short lease so a silent peer is
 noticed in well under a second, fast reconnect. Publishers are express and real-time priority;
 subscribers stamp samples on arrival into a small inbox, from which a loop applies only the
-newest (it never replays stale data after a stall) and accounts for the rest. Always close the session (``with``): a session left open
-with a Python callback hangs the interpreter at exit.
+newest (it never replays stale data after a stall) and accounts for the rest. Always close the
+session (``with``): a session left open with a Python callback hangs the interpreter at exit.
+
+Security comes from the json5 file (``deploy/zenoh/*-tls.json5``: TLS endpoints, mutual TLS) plus
+two optional files: ``tls_dir`` replaces the directory of every certificate and key the file
+names (one config serves any install location), and ``access_control`` inserts a policy file as
+the ``access_control`` section (``deploy/zenoh/access-control.json5``). Zenoh logs at WARN and
+above go to stderr (``RUST_LOG`` overrides): a peer refused by mutual TLS shows there.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
 from collections import deque
@@ -19,14 +26,18 @@ from typing import Callable, Literal, Protocol
 
 import zenoh
 
-from common.config import require
+from common.config import ConfigError, require
 
 Mode = Literal["peer", "client", "router"]
 
 
+TLS_FILES = ("root_ca_certificate", "listen_private_key", "listen_certificate", "connect_private_key",
+             "connect_certificate")
+
+
 @dataclass(frozen=True, slots=True)
 class ZenohConfig:
-    mode: Mode = "peer"
+    mode: Mode | None = None  # None: the config file's mode, peer without one
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     config_file: str = ""  # json5 file applied first; the fields above override it
@@ -34,17 +45,41 @@ class ZenohConfig:
     gossip: bool = True  # off: connect only to the endpoints given (a relay in the path stays in it)
     lease_ms: int = 1000
     keep_alive: int = 4
+    tls_dir: str = ""  # directory holding the certificate files the config file names
+    access_control: str = ""  # json5 file: the access_control section
 
     def __post_init__(self) -> None:
-        require(self.mode in ("peer", "client", "router"), f"mode must be peer, client or router, got {self.mode!r}")
+        require(self.mode in (None, "peer", "client", "router"), f"mode must be peer, client or router, got {self.mode!r}")
         for ep in (*self.listen, *self.connect):
             require("/" in ep, f"endpoint {ep!r}: expected PROTOCOL/ADDRESS:PORT, e.g. tcp/127.0.0.1:7447")
         require(self.lease_ms >= 100 and self.keep_alive >= 1, "lease_ms >= 100 and keep_alive >= 1")
 
 
+def _from_file(path: str, what: str) -> str:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return fh.read()
+    except OSError as exc:
+        raise ConfigError(f"{what} {path}: {exc.strerror}") from None
+
+
 def build_config(cfg: ZenohConfig) -> zenoh.Config:
-    conf = zenoh.Config.from_file(cfg.config_file) if cfg.config_file else zenoh.Config()
-    conf.insert_json5("mode", json.dumps(cfg.mode))
+    if cfg.config_file:
+        _from_file(cfg.config_file, "Zenoh config")  # a clear error for a missing file
+        conf = zenoh.Config.from_file(cfg.config_file)
+    else:
+        conf = zenoh.Config()
+    if cfg.mode is not None or not cfg.config_file:
+        conf.insert_json5("mode", json.dumps(cfg.mode or "peer"))
+    if cfg.tls_dir:
+        for name in TLS_FILES:
+            current = json.loads(conf.get_json(f"transport/link/tls/{name}"))
+            if isinstance(current, str) and current:
+                moved = os.path.join(cfg.tls_dir, os.path.basename(current))
+                require(os.path.exists(moved), f"tls_dir: {moved} (the config's {name}) does not exist")
+                conf.insert_json5(f"transport/link/tls/{name}", json.dumps(moved))
+    if cfg.access_control:
+        conf.insert_json5("access_control", _from_file(cfg.access_control, "access-control policy"))
     if cfg.listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
     if cfg.connect:
@@ -57,6 +92,17 @@ def build_config(cfg: ZenohConfig) -> zenoh.Config:
     # Whole section: a single sub-key of this null-default section is refused.
     conf.insert_json5("connect/retry", "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}")
     return conf
+
+
+_log_ready = False
+
+
+def _init_zenoh_log() -> None:
+    global _log_ready
+    if not _log_ready:
+        # The orchestrator's "scouting delay elapsed" at every client start is not a problem.
+        zenoh.init_log_from_env_or("warn,zenoh::net::runtime::orchestrator=error")
+        _log_ready = True
 
 
 class Publisher(Protocol):
@@ -110,6 +156,7 @@ class Session:
 
     def __init__(self, cfg: ZenohConfig) -> None:
         self.cfg = cfg
+        _init_zenoh_log()
         self._z = zenoh.open(build_config(cfg))
         self._keep: list[object] = []  # declared entities live as long as the session
         self._lock = threading.Lock()

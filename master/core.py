@@ -6,6 +6,9 @@ run the reaction law on each new state; and build the command. No fresh state fo
 ``state_timeout_s`` → torque to zero (centring spring only), an alarm, and enable dropped until
 the operator re-enables (``master.safety``); an e-stop input latches. The latency policy
 (``master.latency_policy``) warns, degrades (sticks and torque scaled down) or stops on the RTT.
+The slave decides who owns the machine: while the state names another owner, this master's
+commands are refused there, so its torque is zero and its alarm says who has the machine. On
+exit it releases the machine (``release_command``).
 
 The reaction law runs on the fork glove, the paper's axis. Swing, boom and arm get no reaction
 torque yet: their thresholds need their own f_pre curves and, for boom and arm, gravity
@@ -63,7 +66,8 @@ class MasterCore:
         if not self.link.states.accept(state.seq):
             self.rejected.count(DecodeError("stale seq"))
             return None
-        echo = state.cmd_seq >= 0 and state.cmd_stamp_ns > 0
+        # Only the echo of our own command is a round trip on our clock.
+        echo = state.cmd_seq >= 0 and state.cmd_stamp_ns > 0 and state.cmd_master == self.cfg.master_id
         self.link.on_state(now_ns * 1e-9, state.cmd_stamp_ns * 1e-9, state.cmd_rx_ns * 1e-9,
                            state.stamp_ns * 1e-9, echo)
         self.state, self.state_rx_ns = state, now_ns
@@ -82,10 +86,19 @@ class MasterCore:
     def fresh(self, now_ns: int) -> bool:
         return self.state is not None and now_ns - self.state_rx_ns <= self.cfg.state_timeout_s * 1e9
 
+    @property
+    def other_owner(self) -> str:
+        """The master that owns the machine when it is not this one ("" otherwise)."""
+        owner = self.state.owner if self.state is not None else ""
+        return owner if owner != self.cfg.master_id else ""
+
     def torques(self, now_ns: int) -> tuple[float, ...]:
         """The torque to apply now: zero when the state is stale (centring spring only)."""
         if not self.fresh(now_ns):
             self.alarm = "no state" if self.state is None else "state stale"
+            return ZERO
+        if self.other_owner:
+            self.alarm = f"machine owned by {self.other_owner}"
             return ZERO
         self.alarm = ""
         self.link.on_use(now_ns * 1e-9, (now_ns - self.state_rx_ns) * 1e-9)
@@ -105,6 +118,13 @@ class MasterCore:
         self.sent += 1
         return Command(seq=self.seq, master=self.cfg.master_id, stamp_ns=now_ns, y_m=y_m,
                        enable=switches.enable, estop=switches.estop, rtt_ms=round(self.link.last_rtt_ms, 4))
+
+    def release_command(self, now_ns: int) -> Command:
+        """Sticks centred, enable off, and the machine given up."""
+        self.seq += 1
+        self.sent += 1
+        return Command(seq=self.seq, master=self.cfg.master_id, stamp_ns=now_ns, y_m=ZERO, enable=False,
+                       estop=False, rtt_ms=round(self.link.last_rtt_ms, 4), release=True)
 
     def status(self) -> LinkStatus:
         s = self.state

@@ -94,6 +94,9 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                     done_at = now  # keep sending enable released a moment: the slave stops on it,
                 elif now - done_at >= 0.2:  # not on the loss of our liveliness token
                     break
+        for _ in range(3):  # give the machine up for the next station (lost commands: the owner times out)
+            cmd_pub.put(core.release_command(time.monotonic_ns()).encode())
+            time.sleep(0.005)
         stats = _stats(core, rate, time.monotonic())
     if record is not None:
         record.mkdir(parents=True, exist_ok=True)

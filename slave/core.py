@@ -22,6 +22,7 @@ from common.latency import SequenceTracker, Window
 from common.messages import Command, DecodeError, EStop, RejectCounter, State
 from slave.can_codec import CanCodec, FrameError
 from slave.geometry import CylinderGeometry, GloveGeometry, default_cylinders
+from slave.ownership import Notice, Ownership
 from slave.safety import RUNNING, SafetyLatch, Transition
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
 
@@ -41,6 +42,8 @@ class SlaveConfig:
     rtt_stop_budget_ms: float = 250.0
     swing_ramp_s: float = 0.0
     neutral_band: float = 0.05  # |Y_m| at or below this counts as centred for a re-enable
+    owner_timeout_s: float = 1.0  # the owner's commands absent this long: ownership is free
+    takeover_by: tuple[str, ...] = ()  # masters that may take the machine from its owner
     servo: ServoConfig = field(default_factory=ServoConfig)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     glove: GloveGeometry = field(default_factory=GloveGeometry)
@@ -54,6 +57,7 @@ class SlaveConfig:
         require(self.rtt_stop_budget_ms > 0.0, "rtt_stop_budget_ms must be > 0")
         require(0.0 <= self.swing_ramp_s <= 0.2, "swing_ramp_s must lie in [0, 0.2] (stop category 1 at most 200 ms)")
         require(0.0 < self.neutral_band < 0.5, "neutral_band must lie in (0, 0.5)")
+        require(self.owner_timeout_s >= self.cmd_timeout_s, "owner_timeout_s must be >= cmd_timeout_s")
 
 
 class SlaveCore:
@@ -64,9 +68,11 @@ class SlaveCore:
         self.estimators = [VelocityEstimator(cfg.estimator) for _ in AXES]
         self.rejected = RejectCounter()
         self.frame_errors = RejectCounter()
-        self.commands = SequenceTracker()
+        self._streams: dict[str, SequenceTracker] = {}  # per master: each numbers its own commands
+        self.commands = SequenceTracker()  # the stream of the command applied last
         self.cmd_interval_ms = Window()
         self.applied = 0
+        self.accepted = 0  # valid, new, admitted commands from any master: the latch's freshness count
         self.seq = 0
         self.cmd: Command | None = None
         self.cmd_rx_ns = 0
@@ -76,7 +82,7 @@ class SlaveCore:
         self._stroke_stamp_s: float | None = None
         self.spools = NEUTRAL
         self.latch = SafetyLatch(cfg.neutral_band)
-        self.owner: str | None = None  # the master whose commands are applied
+        self.ownership = Ownership(cfg.owner_timeout_s, cfg.takeover_by, cfg.neutral_band)
         self._ramp_from = 0.0
         self._stopped_ns = 0
         self.remote_estop = ""  # who holds an e-stop from outside the master ("": nobody)
@@ -93,11 +99,27 @@ class SlaveCore:
     def faults(self) -> tuple[str, ...]:
         return self.latch.faults
 
+    @property
+    def owner(self) -> str | None:
+        return self.ownership.owner
+
+    def notices(self) -> list[Notice]:
+        """Ownership changes and refusals since the last call (for the event key)."""
+        out, self.ownership.notices = self.ownership.notices, []
+        return out
+
     def owner_gone(self, master_id: str) -> None:
         """The liveliness token of ``master_id`` disappeared."""
-        if master_id == self.owner:
+        if self.ownership.lost(master_id):
             self.latch.trigger("owner_lost")
-            self.owner = None
+
+    def _stream(self, master: str) -> SequenceTracker:
+        tracker = self._streams.get(master)
+        if tracker is None:
+            if len(self._streams) >= 16:  # bounded: forget the oldest stream that is not the owner's
+                del self._streams[next(m for m in self._streams if m != self.owner)]
+            tracker = self._streams[master] = SequenceTracker()
+        return tracker
 
     def on_commands(self, arrivals: list[tuple[bytes, int]]) -> None:
         """All commands that arrived since the last cycle: account for each, apply the newest."""
@@ -112,9 +134,17 @@ class SlaveCore:
         except DecodeError as exc:
             self.rejected.count(exc)
             return False
-        if not self.commands.accept(cmd.seq):
-            self.rejected.count(DecodeError("stale seq", f"{cmd.seq} after {self.commands.highest}"))
+        stream = self._stream(cmd.master)
+        if not stream.accept(cmd.seq):
+            self.rejected.count(DecodeError("stale seq", f"{cmd.seq} after {stream.highest}"))
             return False
+        apply, stop = self.ownership.admit(now_ns, cmd)
+        if stop:
+            self.latch.trigger("released" if cmd.release else "takeover")
+        if not apply:
+            return False
+        self.commands = stream
+        self.accepted += 1
         if self.cmd_rx_ns:
             self.cmd_interval_ms.add(now_ns * 1e-9, (now_ns - self.cmd_rx_ns) * 1e-6)
         self.cmd, self.cmd_rx_ns = cmd, now_ns
@@ -186,10 +216,10 @@ class SlaveCore:
     def step(self, now_ns: int, period_s: float) -> tuple[tuple[float, ...], Transition | None]:
         """The spools to send this cycle, and the safety transition if one happened."""
         cmd = self.cmd
-        transition = self.latch.update(self._active_faults(now_ns), cmd, cmd.seq if cmd else -1)
+        if self.ownership.expire(now_ns):
+            self.latch.trigger("owner_lost")
+        transition = self.latch.update(self._active_faults(now_ns), cmd, self.accepted if cmd else -1)
         ydot = tuple(est.ydot_mps for est in self.estimators)
-        if transition is not None and transition.state == RUNNING:
-            self.owner = cmd.master
         if self.latch.state == RUNNING:
             self.spools = tuple(servo.update(y, v, period_s) for servo, y, v in zip(self.servos, cmd.y_m, ydot))
             return self.spools, transition
@@ -220,11 +250,13 @@ class SlaveCore:
             cmd_rx_ns=self.cmd_rx_ns, hold_ns=send_ns - self.cmd_rx_ns if cmd else 0,
             y_s_m=tuple(stroke), ydot_s_mps=ydot, p_c_pa=tuple(p_c), p_r_pa=tuple(p_r), f_s_n=f_s,
             d_m=self.cfg.glove.finger_distance_m(stroke[GLOVE]), spool=self.spools,
-            safety=self.latch.state, faults=self.faults)
+            safety=self.latch.state, faults=self.faults, owner=self.owner or "",
+            cmd_master=cmd.master if cmd else "")
 
     def stats(self) -> dict:
         return {"commands": self.commands.summary(), "commands_applied": self.applied,
                 "rejected": dict(self.rejected.by_reason), "frame_errors": dict(self.frame_errors.by_reason),
                 "cmd_interval_ms": self.cmd_interval_ms.summary(self.cmd_rx_ns * 1e-9),
                 "master_rtt_ms": self.cmd.rtt_ms if self.cmd else -1.0, "owner": self.owner or "",
+                "refused": self.ownership.refused,
                 "safety": self.latch.state, "faults": list(self.faults)}

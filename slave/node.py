@@ -76,6 +76,10 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
                     log.info("%s: %s (cmd seq %d, RTT %.2f ms)", core.latch.state, reason, state.cmd_seq, rtt)
                     event_pub.put(Event(source, now_ns, core.latch.state, reason[:256], state.cmd_seq, rtt).encode())
                     last_faults = core.faults
+                for notice in core.notices():  # ownership changes and refused masters
+                    log.info("%s: %s", notice.kind, notice.reason)
+                    event_pub.put(Event(source, now_ns, notice.kind, notice.reason[:256], state.cmd_seq,
+                                        core.cmd.rtt_ms if core.cmd else -1.0).encode())
                 if now - last_report >= 0.5:
                     last_report = now
                     latency_pub.put(LatencyReport("slave", now_ns, stats(now)).encode())

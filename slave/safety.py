@@ -39,7 +39,7 @@ class SafetyLatch:
         self.neutral_band = neutral_band
         self.state = STOPPED
         self.reasons: tuple[str, ...] = ("startup",)
-        self._stopped_after_seq = -1  # a re-enable needs a command newer than this
+        self._stopped_after = -1  # a re-enable needs a command accepted after this one
         self._pending_edges: list[str] = []
         self._waiting = False  # faults gone, waiting for an enabled, centred command
 
@@ -47,14 +47,17 @@ class SafetyLatch:
         """An edge fault (owner lost): stops at the next ``update``."""
         self._pending_edges.append(reason)
 
-    def update(self, active: tuple[str, ...], cmd: Command | None, last_seq: int) -> Transition | None:
-        """One cycle: ``active`` level faults, the newest applied command and its seq."""
+    def update(self, active: tuple[str, ...], cmd: Command | None, cmd_number: int) -> Transition | None:
+        """One cycle: ``active`` level faults, the newest applied command and its number.
+
+        ``cmd_number`` counts the commands the slave accepted (from any master, so a new owner's
+        own sequence numbers do not matter); −1 for none."""
         faults = tuple(dict.fromkeys(self._pending_edges + list(active)))
         self._pending_edges.clear()
         if self.state == RUNNING:
             if faults:
                 self.state, self.reasons = STOPPED, faults
-                self._stopped_after_seq = last_seq
+                self._stopped_after = cmd_number
                 return Transition(STOPPED, faults)
             return None
         if faults:
@@ -63,14 +66,14 @@ class SafetyLatch:
             if new:
                 self.reasons = self.reasons + new
             return None
-        if self._can_resume(cmd):
+        if self._can_resume(cmd, cmd_number):
             self.state, self.reasons, self._waiting = RUNNING, (), False
             return Transition(RUNNING, ())
         self._waiting = True
         return None
 
-    def _can_resume(self, cmd: Command | None) -> bool:
-        return (cmd is not None and cmd.seq > self._stopped_after_seq and cmd.enable and not cmd.estop
+    def _can_resume(self, cmd: Command | None, cmd_number: int) -> bool:
+        return (cmd is not None and cmd_number > self._stopped_after and cmd.enable and not cmd.estop
                 and all(abs(y) <= self.neutral_band for y in cmd.y_m))
 
     @property

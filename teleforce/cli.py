@@ -9,7 +9,7 @@ from pathlib import Path
 
 from common.config import ConfigError, dump_toml, from_mapping, load_toml, to_mapping
 from master.law_config import ControlLawConfig
-from teleforce.configs import law_config
+from teleforce.configs import COMMAND_TABLES, apply_command_options, law_config, merge_file_lists
 from teleforce.roles import add_role_parsers
 
 DESCRIPTION = """\
@@ -296,9 +296,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _subparser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentParser:
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices[name]
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     try:
+        if args.command in COMMAND_TABLES and getattr(args, "config", None) is not None:
+            # The host config's [command] table becomes the defaults; parse again so flags win.
+            apply_command_options(_subparser(parser, args.command), args.config, args.command)
+            args = parser.parse_args(argv)
+            merge_file_lists(args)
         return args.func(args)
     except ConfigError as exc:
         print(f"teleforce: config error: {exc}", file=sys.stderr)

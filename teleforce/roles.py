@@ -22,16 +22,27 @@ DEFAULT_SLAVE_ENDPOINT = "tcp/127.0.0.1:7447"
 LOCAL_LISTEN = "tcp/127.0.0.1:0"
 
 
-def add_zenoh_flags(p: argparse.ArgumentParser, listens: bool) -> None:
+def add_zenoh_flags(p: argparse.ArgumentParser, listens: bool, host_config: bool = True) -> None:
+    if host_config:
+        p.add_argument("--config", type=Path, metavar="FILE",
+                       help=f"host config (TOML) whose [{p.prog.split()[-1]}] table sets this command's options")
     g = p.add_argument_group("network (Zenoh)")
     g.add_argument("--machine", default=DEFAULT_MACHINE, help=f"machine name in the keys (default {DEFAULT_MACHINE})")
-    g.add_argument("--mode", choices=("peer", "client", "router"), default="peer", help="Zenoh mode (default peer)")
+    g.add_argument("--mode", choices=("peer", "client", "router"), default=None,
+                   help="Zenoh mode (default peer, or the --zenoh-config file's)")
     g.add_argument("--listen", action="append", metavar="ENDPOINT", default=None,
                    help=("endpoint to listen on, repeatable (default " +
-                         (DEFAULT_SLAVE_ENDPOINT if listens else LOCAL_LISTEN) + ")"))
+                         (DEFAULT_SLAVE_ENDPOINT if listens else LOCAL_LISTEN) + ", or the --zenoh-config file's)"))
     g.add_argument("--connect", action="append", metavar="ENDPOINT", default=None,
-                   help="endpoint to connect to, repeatable" + ("" if listens else f" (default {DEFAULT_SLAVE_ENDPOINT})"))
-    g.add_argument("--zenoh-config", type=Path, metavar="FILE", help="Zenoh json5 config applied before the flags")
+                   help="endpoint to connect to, repeatable" +
+                        (" (default: the --zenoh-config file's)" if listens else
+                         f" (default {DEFAULT_SLAVE_ENDPOINT}, or the --zenoh-config file's)"))
+    g.add_argument("--zenoh-config", type=Path, metavar="FILE",
+                   help="Zenoh json5 config applied before the flags (deploy/zenoh/ has one per topology)")
+    g.add_argument("--tls-dir", type=Path, metavar="DIR",
+                   help="take the certificate files the Zenoh config names from DIR (made by `teleforce certs`)")
+    g.add_argument("--access-control", type=Path, metavar="FILE",
+                   help="Zenoh access-control policy (json5), e.g. deploy/zenoh/access-control.json5")
     g.add_argument("--no-gossip", action="store_true",
                    help="connect only to the given endpoints, never to peers learnt from others (keeps a relay in the path)")
     g.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
@@ -50,6 +61,8 @@ def add_can_flags(p: argparse.ArgumentParser) -> None:
 def zenoh_config(args: argparse.Namespace, listens: bool) -> ZenohConfig:
     listen = args.listen
     connect = args.connect
+    if args.zenoh_config is not None:  # the file's endpoints, unless flags name others
+        listen, connect = listen or [], connect or []
     if listen is None and args.mode == "client":
         listen = []  # a client only connects (to a router)
     if listen is None:
@@ -57,7 +70,8 @@ def zenoh_config(args: argparse.Namespace, listens: bool) -> ZenohConfig:
     if connect is None:
         connect = [] if listens else [DEFAULT_SLAVE_ENDPOINT]
     return ZenohConfig(mode=args.mode, listen=tuple(listen), connect=tuple(connect),
-                       config_file=str(args.zenoh_config or ""), gossip=not args.no_gossip)
+                       config_file=str(args.zenoh_config or ""), gossip=not args.no_gossip,
+                       tls_dir=str(args.tls_dir or ""), access_control=str(args.access_control or ""))
 
 
 def can_config(args: argparse.Namespace):
@@ -98,7 +112,8 @@ def cmd_slave(args: argparse.Namespace) -> int:
 
     _logging(args, "slave")
     cfg = SlaveConfig(slave_id=args.id, rate_hz=args.rate_hz, cmd_timeout_s=args.cmd_timeout_s,
-                      rtt_stop_budget_ms=args.rtt_budget_ms, swing_ramp_s=args.swing_ramp_s)
+                      rtt_stop_budget_ms=args.rtt_budget_ms, swing_ramp_s=args.swing_ramp_s,
+                      owner_timeout_s=args.owner_timeout_s, takeover_by=tuple(args.takeover_by or ()))
     run_slave(cfg, zenoh_config(args, listens=True), can_config(args), Keys(args.machine), _stop_on_signals(),
               stats_path=args.stats)
     return 0
@@ -170,7 +185,9 @@ def add_role_parsers(sub) -> None:
                     "over CAN, the state published over Zenoh with the echo of the applied command. Valves go "
                     "neutral, latched until a centred, enabled command, on: no fresh valid command, e-stop, "
                     "enable released, the owning master gone, sensors silent or out of range, the RTT over "
-                    "budget, the valve drivers gone neutral, a stalled loop.")
+                    "budget, the valve drivers gone neutral, a stalled loop. One master owns the machine: the "
+                    "first to enable at centre; others are refused (reported on the event key) until it "
+                    "releases, is lost (liveliness) or is silent for --owner-timeout-s.")
     slave.add_argument("--id", default="slave", help="this slave's id (default slave)")
     slave.add_argument("--rate-hz", type=float, default=200.0, help="loop rate (default 200)")
     slave.add_argument("--cmd-timeout-s", type=float, default=0.1, help="command timeout (default 0.1 s)")
@@ -178,6 +195,11 @@ def add_role_parsers(sub) -> None:
                        help="stop when the master's measured round trip exceeds this (default 250 ms)")
     slave.add_argument("--swing-ramp-s", type=float, default=0.0,
                        help="ramp the swing to neutral over this time on a stop, at most 0.2 s (default 0: at once)")
+    slave.add_argument("--owner-timeout-s", type=float, default=1.0,
+                       help="free the machine when its owning master sends nothing this long (default 1 s)")
+    slave.add_argument("--takeover-by", action="append", metavar="MASTER_ID",
+                       help="a master that may take the machine from its owner (repeatable; default none: "
+                            "another station waits until the owner releases or is lost)")
     slave.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
     add_zenoh_flags(slave, listens=True)
     add_can_flags(slave)
@@ -199,7 +221,8 @@ def add_role_parsers(sub) -> None:
     master.add_argument("--evdev-device", metavar="PATH", help="--operator evdev: the event device, /dev/input/eventN")
     master.add_argument("--joystick-index", type=int, metavar="N", help="--operator sdl: SDL device index")
     master.add_argument("--control", choices=("conventional", "improved"), help="override the config's mode")
-    master.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table")
+    master.add_argument("--config", type=Path, metavar="FILE",
+                        help="host config (TOML): [law] parameters, the [joystick] mapping, [master] options")
     master.add_argument("--rate-hz", type=float, default=500.0, help="loop rate (default 500)")
     master.add_argument("--state-timeout-s", type=float, default=0.1, help="state timeout (default 0.1 s)")
     master.add_argument("--record", type=Path, metavar="DIR", help="write timeline.csv and master.json into DIR")
@@ -207,7 +230,7 @@ def add_role_parsers(sub) -> None:
                         help="exit when the operator is done (the scenario ends, or stdin closes / 'quit')")
     master.add_argument("--duration-s", type=float, metavar="S", help="stop after S seconds")
     master.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
-    add_zenoh_flags(master, listens=False)
+    add_zenoh_flags(master, listens=False, host_config=False)
     master.set_defaults(func=cmd_master)
     add_relay_parser(sub)
     add_record_parsers(sub)

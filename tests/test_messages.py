@@ -33,7 +33,7 @@ def test_round_trips():
 
 def test_payload_is_a_plain_versioned_map():
     body = msgpack.unpackb(command().encode())
-    assert body["v"] == 1 and body["y_m"] == [0.5, -0.25, 0.0, 1.0] and body["master"] == "m1"
+    assert body["v"] == 2 and body["y_m"] == [0.5, -0.25, 0.0, 1.0] and body["master"] == "m1"
 
 
 def _raw(**changes):
@@ -45,9 +45,9 @@ def _raw(**changes):
 @pytest.mark.parametrize("payload, reason", [
     (b"\xc1", "not msgpack"),
     (msgpack.packb([1, 2]), "not a map"),
-    (_raw(v=2), "bad version"),
+    (_raw(v=1), "bad version"),
     (_raw(extra=1), "bad keys"),
-    (msgpack.packb({"v": 1, "seq": 1}), "bad keys"),
+    (msgpack.packb({"v": 2, "seq": 1}), "bad keys"),
     (_raw(seq=-1), "bad seq"),
     (_raw(seq=True), "bad seq"),
     (_raw(seq=1.0), "bad seq"),
