@@ -109,7 +109,9 @@ class SlaveCore:
         return out
 
     def owner_gone(self, master_id: str) -> None:
-        """The liveliness token of ``master_id`` disappeared."""
+        """The liveliness token of ``master_id`` disappeared: it stopped, so a restarted master of that
+        id numbers its commands afresh (its old stream is forgotten)."""
+        self._streams.pop(master_id, None)
         if self.ownership.lost(master_id):
             self.latch.trigger("owner_lost")
 

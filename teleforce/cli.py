@@ -151,6 +151,20 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_certs(args: argparse.Namespace) -> int:
+    from teleforce.certs import ROLES, HostCert, make_site
+
+    try:
+        hosts = [HostCert.parse(spec) for spec in (args.host or [f"{role}=localhost,127.0.0.1" for role in ROLES])]
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    for path in make_site(args.out, args.site, hosts, days=args.days):
+        print(path)
+    print(f"copy ca.pem and each host's <role>.pem and <role>-key.pem to that host (/etc/teleforce/pki); "
+          f"keep ca-key.pem off the hosts")
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from teleforce.demo import run_demo
 
@@ -291,6 +305,21 @@ def build_parser() -> argparse.ArgumentParser:
                       help="the display's port on 127.0.0.1 (default 8080; another free one if taken)")
     demo.add_argument("--quiet", action="store_true", help="no live status line")
     demo.set_defaults(func=_cmd_demo)
+
+    certs = sub.add_parser(
+        "certs", help="make a site CA and a certificate per host role, for Zenoh's mutual TLS",
+        description="Write OUT/ca.pem (the site CA; an existing one in OUT is reused, so hosts can be added "
+                    "later) and, per --host ROLE=NAME[,NAME...], OUT/ROLE.pem and OUT/ROLE-key.pem: the "
+                    "certificate's common name is the role (what deploy/zenoh/access-control.json5 tells "
+                    "apart: master, slave, router, display) and its subject alternative names are the host's "
+                    "DNS names and IP addresses (what a TLS client checks). Without --host: the four roles "
+                    "on localhost.")
+    certs.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory for the PEM files")
+    certs.add_argument("--site", default="teleforce site", help="organisation name in the certificates")
+    certs.add_argument("--host", action="append", metavar="ROLE=NAME[,NAME...]",
+                       help="a host's role and names, e.g. slave=ex5.site.lan,10.0.0.2 (repeatable)")
+    certs.add_argument("--days", type=int, default=825, help="validity of the host certificates (default 825)")
+    certs.set_defaults(func=_cmd_certs)
 
     add_role_parsers(sub)
     return parser

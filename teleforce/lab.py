@@ -2,9 +2,10 @@
 
 Two hosts by default, ``operator`` (the master's host) and ``machine`` (the slave and the
 simulated machine), on one private /24; with ``router=True`` a third host, ``router``, sits
-between them on two links (operator–router, router–machine), so operator and machine reach
-each other only through a Zenoh router. Each host gets its own namespace and loopback;
-processes are started inside with ``ip netns exec``. Everything is torn down on exit, also
+between them on two segments (operator–router, router–machine), so operator and machine reach
+each other only through a Zenoh router; ``segments`` names any other topology (a rogue host on
+the site LAN, a router per site). Each host gets its own namespace and loopback; processes are
+started inside with ``ip netns exec``. Everything is torn down on exit, also
 after a failure. Addresses are the lab's own; nothing leaves the machine.
 """
 
@@ -41,39 +42,60 @@ def _ip(*args: str) -> None:
 
 @dataclass
 class Lab:
-    """``operator`` at 10.<n>.0.1 and ``machine`` at 10.<n>.0.2; with a router, ``router`` at
-    10.<n>.0.2 (operator side) and 10.<n>.1.1 (machine side), and ``machine`` at 10.<n>.1.2."""
+    """Hosts on network segments. Each segment is a bridge (in a switch namespace of its own);
+    segment k is 10.<subnet>.<k>.0/24 and its i-th host (from 1) is 10.<subnet>.<k>.<i>.
+
+    Without ``segments``: ``operator`` 10.<n>.0.1 and ``machine`` 10.<n>.0.2 on one segment; with
+    ``router=True``, ``router`` at 10.<n>.0.2 (operator side) and 10.<n>.1.1 (machine side, also
+    ``address["router_machine_side"]``), and ``machine`` at 10.<n>.1.2. ``address[host]`` is a
+    host's address on its first segment; ``on(host, segment)`` any other."""
 
     subnet: int = 77
     router: bool = False
+    segments: dict[str, tuple[str, ...]] | None = None
     tag: str = field(default_factory=lambda: uuid.uuid4().hex[:6])
     procs: list[subprocess.Popen] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        names = ("operator", "router", "machine") if self.router else ("operator", "machine")
-        self.hosts = {h: f"tf{h[0]}{self.tag}" for h in names}
-        n = self.subnet
-        if self.router:
-            self.links = [("operator", f"10.{n}.0.1", "router", f"10.{n}.0.2"),
-                          ("router", f"10.{n}.1.1", "machine", f"10.{n}.1.2")]
-            self.address = {"operator": f"10.{n}.0.1", "router": f"10.{n}.0.2", "router_machine_side": f"10.{n}.1.1",
-                            "machine": f"10.{n}.1.2"}
-        else:
-            self.links = [("operator", f"10.{n}.0.1", "machine", f"10.{n}.0.2")]
-            self.address = {"operator": f"10.{n}.0.1", "machine": f"10.{n}.0.2"}
+        if self.segments is None:
+            self.segments = ({"operator_site": ("operator", "router"), "machine_site": ("router", "machine")}
+                             if self.router else {"site": ("operator", "machine")})
+        names = list(dict.fromkeys(h for hosts in self.segments.values() for h in hosts))
+        self.hosts = {h: f"tf{k}{self.tag}" for k, h in enumerate(names)}
+        self.switch = f"tfsw{self.tag}"
+        self._on: dict[tuple[str, str], str] = {}
+        self.address: dict[str, str] = {}
+        for k, (segment, hosts) in enumerate(self.segments.items()):
+            for i, host in enumerate(hosts, start=1):
+                addr = f"10.{self.subnet}.{k}.{i}"
+                self._on[(host, segment)] = addr
+                self.address.setdefault(host, addr)
+        if self.router and "router" in self.hosts:
+            self.address["router_machine_side"] = self._on[("router", "machine_site")]
+
+    def on(self, host: str, segment: str) -> str:
+        return self._on[(host, segment)]
 
     def __enter__(self) -> "Lab":
         try:
+            _ip("netns", "add", self.switch)
             for ns in self.hosts.values():
                 _ip("netns", "add", ns)
                 _ip("-n", ns, "link", "set", "lo", "up")
-            for k, (host_a, addr_a, host_b, addr_b) in enumerate(self.links):
-                a, b = f"tv{k}a{self.tag}", f"tv{k}b{self.tag}"
-                _ip("link", "add", a, "type", "veth", "peer", "name", b)
-                for veth, host, addr in ((a, host_a, addr_a), (b, host_b, addr_b)):
-                    _ip("link", "set", veth, "netns", self.hosts[host])
-                    _ip("-n", self.hosts[host], "addr", "add", f"{addr}/24", "dev", veth)
-                    _ip("-n", self.hosts[host], "link", "set", veth, "up")
+            for k, (segment, hosts) in enumerate(self.segments.items()):
+                bridge = f"br{k}"
+                _ip("-n", self.switch, "link", "add", bridge, "type", "bridge")
+                _ip("-n", self.switch, "link", "set", bridge, "up")
+                for i, host in enumerate(hosts, start=1):
+                    inner, outer = f"tv{k}h{i}{self.tag}", f"tv{k}s{i}{self.tag}"
+                    _ip("link", "add", inner, "type", "veth", "peer", "name", outer)
+                    _ip("link", "set", outer, "netns", self.switch)
+                    _ip("-n", self.switch, "link", "set", outer, "master", bridge)
+                    _ip("-n", self.switch, "link", "set", outer, "up")
+                    ns = self.hosts[host]
+                    _ip("link", "set", inner, "netns", ns)
+                    _ip("-n", ns, "addr", "add", f"{self._on[(host, segment)]}/24", "dev", inner)
+                    _ip("-n", ns, "link", "set", inner, "up")
         except Exception:
             self.__exit__(None, None, None)
             raise
@@ -84,14 +106,24 @@ class Lab:
             if p.poll() is None:
                 p.kill()
             p.wait()
-        for ns in self.hosts.values():
-            subprocess.run(["ip", "netns", "del", ns], capture_output=True)  # takes its veth end along
+        for ns in (*self.hosts.values(), self.switch):
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True)  # takes its veth ends along
+
+    def link(self, host: str, segment: str, up: bool) -> None:
+        """Plug ``host`` out of (or back into) ``segment``: its veth on the switch goes down (up)."""
+        k = list(self.segments).index(segment)
+        i = self.segments[segment].index(host) + 1
+        _ip("-n", self.switch, "link", "set", f"tv{k}s{i}{self.tag}", "up" if up else "down")
 
     def start(self, host: str, args: list[str], log: Path, stdin=None) -> subprocess.Popen:
         """``teleforce ARGS`` inside ``host``'s namespace, output to ``log``."""
+        return self.spawn(host, [sys.executable, "-m", "teleforce.cli", *args], log, stdin)
+
+    def spawn(self, host: str, argv: list[str], log: Path, stdin=None) -> subprocess.Popen:
+        """Any program inside ``host``'s namespace, output to ``log``; killed when the lab closes."""
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         fh = open(log, "w")
-        proc = subprocess.Popen(["ip", "netns", "exec", self.hosts[host], sys.executable, "-m", "teleforce.cli",
-                                 *args], stdout=fh, stderr=subprocess.STDOUT, stdin=stdin, env=env, text=True)
+        proc = subprocess.Popen(["ip", "netns", "exec", self.hosts[host], *argv], stdout=fh,
+                                stderr=subprocess.STDOUT, stdin=stdin, env=env, text=True)
         self.procs.append(proc)
         return proc

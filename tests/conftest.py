@@ -185,3 +185,27 @@ def link_status(fresh: bool):
                           slave_safety="running", slave_faults=())
     return LinkStatus(alarm="state stale", need_reenable=True, latency_level="ok", estop_latched=False,
                       slave_safety="unknown", slave_faults=())
+
+
+# -- a master started with --operator lines, driven through its stdin -------------------------------
+def say(master, *lines):
+    for line in lines:
+        master.stdin.write(line + "\n")
+    master.stdin.flush()
+
+
+def engage(master, stick=0.3):
+    """Like an operator: stick centred, press enable again until the link is up, then push."""
+    say(master, "stick 0", "enable 0")
+    for _ in range(8):
+        time.sleep(0.4)
+        say(master, "enable 0")
+        time.sleep(0.2)
+        say(master, "enable 1")
+    time.sleep(0.3)  # an enabled, centred command must reach the slave before the push
+    say(master, f"stick {stick}")
+
+
+def finish(master):
+    master.send_signal(signal.SIGINT)
+    master.wait(timeout=20)

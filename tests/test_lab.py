@@ -13,6 +13,7 @@ from datetime import datetime
 
 import pytest
 
+from conftest import engage, finish, say  # noqa: F401
 from teleforce.lab import Lab, can_create_namespaces
 
 ok, why = can_create_namespaces()
@@ -34,27 +35,6 @@ def start_master(lab, tmp, name):
                                     f"tcp/127.0.0.1:{RELAY_PORT}", "--stats", str(tmp / f"{name}.json")],
                        tmp / f"{name}.log", stdin=__import__("subprocess").PIPE)
     return master
-
-
-def say(master, *lines):
-    for line in lines:
-        master.stdin.write(line + "\n")
-    master.stdin.flush()
-
-
-def engage(master):
-    say(master, "stick 0", "enable 0")
-    for _ in range(8):  # like an operator: press again until the link is up
-        time.sleep(0.4)
-        say(master, "enable 0")
-        time.sleep(0.2)
-        say(master, "enable 1")
-    say(master, "stick 0.3")
-
-
-def finish(master):
-    master.send_signal(signal.SIGINT)
-    master.wait(timeout=20)
 
 
 @pytest.mark.parametrize("delay_ms", [0, 50, 150])
