@@ -107,12 +107,20 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML file, turning syntax errors into ConfigError naming the file."""
     path = Path(path)
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
+        data = path.read_bytes()
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such config file") from None
+    return loads_toml(data, str(path))
+
+
+def loads_toml(data: bytes, where: str = "config") -> dict[str, Any]:
+    """Parse TOML text (UTF-8 bytes); anything that is not TOML is a ConfigError naming ``where``."""
+    try:
+        return tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{where}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 def to_mapping(obj: Any) -> Any:

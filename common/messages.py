@@ -109,7 +109,7 @@ class Message:
             raise DecodeError("not msgpack", type(exc).__name__) from None
         if type(body) is not dict:
             raise DecodeError("not a map")
-        if body.get("v") != VERSION:
+        if type(body.get("v")) is not int or body["v"] != VERSION:  # 2.0 == 2 in Python: not on the wire
             raise DecodeError("bad version", repr(body.get("v")))
         keys = set(body) - {"v"}
         if keys != set(cls.SPEC):

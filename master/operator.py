@@ -57,6 +57,10 @@ class ScriptedDevice:
     """
 
     RELEASE_S = 0.2  # how long the simulated hand lets the enabling device go to re-enable
+    # After a stop the hand brings the stick back over this time, not in one step: a stick stepped
+    # from rest to 0.6 accelerates the piston so hard that f_s rises 2 kN in 20 ms, which Fig. 5
+    # reads as a hard object although nothing is touched.
+    RESUME_RAMP_S = 0.3
 
     def __init__(self, steps: list[Step], cfg: OperatorConfig | None = None) -> None:
         self.steps = steps
@@ -65,6 +69,7 @@ class ScriptedDevice:
         self._t0: float | None = None
         self._status: LinkStatus | None = None
         self._released_at: float | None = None
+        self._resumed_at: float | None = None  # when the stick last came back after a hold
 
     @property
     def step(self) -> Step:
@@ -83,8 +88,10 @@ class ScriptedDevice:
         status = self._status
         zero = (0.0,) * len(AXES)
         if status is None or status.alarm:
+            self._resumed_at = None
             return OperatorInput(zero, enable=False, estop=False)  # wait for the link
         if status.need_reenable:
+            self._resumed_at = None
             if self._released_at is None:
                 self._released_at = now_s
             pressed = now_s - self._released_at >= self.RELEASE_S
@@ -93,8 +100,12 @@ class ScriptedDevice:
         if self._t0 is None:
             self._t0 = now_s  # the scenario starts once the machine can move
         if status.slave_awaits_centre:
+            self._resumed_at = None
             return OperatorInput(zero, enable=True, estop=False)
+        if self._resumed_at is None:
+            self._resumed_at = now_s
         y = self.op.command(now_s - self._t0, self._t_r, d_m)
+        y *= min(1.0, (now_s - self._resumed_at) / self.RESUME_RAMP_S)
         y_m = [0.0] * len(AXES)
         y_m[GLOVE] = y
         return OperatorInput(tuple(y_m), enable=not self.done, estop=False)

@@ -138,6 +138,8 @@ class CanCodec:
         return self._status.encode(values)
 
     def decode_valve_status(self, data: bytes) -> ValveStatus:
+        if len(data) != 8:
+            raise FrameError("bad length", f"{len(data)} bytes")
         v = self._status.decode(bytes(data), decode_choices=False)
         state = int(v["driver_state"])
         return ValveStatus(tuple(float(v[f"{a}_spool_actual"]) for a in AXES),

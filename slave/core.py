@@ -6,7 +6,8 @@ frames; estimate piston velocities; compute f_s = a_c·p_c − a_r·p_r and the 
 a velocity servo per cylinder on ẏ_s,ref = Y_m·ẏ_0s; and build the state with the echo of the
 applied command. Any doubt ends in neutral valves, latched until the operator re-enables at
 centre (``slave.safety``): no valid command for ``cmd_timeout_s``, enable released, e-stop, the
-owning master gone, sensor frames older than ``sensor_timeout_s`` or out of range, the master's
+owning master gone, sensor frames older than ``sensor_timeout_s`` or out of range, no VALVE_STATUS from the valve
+drivers for as long, the master's
 round trip above ``rtt_stop_budget_ms``, the valve drivers reporting they went neutral on their
 own, or the loop itself stalled longer than the drivers' timeout. The swing may ramp to neutral over ``swing_ramp_s``
 (at most 0.2 s) instead of stopping at once; every other axis stops at once.
@@ -80,6 +81,7 @@ class SlaveCore:
         self._sensor_ns: dict[str, int] = {}
         self._range_ok: dict[str, bool] = {}
         self._stroke_stamp_s: float | None = None
+        self._status_ns: int | None = None  # the valve drivers' last VALVE_STATUS
         self.spools = NEUTRAL
         self.latch = SafetyLatch(cfg.neutral_band)
         self.ownership = Ownership(cfg.owner_timeout_s, cfg.takeover_by, cfg.neutral_band)
@@ -155,6 +157,7 @@ class SlaveCore:
     def on_frame(self, now_ns: int, frame_id: int, data: bytes, stamp_s: float) -> None:
         """One CAN frame; ``stamp_s`` is its receive stamp (sample timing for the velocity)."""
         if frame_id == self.codec.VALVE_STATUS:
+            self._status_ns = now_ns
             self._on_status(data)
             return
         if not self.codec.is_sensor(frame_id):
@@ -213,6 +216,8 @@ class SlaveCore:
             faults.append("sensor_timeout")
         if not all(self._range_ok.values()):
             faults.append("sensor_range")
+        if self._status_ns is None or now_ns - self._status_ns > self.cfg.sensor_timeout_s * 1e9:
+            faults.append("valve_driver_silent")  # drivers without power, or their bus link lost
         return tuple(faults)
 
     def step(self, now_ns: int, period_s: float) -> tuple[tuple[float, ...], Transition | None]:

@@ -160,9 +160,28 @@ def _cmd_certs(args: argparse.Namespace) -> int:
         raise ConfigError(str(exc)) from None
     for path in make_site(args.out, args.site, hosts, days=args.days):
         print(path)
-    print(f"copy ca.pem and each host's <role>.pem and <role>-key.pem to that host (/etc/teleforce/pki); "
-          f"keep ca-key.pem off the hosts")
+    print("copy ca.pem and each host's <role>.pem and <role>-key.pem to that host (/etc/teleforce/pki); "
+          "keep ca-key.pem off the hosts")
     return 0
+
+
+def _cmd_faults(args: argparse.Namespace) -> int:
+    from teleforce.faults import FAULTS, run_campaign
+    from teleforce.lab import can_create_namespaces
+
+    ok, why = can_create_namespaces()
+    if not ok:
+        print(f"teleforce faults: needs network namespaces ({why})", file=sys.stderr)
+        return 2
+    kinds = args.only.split(",") if args.only else None
+    unknown = sorted(set(kinds or ()) - {f.name for f in FAULTS})
+    if unknown:
+        print(f"teleforce faults: unknown fault(s) {', '.join(unknown)}; known: "
+              f"{', '.join(f.name for f in FAULTS)}", file=sys.stderr)
+        return 2
+    body = run_campaign(args.out, args.trials, kinds)
+    print(f"wrote {args.out}/faults.json and faults.md")
+    return 0 if body["all_passed"] else 1
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -320,6 +339,21 @@ def build_parser() -> argparse.ArgumentParser:
                        help="a host's role and names, e.g. slave=ex5.site.lan,10.0.0.2 (repeatable)")
     certs.add_argument("--days", type=int, default=825, help="validity of the host certificates (default 825)")
     certs.set_defaults(func=_cmd_certs)
+
+    faults = sub.add_parser(
+        "faults", help="the fault-injection campaign on real processes and namespace hosts (needs root)",
+        description="Each fault kind N times on real processes (a fresh namespace lab per kind), measured on "
+                    "the CAN bus by an independent listener: master kill and freeze, slave kill and freeze, "
+                    "link cut (veth down), router restart, 20 %% loss, a delay spike beyond the stop budget, "
+                    "sensor silence, valve-driver power loss (time to neutral against a bound, and whether the "
+                    "machine stayed stopped until re-enabled at centre); malformed payloads, replayed "
+                    "commands, a second master (no effect allowed). Crashes must be 0. Writes "
+                    "DIR/faults.json and DIR/faults.md; exits 1 when any bound is missed.")
+    faults.add_argument("--trials", type=int, default=3, help="trials per fault kind (default 3)")
+    faults.add_argument("--out", type=Path, default=Path("out/faults"), metavar="DIR",
+                        help="output directory (default out/faults)")
+    faults.add_argument("--only", metavar="KIND,...", help="run only these fault kinds")
+    faults.set_defaults(func=_cmd_faults)
 
     add_role_parsers(sub)
     return parser

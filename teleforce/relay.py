@@ -20,22 +20,57 @@ log = logging.getLogger("teleforce.relay")
 RTO_S = 0.2  # TCP's minimum retransmission timeout on Linux
 
 
+class Gate:
+    """When the schedule starts: at once, or (``armed=False``) when ``arm`` or ``toggle`` is called
+    (SIGUSR1), so a fault campaign can impair a link that already carries a running session."""
+
+    def __init__(self, armed: bool = True) -> None:
+        self.origin = time.monotonic()  # the relay's clock zero (``serve`` sets it)
+        self._armed_at: float | None = None if not armed else -1.0
+
+    def arm(self) -> None:
+        if self._armed_at is None:
+            self._armed_at = time.monotonic()
+            log.info("impairment starts")
+
+    def toggle(self) -> None:
+        """Start the impairment (its schedule from the beginning), or end it: a clean link again."""
+        if self._armed_at is None:
+            self.arm()
+        else:
+            self._armed_at = None
+            log.info("impairment ends")
+
+    @property
+    def since_s(self) -> float | None:
+        """Relay time at which the schedule starts (None: not yet)."""
+        if self._armed_at is None:
+            return None
+        return 0.0 if self._armed_at < 0 else self._armed_at - self.origin
+
+
 class StreamChannel:
     """In-order delivery times for a byte stream through an impairment Channel."""
 
-    def __init__(self, channel: Channel) -> None:
+    def __init__(self, channel: Channel, gate: Gate | None = None) -> None:
         self.channel = channel
+        self.gate = gate or Gate()
         self._last_s = 0.0
 
     def arrival(self, now_s: float, size: int) -> float:
-        stage, imp = self.channel.schedule.at(now_s)
-        when = self.channel.decide(now_s, size)
+        since = self.gate.since_s
+        if since is None:  # not armed yet: a clean link
+            self._last_s = max(self._last_s, now_s)
+            return self._last_s
+        t = now_s - since  # schedule time
+        stage, imp = self.channel.schedule.at(t)
+        when = self.channel.decide(t, size)
         if when is None:  # lost: a blackout holds the stream, a dropped segment is resent
-            if imp.blackout_s > 0.0 and now_s < stage.at_s + imp.blackout_s:
+            if imp.blackout_s > 0.0 and t < stage.at_s + imp.blackout_s:
                 when = stage.at_s + imp.blackout_s + imp.delay_ms * 1e-3
             else:
-                when = now_s + RTO_S + imp.delay_ms * 1e-3
-        self._last_s = max(self._last_s, when)
+                when = t + RTO_S + imp.delay_ms * 1e-3
+        self._last_s = max(self._last_s, when + since)
         return self._last_s
 
 
@@ -69,9 +104,11 @@ async def _pump(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, chan
 
 
 async def serve(listen: tuple[str, int], target: tuple[str, int], up: Schedule, down: Schedule,
-                seed: int = 0, stop: asyncio.Event | None = None) -> None:
+                seed: int = 0, stop: asyncio.Event | None = None, gate: Gate | None = None) -> None:
     """Relay every connection to ``listen`` onto ``target``; ``up`` impairs listen → target."""
     t0 = time.monotonic()
+    gate = gate or Gate()
+    gate.origin = t0
     counter = [0]
 
     async def handle(client_r: asyncio.StreamReader, client_w: asyncio.StreamWriter) -> None:
@@ -84,8 +121,8 @@ async def serve(listen: tuple[str, int], target: tuple[str, int], up: Schedule, 
             client_w.close()
             return
         log.info("connection %d: %s → %s:%d", k, client_w.get_extra_info("peername"), *target)
-        a = StreamChannel(Channel(up, seed=2 * seed + 2 * k))
-        b = StreamChannel(Channel(down, seed=2 * seed + 2 * k + 1))
+        a = StreamChannel(Channel(up, seed=2 * seed + 2 * k), gate)
+        b = StreamChannel(Channel(down, seed=2 * seed + 2 * k + 1), gate)
         await asyncio.gather(_pump(client_r, server_w, a, t0), _pump(server_r, client_w, b, t0),
                              return_exceptions=True)
 

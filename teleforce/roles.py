@@ -97,12 +97,15 @@ def _logging(args: argparse.Namespace, role: str) -> None:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    from slave.sim.process import run_sim
+    from slave.sim.process import DeviceFaults, run_sim
 
     _logging(args, "sim")
     zcfg = None if args.no_zenoh else zenoh_config(args, listens=False)
+    faults = DeviceFaults()
+    signal.signal(signal.SIGUSR1, lambda *_: faults.toggle_sensors())
+    signal.signal(signal.SIGUSR2, lambda *_: faults.toggle_drivers())
     run_sim(can_config(args), zcfg, Keys(args.machine), _stop_on_signals(), rate_hz=args.rate_hz,
-            initial_object=args.object or "", seed=args.seed)
+            initial_object=args.object or "", seed=args.seed, faults=faults)
     return 0
 
 
@@ -169,7 +172,8 @@ def add_role_parsers(sub) -> None:
         description="The simulated machine as its own process: it reads VALVE_CMD frames (going neutral on "
                     "its own after 50 ms without a fresh, intact command), steps the hydraulics in real time, "
                     "and sends STROKE, PRESSURE_CAP, PRESSURE_ROD and VALVE_STATUS frames. Over Zenoh it takes "
-                    "requests for the object between the forks.")
+                    "requests for the object between the forks. Device failures for fault campaigns: SIGUSR1 "
+                    "silences the sensor modules (again: they send again), SIGUSR2 cuts the valve drivers' power.")
     sim.add_argument("--object", choices=("concrete", "tyre", "foam"), help="object between the forks at start")
     sim.add_argument("--rate-hz", type=float, default=200.0, help="physics and sensor-frame rate (default 200)")
     sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
@@ -236,6 +240,7 @@ def add_role_parsers(sub) -> None:
     add_record_parsers(sub)
     add_router_parser(sub)
     add_display_parser(sub)
+    add_canlog_parser(sub)
 
 
 def cmd_relay(args: argparse.Namespace) -> int:
@@ -254,23 +259,28 @@ def cmd_relay(args: argparse.Namespace) -> int:
     # The added round trip is split between the two directions.
     one_way = Schedule(tuple(replace(st, impairment=replace(st.impairment, delay_ms=(
         st.impairment.delay_ms if args.schedule is not None else args.delay_ms) / 2.0)) for st in base.stages))
+    from teleforce.relay import Gate
+
     stop = _stop_on_signals()
+    gate = Gate(armed=not args.on_signal)
+    if args.on_signal:  # the impairment starts on SIGUSR1 (a fault campaign's injection)
+        signal.signal(signal.SIGUSR1, lambda *_: gate.toggle())
     try:
         asyncio.run(_relay_until(serve, parse_address(args.listen), parse_address(args.target), one_way, stop,
-                                 args.seed))
+                                 args.seed, gate))
     except ValueError as exc:
         print(f"teleforce relay: {exc}", file=sys.stderr)
         return 2
     return 0
 
 
-async def _relay_until(serve, listen, target, schedule, stop: threading.Event, seed: int) -> None:
+async def _relay_until(serve, listen, target, schedule, stop: threading.Event, seed: int, gate) -> None:
     import asyncio
 
     done = asyncio.Event()
     loop = asyncio.get_running_loop()
     threading.Thread(target=lambda: (stop.wait(), loop.call_soon_threadsafe(done.set)), daemon=True).start()
-    await serve(listen, target, schedule, schedule, seed=seed, stop=done)
+    await serve(listen, target, schedule, schedule, seed=seed, stop=done, gate=gate)
 
 
 def add_relay_parser(sub) -> None:
@@ -289,6 +299,9 @@ def add_relay_parser(sub) -> None:
     relay.add_argument("--bandwidth-kbps", type=float, default=0.0, help="bandwidth cap (default: none)")
     relay.add_argument("--schedule", type=Path, metavar="FILE", help="TOML schedule of stages (overrides the above)")
     relay.add_argument("--seed", type=int, default=0)
+    relay.add_argument("--on-signal", action="store_true",
+                       help="relay cleanly until SIGUSR1, then apply the impairment (its schedule starts then); "
+                            "SIGUSR1 again ends it")
     relay.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     relay.set_defaults(func=cmd_relay)
 
@@ -351,6 +364,26 @@ def cmd_router(args: argparse.Namespace) -> int:
         logging.getLogger("teleforce.router").info("Zenoh router listening on %s", ", ".join(cfg.listen))
         stop.wait()
     return 0
+
+
+def cmd_canlog(args: argparse.Namespace) -> int:
+    from teleforce.canlog import run_canlog
+
+    _logging(args, "canlog")
+    run_canlog(can_config(args), args.out, _stop_on_signals())
+    return 0
+
+
+def add_canlog_parser(sub) -> None:
+    canlog = sub.add_parser(
+        "canlog", help="log the valve commands and valve-driver status on the CAN bus (JSON lines)",
+        description="An independent listener: every VALVE_CMD and VALVE_STATUS frame on the bus, decoded with "
+                    "the DBC by cantools, one JSON line each with its receive stamp (wall clock). The fault "
+                    "campaign measures times to neutral with it.")
+    canlog.add_argument("--out", type=Path, required=True, metavar="FILE", help="the JSON-lines file to write")
+    canlog.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    add_can_flags(canlog)
+    canlog.set_defaults(func=cmd_canlog)
 
 
 def add_router_parser(sub) -> None:

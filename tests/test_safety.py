@@ -4,7 +4,7 @@ import pytest
 
 from common.messages import Command
 from master.safety import OperatorLatch
-from slave.can_codec import CanCodec
+from slave.can_codec import CanCodec, ValveStatus
 from slave.core import SlaveConfig, SlaveCore
 from slave.safety import RUNNING, STOPPED, SafetyLatch
 
@@ -52,9 +52,13 @@ class TestLatch:
         assert latch.faults == ("estop", "sensor_timeout")
 
 
-def sensors(core, now_ns, stroke=0.1, p=1e6):
+def sensors(core, now_ns, stroke=0.1, p=1e6, drivers=True):
+    """The machine's CAN devices report: the sensor modules, and (``drivers``) the valve drivers."""
     for frame_id, data in CODEC.encode_sensors([stroke] * 4, [p] * 4, [p] * 4):
         core.on_frame(now_ns, frame_id, data, now_ns * 1e-9)
+    if drivers:
+        status = ValveStatus((0.0,) * 4, "active", 0, 0)
+        core.on_frame(now_ns, CODEC.VALVE_STATUS, CODEC.encode_valve_status(status), now_ns * 1e-9)
 
 
 def running_core(**cfg):
@@ -83,6 +87,8 @@ class TestSlaveCore:
 
     def test_sensor_timeout_and_range(self):
         core = running_core()
+        status = CODEC.encode_valve_status(ValveStatus((0.0,) * 4, "active", 0, 0))
+        core.on_frame(60 * MS, CODEC.VALVE_STATUS, status, 0.06)  # the valve drivers still report
         core.on_command(60 * MS, cmd(2, y=0.5).encode())
         _, t = core.step(60 * MS, 0.005)  # sensors last seen at 0: 60 ms ago
         assert t.reasons == ("sensor_timeout",)
@@ -90,6 +96,13 @@ class TestSlaveCore:
         sensors(core, 10 * MS, stroke=0.6)  # beyond every stroke
         _, t = core.step(11 * MS, 0.005)
         assert t.reasons == ("sensor_range",)
+
+    def test_silent_valve_drivers_stop_the_machine(self):
+        core = running_core()
+        sensors(core, 60 * MS, drivers=False)  # the sensors report, the valve drivers do not
+        core.on_command(60 * MS, cmd(2, y=0.5).encode())
+        spools, t = core.step(60 * MS, 0.005)  # their last status: 60 ms ago
+        assert t.reasons == ("valve_driver_silent",) and spools == (0.0,) * 4
 
     def test_owner_lost(self):
         core = running_core()

@@ -5,6 +5,11 @@ VALVE_STATUS frame out) and the sensor modules (STROKE, PRESSURE_CAP, PRESSURE_R
 cycle), with the physics stepped in real time between. The object between the forks is chosen
 by flag, or placed on request over Zenoh (``teleforce/<machine>/sim/object``) when the glove is
 open enough to take it.
+
+Two device failures can be injected into the running process (``DeviceFaults``; ``teleforce
+sim`` toggles them on SIGUSR1 and SIGUSR2): the sensor modules fall silent (no STROKE or
+PRESSURE frames), or the valve drivers lose power (spools spring to neutral, frames ignored,
+no VALVE_STATUS). A fault campaign uses them; the slave must notice either on the bus alone.
 """
 
 from __future__ import annotations
@@ -27,11 +32,29 @@ log = logging.getLogger("teleforce.sim")
 STATUS_EVERY = 1  # cycles between VALVE_STATUS frames: every cycle, so a stop shows at once
 
 
+class DeviceFaults:
+    """Injected device failures, toggled from outside the loop (signal handlers)."""
+
+    def __init__(self) -> None:
+        self.sensors_silent = False
+        self.drivers_unpowered = False
+
+    def toggle_sensors(self) -> None:
+        self.sensors_silent = not self.sensors_silent
+        log.warning("sensor modules %s", "silent" if self.sensors_silent else "sending again")
+
+    def toggle_drivers(self) -> None:
+        self.drivers_unpowered = not self.drivers_unpowered
+        log.warning("valve drivers %s", "without power" if self.drivers_unpowered else "powered again")
+
+
 def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop: threading.Event,
-            rate_hz: float = 200.0, initial_object: str = "", seed: int = 0) -> dict:
+            rate_hz: float = 200.0, initial_object: str = "", seed: int = 0,
+            faults: DeviceFaults | None = None) -> dict:
     codec = CanCodec()
     machine = SimulatedMachine(seed=seed)
     driver = ValveDriver(codec)
+    faults = faults or DeviceFaults()
     objects = paper_objects()
     if initial_object:
         machine.place_object(objects[initial_object])
@@ -45,15 +68,17 @@ def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop:
             log.info("simulated machine on CAN %s %s:%d", can_cfg.interface, can_cfg.channel, can_cfg.port)
             while not stop.is_set():
                 now = rate.wait()
+                unpowered = faults.drivers_unpowered
                 for frame_id, data, _ in port.drain():
-                    if frame_id == codec.VALVE_CMD:
+                    if frame_id == codec.VALVE_CMD and not unpowered:
                         driver.on_frame(now, data)
-                machine.command(list(driver.tick(now)))
+                machine.command([0.0] * len(driver.spools) if unpowered else list(driver.tick(now)))
                 machine.advance(min(max(now - last, machine.cfg.step_s), 0.05))
                 last = now
-                for frame_id, data in codec.encode_sensors(*machine.sense()):
-                    port.send(frame_id, data)
-                if rate.cycles % STATUS_EVERY == 0:
+                if not faults.sensors_silent:
+                    for frame_id, data in codec.encode_sensors(*machine.sense()):
+                        port.send(frame_id, data)
+                if rate.cycles % STATUS_EVERY == 0 and not unpowered:
                     alive = (alive + 1) & 0xF
                     port.send(codec.VALVE_STATUS, codec.encode_valve_status(
                         driver.status(tuple(machine.spool_positions), alive)))
