@@ -258,9 +258,12 @@ def run_fault(fault: Fault, trials: int, out: Path, subnet: int) -> Result:
                     result.notes.append(f"{name} did not stop on SIGINT")
         stats = out / "slave.json"
         if stats.exists():
-            rejected = json.loads(stats.read_text()).get("rejected", {})
+            final = json.loads(stats.read_text())
+            rejected = final.get("rejected", {})
             if rejected:
                 result.notes.append("slave rejected: " + ", ".join(f"{k} {v}" for k, v in sorted(rejected.items())))
+            if final.get("refused"):
+                result.notes.append(f"slave refused {final['refused']} commands of another master")
     return result
 
 
