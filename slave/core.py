@@ -6,11 +6,11 @@ frames; estimate piston velocities; compute f_s = a_c·p_c − a_r·p_r and the 
 a velocity servo per cylinder on ẏ_s,ref = Y_m·ẏ_0s; and build the state with the echo of the
 applied command. Any doubt ends in neutral valves, latched until the operator re-enables at
 centre (``slave.safety``): no valid command for ``cmd_timeout_s``, enable released, e-stop, the
-owning master gone, sensor frames older than ``sensor_timeout_s`` or out of range, no VALVE_STATUS from the valve
-drivers for as long, the master's
-round trip above ``rtt_stop_budget_ms``, the valve drivers reporting they went neutral on their
-own, or the loop itself stalled longer than the drivers' timeout. The swing may ramp to neutral over ``swing_ramp_s``
-(at most 0.2 s) instead of stopping at once; every other axis stops at once.
+owning master gone, sensor frames older than ``sensor_timeout_s`` or out of range, no VALVE_STATUS
+from the valve drivers for as long, the master's round trip above ``rtt_stop_budget_ms``, the
+valve drivers reporting they went neutral on their own, or the loop itself stalled longer than
+the drivers' timeout. The swing may ramp to neutral over ``swing_ramp_s`` (at most 0.2 s)
+instead of stopping at once; every other axis stops at once.
 """
 
 from __future__ import annotations

@@ -12,12 +12,14 @@
 Level faults are checked every cycle: ``cmd_timeout`` (no valid command for cmd_timeout_s),
 ``estop``, ``enable_released`` (the deadman), ``sensor_timeout`` (stroke or pressure frames
 missing for sensor_timeout_s), ``sensor_range``, ``valve_driver_silent`` (no VALVE_STATUS
-frame for sensor_timeout_s: drivers without power or off the bus), ``rtt_budget`` (the master's measured round
-trip above the stop budget). Edge faults are reported once: ``owner_lost`` (the owning master's
-liveliness token disappeared), ``valve_driver`` (the valve drivers report they went neutral on
-their own), ``loop_stall`` (the slave's own loop did not run for longer than the drivers' timeout). A joystick held off-centre when the link comes back cannot move
-the machine: only a centred, enabled command clears the latch, and commands held or stale from
-before the stop do not count.
+frame for sensor_timeout_s: drivers without power or off the bus), ``rtt_budget`` (the
+master's measured round trip above the stop budget). Edge faults are reported once:
+``owner_lost`` (the owning master's liveliness token disappeared, or it fell silent),
+``released`` (the owner gave the machine up), ``takeover`` (a configured master took it),
+``valve_driver`` (the valve drivers report they went neutral on their own), ``loop_stall`` (the
+slave's own loop did not run for longer than the drivers' timeout). A joystick held off-centre
+when the link comes back cannot move the machine: only a centred, enabled command clears the
+latch, and commands held or stale from before the stop do not count.
 """
 
 from __future__ import annotations

@@ -1,4 +1,10 @@
-"""Benchmarks that print figures (``teleforce bench``); never timed assertions in tests."""
+"""Benchmarks that print figures (``teleforce bench``); never timed assertions in tests.
+
+One JSON with every figure: the full stack's round trip beside bare zenoh-python and raw UDP
+(``bench_rtt``), the loops' period statistics and overruns, CPU per process and the CAN bus load
+at the default rates, 1 vs 10 machine/station pairs on one Zenoh network (``bench_scale``), and
+the simulator's speed. ``--quick`` shortens every run (under two minutes in all).
+"""
 
 from __future__ import annotations
 
@@ -37,7 +43,25 @@ def _loop_speed(sim_s: float) -> float:
     return sim_s / (time.perf_counter() - started)
 
 
-def run_bench(quick: bool = False) -> dict:
+def run_bench(quick: bool = False, progress=lambda line: None) -> dict:
+    from teleforce import bench_rtt, bench_scale
+
+    result = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+                          "platform": platform.platform(), "processor": platform.processor()},
+              "command": "teleforce bench" + (" --quick" if quick else "")}
+    progress("simulator speed")
+    result["simulator"] = simulator(quick)
+    progress("round trip: raw UDP, bare zenoh-python, full stack")
+    result["rtt"] = bench_rtt.run(quick)
+    progress("sim + slave + master at their default rates: loops, CPU, CAN bus load")
+    result["default_rates"] = bench_scale.default_rates(5.0 if quick else 20.0, bench_rtt.free_port,
+                                                        40000 + os.getpid() % 20000)
+    progress("scale: 1 and 10 pairs through one router")
+    result["scale"] = bench_scale.scale(5.0 if quick else 20.0, bench_rtt.free_port)
+    return result
+
+
+def simulator(quick: bool = False) -> dict:
     from teleforce.experiments.paper import run_control
 
     sim_s = 20.0 if quick else 120.0
@@ -48,7 +72,6 @@ def run_bench(quick: bool = False) -> dict:
         sim_total += summary["sim_time_s"]
     paper_wall = time.perf_counter() - started
     return {
-        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()},
         "simulator_x_real_time": round(_machine_speed(sim_s), 1),
         "closed_loop_x_real_time": round(_loop_speed(sim_s), 1),
         "paper_experiment_both_controls": {"sim_time_s": round(sim_total, 2), "wall_time_s": round(paper_wall, 3),

@@ -142,7 +142,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     else:
         from teleforce.bench import run_bench
 
-        result = run_bench(quick=args.quick)
+        result = run_bench(quick=args.quick, progress=lambda line: print(f"bench: {line}", file=sys.stderr))
     text = json.dumps(result, indent=2)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -296,10 +296,12 @@ def build_parser() -> argparse.ArgumentParser:
     perc.set_defaults(func=_cmd_calibrate_perception)
 
     bench = sub.add_parser("bench", help="benchmarks that print figures (JSON)",
-                           description="Benchmarks that print figures as JSON. Without WHAT: the simulated "
-                                       "machine's speed as a multiple of real time and the paper experiment's "
-                                       "wall time. `bench rtt`: the full stack's round trip beside bare "
-                                       "zenoh-python and raw UDP ping-pongs, in one run, with the ratios.")
+                           description="Benchmarks that print figures as JSON. Without WHAT, every figure: "
+                                       "the full stack's round trip beside bare zenoh-python and raw UDP "
+                                       "ping-pongs (ratios); master and slave loop periods and overruns, CPU per "
+                                       "process and the CAN bus load at the default rates; 1 vs 10 "
+                                       "machine/station pairs on one Zenoh network (RTT p99 ratio, cost per "
+                                       "pair); the simulator's speed. `bench rtt`: the round trips alone.")
     bench.add_argument("what", nargs="?", choices=("rtt",), help="rtt: the round-trip comparison")
     bench.add_argument("--quick", action="store_true", help="shorter runs")
     bench.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")

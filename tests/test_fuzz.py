@@ -6,9 +6,14 @@ target is TELEFORCE_FUZZ_EXAMPLES (CI: the default below; the documented fuzz ru
 with a fixed seed, so a failure reproduces.
 """
 
+import importlib.util
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import msgpack
+import pytest
 from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
@@ -98,3 +103,14 @@ def mutated_toml(draw):
 @given(st.one_of(st.binary(max_size=300), mutated_toml()))
 def test_fuzz_config_loader(data):
     law_config(data)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("atheris") is None, reason="atheris does not install here")
+@pytest.mark.parametrize("target", ["message", "can_frame", "law_config"])
+def test_atheris_finds_nothing(target, tmp_path):
+    """Coverage-guided (libFuzzer) on the same targets and oracles, a fixed seed and a bounded count."""
+    runs = max(EXAMPLES * 10, 10_000)
+    proc = subprocess.run([sys.executable, str(Path(__file__).parent / "fuzz" / "atheris_run.py"), target,
+                           f"-runs={runs}", "-seed=1", f"-artifact_prefix={tmp_path}/"],
+                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert proc.returncode == 0 and f"Done {runs} runs" in proc.stderr, proc.stderr[-3000:]

@@ -1,0 +1,125 @@
+"""Benchmarks of real processes: CPU per process, loop statistics, and 1 vs N machine/station pairs.
+
+CPU is read from ``/proc/<pid>/stat`` (user + system time) over a window after start-up, so
+imports and session set-up do not count; it is a share of one core (100 % = one core busy).
+
+The scale run puts N pairs on one Zenoh network: a router, and per pair a slave and a master in
+client mode, each pair with its own machine name (``teleforce/m<k>/...``) and CAN bus. The pairs
+run without the simulated machine (the slaves stay stopped on the sensor timeout but still take
+every command and publish every state, so the round trip is the same path): N simulated
+machines would measure the simulator, not the network. The figure is the masters' RTT p99 with
+N pairs over that with one, and the CPU each added pair costs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROLE_ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
+BASE = [sys.executable, "-m", "teleforce.cli"]
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a live process, s."""
+    with open(f"/proc/{pid}/stat") as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICK  # utime, stime (fields 14 and 15 of stat)
+
+
+class Processes:
+    """Named child processes, stopped (SIGINT, then kill) on exit."""
+
+    def __init__(self) -> None:
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def start(self, name: str, args: list[str]) -> None:
+        self.procs[name] = subprocess.Popen([*BASE, *args, "--log-level", "WARNING"], env=ROLE_ENV,
+                                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def cpu_percent(self, window_s: float) -> dict[str, float]:
+        """Each process's CPU over the next ``window_s``, % of one core."""
+        before = {n: cpu_seconds(p.pid) for n, p in self.procs.items()}
+        t0 = time.monotonic()
+        time.sleep(window_s)
+        wall = time.monotonic() - t0
+        return {n: round(100.0 * (cpu_seconds(p.pid) - before[n]) / wall, 1) for n, p in self.procs.items()}
+
+    def stop(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+    def __enter__(self) -> "Processes":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def default_rates(duration_s: float, free_port, can_port: int) -> dict:
+    """sim + slave + master at their default rates (200 Hz sim and slave, 500 Hz master): the
+    loops' period statistics and overruns, CPU per process, the CAN bus load."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    can = ["--can-port", str(can_port)]
+    with tempfile.TemporaryDirectory() as tmp, Processes() as ps:
+        stats = {role: Path(tmp) / f"{role}.json" for role in ("slave", "master")}
+        ps.start("slave", ["slave", "--listen", endpoint, *can, "--stats", str(stats["slave"])])
+        ps.start("sim", ["sim", "--connect", endpoint, *can])
+        ps.start("master", ["master", "--connect", endpoint, "--stats", str(stats["master"])])
+        time.sleep(3.0)  # imports, sessions, the scripted operator under way
+        cpu = ps.cpu_percent(duration_s)
+        ps.stop()
+        slave, master = (json.loads(stats[r].read_text()) for r in ("slave", "master"))
+    return {"cpu_percent_of_one_core": cpu,
+            "slave_loop": slave["loop"], "master_loop": master["loop"],
+            "can_bus_load": {"share_of_500_kbit_s": slave["bus_load"],
+                             "note": "frames the slave sent and saw over its last second, 8-byte frames with "
+                                     "worst-case bit stuffing"}}
+
+
+def pairs(n: int, duration_s: float, free_port) -> dict:
+    """N slave/master pairs through one router: each master's RTT, CPU of every process."""
+    router = f"tcp/127.0.0.1:{free_port()}"
+    client = ["--mode", "client", "--connect", router]
+    with tempfile.TemporaryDirectory() as tmp, Processes() as ps:
+        ps.start("router", ["router", "--listen", router])
+        time.sleep(1.0)
+        for k in range(n):
+            ps.start(f"slave{k}", ["slave", "--machine", f"m{k}", *client, "--can-interface", "virtual",
+                                  "--can-channel", f"bench{k}"])
+            ps.start(f"master{k}", ["master", "--machine", f"m{k}", *client,
+                                    "--stats", str(Path(tmp) / f"master{k}.json")])
+        time.sleep(3.0 + 0.5 * n)  # start-up of every process on a shared machine
+        cpu = ps.cpu_percent(duration_s)
+        ps.stop()
+        rtts = [json.loads((Path(tmp) / f"master{k}.json").read_text())["rtt_lifetime_ms"] for k in range(n)]
+    per_pair = [cpu[f"slave{k}"] + cpu[f"master{k}"] for k in range(n)]
+    return {"pairs": n, "rtt_p50_ms": round(statistics.median(r["p50"] for r in rtts), 3),
+            "rtt_p99_ms": round(max(r["p99"] for r in rtts), 3), "samples": sum(r["n"] for r in rtts),
+            "cpu_percent_router": cpu["router"], "cpu_percent_per_pair": round(statistics.mean(per_pair), 1)}
+
+
+def scale(duration_s: float, free_port, n: int = 10) -> dict:
+    one = pairs(1, duration_s, free_port)
+    many = pairs(n, duration_s, free_port)
+    return {"one_pair": one, f"{n}_pairs": many,
+            "ratio_rtt_p99": round(many["rtt_p99_ms"] / one["rtt_p99_ms"], 2),
+            "added_rtt_p99_ms_per_pair": round((many["rtt_p99_ms"] - one["rtt_p99_ms"]) / (n - 1), 3),
+            "added_cpu_percent_per_pair": round(many["cpu_percent_per_pair"]
+                                                + (many["cpu_percent_router"] - one["cpu_percent_router"]) / (n - 1), 1),
+            "note": f"{os.cpu_count()} cores shared by {1 + 2 * n} processes in the {n}-pair run"}

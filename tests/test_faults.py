@@ -1,0 +1,35 @@
+"""The fault campaign in CI: ``teleforce faults --trials 3``, every kind present, every bound met.
+
+Real processes on namespace hosts (needs root); the figures are printed. The 20-trial run that
+the README quotes is the same command with --trials 20.
+"""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from teleforce.faults import FAULTS
+from teleforce.lab import can_create_namespaces
+
+ok, why = can_create_namespaces()
+pytestmark = [pytest.mark.netns, pytest.mark.skipif(not ok, reason=f"needs network namespaces: {why}")]
+
+
+def test_fault_campaign_three_trials(tmp_path, capsys):
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "faults", "--trials", "3", "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=900)
+    with capsys.disabled():
+        print("\n" + proc.stdout)
+    body = json.loads((tmp_path / "faults.json").read_text())
+    assert set(body["faults"]) == {f.name for f in FAULTS}
+    for name, r in body["faults"].items():
+        assert r["crashes"] == 0, (name, r)
+        assert r["passed"], (name, r)
+        if r["bound_ms"] is not None:
+            assert len(r["times_ms"]) == 3 and r["max_ms"] <= r["bound_ms"] and r["latched_until_reenable"], (name, r)
+        else:
+            assert r["unaffected"] and r["trials"] == 3, (name, r)
+    assert proc.returncode == 0 and body["all_passed"]
+    assert (tmp_path / "faults.md").read_text().count("| pass |") == len(FAULTS)
