@@ -1,6 +1,6 @@
 """Bad input on the command key, for the fault campaign (``python -m teleforce.rogue MODE ...``).
 
-``garbage ENDPOINT SECONDS``: malformed payloads at about 1 kHz: bytes that are not msgpack, maps
+``garbage ENDPOINT SECONDS``: malformed payloads at about 1 kHz, each asking to close the glove: bytes that are not msgpack, maps
 with missing keys, a NaN stick, an out-of-range stick, a wrong version, an oversized payload.
 ``replay ENDPOINT CAPTURE_S PAUSE_S REPLAY_S``: record the master's own commands for CAPTURE_S,
 wait PAUSE_S, then put the recorded ones back (old sequence numbers, each twice: stale and
@@ -22,12 +22,12 @@ from common.transport import ZenohConfig, open_session
 
 def _garbage(seq: int) -> bytes:
     good = {"v": VERSION, "seq": seq, "master": "master", "stamp_ns": time.monotonic_ns(),
-            "y_m": [0.9, 0.0, 0.0, 0.0], "enable": True, "estop": False, "rtt_ms": 0.5, "release": False}
+            "y_m": [-0.9, 0.0, 0.0, 0.0], "enable": True, "estop": False, "rtt_ms": 0.5, "release": False}
     variants = [
         b"\xc1\xff\x00not msgpack",
         msgpack.packb({"v": VERSION, "seq": seq}),
         msgpack.packb({**good, "y_m": [float("nan"), 0.0, 0.0, 0.0]}),
-        msgpack.packb({**good, "y_m": [7.0, 0.0, 0.0, 0.0]}),
+        msgpack.packb({**good, "y_m": [-7.0, 0.0, 0.0, 0.0]}),
         msgpack.packb({**good, "v": VERSION + 1}),
         msgpack.packb({**good, "enable": 1}),
         b"\x00" * 5000,

@@ -1,0 +1,30 @@
+"""`teleforce bench --quick` produces every figure (a benchmark: its numbers are printed, not judged)."""
+
+import json
+import subprocess
+import sys
+
+
+def test_quick_bench_json_has_every_figure(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "bench", "--quick", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    b = json.loads(out.read_text())
+    rtt = b["rtt"]
+    assert {"raw_udp_rtt_ms", "bare_zenoh_rtt_ms", "full_stack"} <= set(rtt)
+    assert rtt["ratio_p50_full_stack_over_bare_zenoh"] > 0 and rtt["ratio_p50_bare_zenoh_over_raw_udp"] > 0
+    rates = b["default_rates"]
+    for loop, target in (("slave_loop", 5.0), ("master_loop", 2.0)):
+        assert rates[loop]["target_ms"] == target and rates[loop]["cycles"] > 100 and "overruns" in rates[loop]
+        assert {"p50", "p99", "max"} <= set(rates[loop]["period_ms"])
+    assert set(rates["cpu_percent_of_one_core"]) == {"slave", "sim", "master"}
+    assert all(v > 0 for v in rates["cpu_percent_of_one_core"].values())
+    assert 0 < rates["can_bus_load"]["share_of_500_kbit_s"] < 1
+    assert b["simulator"]["simulator_x_real_time"] > 1
+    scale = b["scale"]
+    assert scale["one_pair"]["pairs"] == 1 and scale["10_pairs"]["pairs"] == 10
+    assert scale["ratio_rtt_p99"] > 0 and "added_cpu_percent_per_pair" in scale
+    with capsys.disabled():
+        print(f"\n  bench --quick: full stack / bare zenoh p50 {rtt['ratio_p50_full_stack_over_bare_zenoh']}, "
+              f"10 / 1 pairs RTT p99 {scale['ratio_rtt_p99']}, CPU {rates['cpu_percent_of_one_core']}")
