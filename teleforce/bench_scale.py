@@ -117,9 +117,15 @@ def pairs(n: int, duration_s: float, free_port) -> dict:
 def scale(duration_s: float, free_port, n: int = 10) -> dict:
     one = pairs(1, duration_s, free_port)
     many = pairs(n, duration_s, free_port)
+    # A pair's CPU at full rate is what the one-pair run measured; in a run whose demand exceeds the
+    # cores, every loop gets less than it asks for, so that run's per-pair share understates it.
+    added_cpu = one["cpu_percent_per_pair"] + (many["cpu_percent_router"] - one["cpu_percent_router"]) / (n - 1)
+    demand = n * one["cpu_percent_per_pair"] + many["cpu_percent_router"]
+    cores = os.cpu_count() or 1
     return {"one_pair": one, f"{n}_pairs": many,
             "ratio_rtt_p99": round(many["rtt_p99_ms"] / one["rtt_p99_ms"], 2),
             "added_rtt_p99_ms_per_pair": round((many["rtt_p99_ms"] - one["rtt_p99_ms"]) / (n - 1), 3),
-            "added_cpu_percent_per_pair": round(many["cpu_percent_per_pair"]
-                                                + (many["cpu_percent_router"] - one["cpu_percent_router"]) / (n - 1), 1),
-            "note": f"{os.cpu_count()} cores shared by {1 + 2 * n} processes in the {n}-pair run"}
+            "added_cpu_percent_per_pair": round(added_cpu, 1),
+            f"cpu_demand_{n}_pairs_percent": round(demand, 1), "cpu_available_percent": 100 * cores,
+            "note": (f"{cores} cores shared by {1 + 2 * n} processes in the {n}-pair run"
+                     + (": CPU-bound, the RTT there measures the shortage" if demand > 100 * cores else ""))}
