@@ -17,6 +17,7 @@ hidden). Any process that dies unasked, or logs a traceback, is a crash.
 
 from __future__ import annotations
 
+import datetime
 import json
 import signal
 import statistics
@@ -216,8 +217,6 @@ class Rig:
 
     def trips_since(self, since: float) -> str:
         """The slave's stop reasons logged since ``since`` (wall clock), joined."""
-        import datetime
-
         reasons = []
         for line in (self.out / "slave.log").read_text(errors="replace").splitlines():
             stamp, _, rest = line.partition(" slave INFO stopped: ")
