@@ -1,10 +1,14 @@
-"""``teleforce certs``: a site's certificate authority and one certificate per host role.
+"""``teleforce certs``: a site's certificate authority and one certificate per host.
 
 Zenoh's mutual TLS checks both ends against the site CA; its access control then tells the
 roles apart by the certificate's common name, which is the role (``master``, ``slave``,
 ``router``, ``display``, or any extra name given). Each certificate also names its host in the
 subject alternative names (DNS names and IP addresses), because a TLS client checks the name it
 connected to. Keys are ECDSA P-256; private keys are written readable by the owner only.
+
+Each host gets a directory to copy whole to its ``/etc/teleforce/pki``: ``OUT/<host>/ca.pem``,
+``<role>.pem`` and ``<role>-key.pem``, where ``<host>`` is the label given (``router@site-b``)
+or the role. The CA's key stays in ``OUT/ca-key.pem``, never on a host.
 """
 
 from __future__ import annotations
@@ -23,22 +27,29 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 ROLES = ("master", "slave", "router", "display")
 
 
+def _plain(name: str) -> bool:
+    return bool(name) and name.replace("-", "").replace("_", "").isalnum()
+
+
 @dataclass(frozen=True, slots=True)
 class HostCert:
-    """``role`` is the certificate's common name; ``names`` its DNS names and IP addresses."""
+    """``role`` is the certificate's common name; ``names`` its DNS names and IP addresses;
+    ``label`` names the host's directory (several routers share the role ``router``)."""
 
     role: str
     names: tuple[str, ...]
+    label: str = ""
 
     @classmethod
     def parse(cls, spec: str) -> "HostCert":
-        """``ROLE=NAME[,NAME...]``, e.g. ``slave=ex5.site.lan,10.0.0.2``; a bare ROLE gets localhost."""
-        role, _, names = spec.partition("=")
-        role = role.strip()
-        if not role or not role.replace("-", "").replace("_", "").isalnum():
-            raise ValueError(f"--host {spec!r}: expected ROLE=NAME[,NAME...] with a plain role name")
+        """``ROLE[@LABEL]=NAME[,NAME...]``, e.g. ``slave=ex5.site.lan,10.0.0.2`` or
+        ``router@north=gw.north.lan``; a bare ROLE gets localhost."""
+        who, _, names = spec.partition("=")
+        role, _, label = who.strip().partition("@")
+        if not _plain(role) or (label and not _plain(label)):
+            raise ValueError(f"--host {spec!r}: expected ROLE[@LABEL]=NAME[,NAME...] with plain names")
         listed = tuple(n.strip() for n in names.split(",") if n.strip()) or ("localhost", "127.0.0.1")
-        return cls(role, listed)
+        return cls(role, listed, label or role)
 
 
 def _name(common_name: str, site: str) -> x509.Name:
@@ -76,11 +87,14 @@ def _load_ca(out: Path) -> tuple[x509.Certificate, ec.EllipticCurvePrivateKey] |
 
 
 def make_site(out: Path, site: str, hosts: list[HostCert], days: int = 825) -> list[Path]:
-    """Create (or reuse) ``out/ca.pem`` and write ``out/<role>.pem`` + ``out/<role>-key.pem``.
+    """Create (or reuse) the CA in ``out`` and write each host's ``out/<label>/`` bundle.
 
     An existing CA in ``out`` is reused, so hosts can be added later without re-issuing the others.
     Returns the files written.
     """
+    labels = [h.label for h in hosts]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"two hosts with one label ({', '.join(sorted(labels))}): give each ROLE@LABEL")
     out.mkdir(parents=True, exist_ok=True)
     now = dt.datetime.now(dt.timezone.utc)
     start = now - dt.timedelta(minutes=5)  # hosts whose clocks lag a little still accept it
@@ -117,7 +131,10 @@ def make_site(out: Path, site: str, hosts: list[HostCert], days: int = 825) -> l
                 .add_extension(x509.AuthorityKeyIdentifier.from_issuer_public_key(ca_key.public_key()),
                                critical=False)
                 .sign(ca_key, hashes.SHA256()))
-        (out / f"{host.role}.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
-        _write_key(out / f"{host.role}-key.pem", key)
-        written += [out / f"{host.role}.pem", out / f"{host.role}-key.pem"]
+        bundle = out / host.label
+        bundle.mkdir(exist_ok=True)
+        (bundle / "ca.pem").write_bytes(ca.public_bytes(serialization.Encoding.PEM))
+        (bundle / f"{host.role}.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+        _write_key(bundle / f"{host.role}-key.pem", key)
+        written += [bundle / "ca.pem", bundle / f"{host.role}.pem", bundle / f"{host.role}-key.pem"]
     return written

@@ -156,12 +156,12 @@ def _cmd_certs(args: argparse.Namespace) -> int:
 
     try:
         hosts = [HostCert.parse(spec) for spec in (args.host or [f"{role}=localhost,127.0.0.1" for role in ROLES])]
+        written = make_site(args.out, args.site, hosts, days=args.days)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-    for path in make_site(args.out, args.site, hosts, days=args.days):
+    for path in written:
         print(path)
-    print("copy ca.pem and each host's <role>.pem and <role>-key.pem to that host (/etc/teleforce/pki); "
-          "keep ca-key.pem off the hosts")
+    print(f"copy each {args.out}/<host>/ directory to that host's /etc/teleforce/pki; keep ca-key.pem off the hosts")
     return 0
 
 
@@ -329,16 +329,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     certs = sub.add_parser(
         "certs", help="make a site CA and a certificate per host role, for Zenoh's mutual TLS",
-        description="Write OUT/ca.pem (the site CA; an existing one in OUT is reused, so hosts can be added "
-                    "later) and, per --host ROLE=NAME[,NAME...], OUT/ROLE.pem and OUT/ROLE-key.pem: the "
-                    "certificate's common name is the role (what deploy/zenoh/access-control.json5 tells "
-                    "apart: master, slave, router, display) and its subject alternative names are the host's "
-                    "DNS names and IP addresses (what a TLS client checks). Without --host: the four roles "
-                    "on localhost.")
+        description="Write OUT/ca.pem and OUT/ca-key.pem (the site CA; an existing one in OUT is reused, so "
+                    "hosts can be added later) and, per --host ROLE[@LABEL]=NAME[,NAME...], a directory "
+                    "OUT/LABEL/ (LABEL defaults to the role) with ca.pem, ROLE.pem and ROLE-key.pem, to copy to "
+                    "that host's /etc/teleforce/pki. The certificate's common name is the role (what "
+                    "deploy/zenoh/access-control.json5 tells apart: master, slave, router, display); its subject "
+                    "alternative names are the host's DNS names and IP addresses (what a TLS client checks). "
+                    "Without --host: the four roles on localhost.")
     certs.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory for the PEM files")
     certs.add_argument("--site", default="teleforce site", help="organisation name in the certificates")
-    certs.add_argument("--host", action="append", metavar="ROLE=NAME[,NAME...]",
-                       help="a host's role and names, e.g. slave=ex5.site.lan,10.0.0.2 (repeatable)")
+    certs.add_argument("--host", action="append", metavar="ROLE[@LABEL]=NAME[,NAME...]",
+                       help="a host's role and names, e.g. slave=ex5.site.lan,10.0.0.2 or router@north=gw.north.lan "
+                            "(repeatable)")
     certs.add_argument("--days", type=int, default=825, help="validity of the host certificates (default 825)")
     certs.set_defaults(func=_cmd_certs)
 

@@ -68,7 +68,8 @@ def test_every_zenoh_config_loads_with_the_site_certificates(tmp_path):
         if path.name == "access-control.json5":
             continue
         tls = "-tls" in path.name
-        build_config(ZenohConfig(config_file=str(path), tls_dir=str(pki) if tls else "",
+        role = next(r for r in ROLES if r in path.name) if tls else ""
+        build_config(ZenohConfig(config_file=str(path), tls_dir=str(pki / role) if tls else "",
                                  access_control=str(DEPLOY / "zenoh" / "access-control.json5") if tls else ""))
 
 
@@ -83,16 +84,19 @@ def test_certificates_name_the_role_and_the_host(tmp_path):
     from cryptography import x509
 
     make_site(tmp_path, "site", [HostCert.parse("slave=ex5.site.lan,10.0.0.2")])
-    cert = x509.load_pem_x509_certificate((tmp_path / "slave.pem").read_bytes())
+    assert (tmp_path / "slave" / "ca.pem").read_bytes() == (tmp_path / "ca.pem").read_bytes()  # the host's bundle
+    cert = x509.load_pem_x509_certificate((tmp_path / "slave" / "slave.pem").read_bytes())
     ca = x509.load_pem_x509_certificate((tmp_path / "ca.pem").read_bytes())
     assert cert.subject.get_attributes_for_oid(x509.NameOID.COMMON_NAME)[0].value == "slave"
     san = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
     assert san.get_values_for_type(x509.DNSName) == ["ex5.site.lan"]
     assert [str(ip) for ip in san.get_values_for_type(x509.IPAddress)] == ["10.0.0.2"]
     cert.verify_directly_issued_by(ca)
-    assert (tmp_path / "slave-key.pem").stat().st_mode & 0o077 == 0  # the key is the owner's only
-    make_site(tmp_path, "site", [HostCert.parse("display")])  # a later host: the same CA signs it
-    x509.load_pem_x509_certificate((tmp_path / "display.pem").read_bytes()).verify_directly_issued_by(ca)
+    assert (tmp_path / "slave" / "slave-key.pem").stat().st_mode & 0o077 == 0  # the key is the owner's only
+    assert not (tmp_path / "slave" / "ca-key.pem").exists()  # the CA's key never goes to a host
+    make_site(tmp_path, "site", [HostCert.parse("display"), HostCert.parse("router@north=gw.north.lan")])
+    for path in (tmp_path / "display" / "display.pem", tmp_path / "north" / "router.pem"):  # later hosts, same CA
+        x509.load_pem_x509_certificate(path.read_bytes()).verify_directly_issued_by(ca)
 
 
 @pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze is not installed here")
