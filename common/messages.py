@@ -100,6 +100,15 @@ class Message:
         return msgpack.packb({"v": VERSION, **self.as_dict()}, use_bin_type=True)
 
     @classmethod
+    def try_decode(cls, payload: bytes):
+        """The message, or None for a bad payload: for observers (status line, display) that
+        drop bad input; a loop that must count rejections calls ``decode``."""
+        try:
+            return cls.decode(payload)
+        except DecodeError:
+            return None
+
+    @classmethod
     def decode(cls, payload: bytes):
         if len(payload) > MAX_PAYLOAD:
             raise DecodeError("too large", f"{len(payload)} bytes")

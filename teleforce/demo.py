@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from common.keys import Keys
-from common.messages import DecodeError, Event, LatencyReport, State
+from common.messages import Event, LatencyReport, State
 from common.transport import ZenohConfig, open_session
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -42,26 +42,23 @@ class _Watch:
         self._running = False
 
     def on_latency(self, key: str, payload: bytes) -> None:
-        try:
-            report = LatencyReport.decode(payload)
-        except DecodeError:
+        report = LatencyReport.try_decode(payload)
+        if report is None:
             return
         if report.side == "master":
             with self.lock:
                 self.master = report.stats
 
     def on_state(self, key: str, payload: bytes) -> None:
-        try:
-            state = State.decode(payload)
-        except DecodeError:
+        state = State.try_decode(payload)
+        if state is None:
             return
         with self.lock:
             self.safety, self.faults = state.safety, state.faults
 
     def on_event(self, key: str, payload: bytes) -> None:
-        try:
-            event = Event.decode(payload)
-        except DecodeError:
+        event = Event.try_decode(payload)
+        if event is None:
             return
         with self.lock:
             self.events.append(f"{event.source} {event.kind}: {event.reason}")

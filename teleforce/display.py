@@ -18,7 +18,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 from common.keys import Keys
-from common.messages import DecodeError, EStop, Event, LatencyReport, Reaction, State
+from common.messages import EStop, Event, LatencyReport, Reaction, State
 from common.transport import ZenohConfig, open_session
 
 log = logging.getLogger("teleforce.display")
@@ -43,26 +43,23 @@ class Snapshot:
         self._on(Reaction, payload, "reaction")
 
     def on_latency(self, key: str, payload: bytes) -> None:
-        try:
-            report = LatencyReport.decode(payload)
-        except DecodeError:
+        report = LatencyReport.try_decode(payload)
+        if report is None:
             return
         with self.lock:
             self.latency[report.side] = report.stats
 
     def on_event(self, key: str, payload: bytes) -> None:
-        try:
-            event = Event.decode(payload)
-        except DecodeError:
+        event = Event.try_decode(payload)
+        if event is None:
             return
         with self.lock:
             self.events.appendleft({"source": event.source, "kind": event.kind, "reason": event.reason,
                                     "at": time.time()})
 
     def _on(self, cls, payload: bytes, field: str) -> None:
-        try:
-            msg = cls.decode(payload)
-        except DecodeError:
+        msg = cls.try_decode(payload)
+        if msg is None:
             return
         with self.lock:
             setattr(self, field, msg.as_dict())

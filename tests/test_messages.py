@@ -96,3 +96,8 @@ def test_random_maps_are_valid_commands_or_rejected(body):
     except DecodeError:
         return
     assert all(-1.0 <= y <= 1.0 and math.isfinite(y) for y in cmd.y_m) and cmd.seq >= 0
+
+
+def test_try_decode_gives_the_message_or_none():
+    assert Command.try_decode(command().encode()) == command()
+    assert Command.try_decode(b"\xc1") is None and Command.try_decode(_raw(v=1)) is None
