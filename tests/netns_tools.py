@@ -1,32 +1,10 @@
-"""Small programs the namespace tests start on a lab host: an independent CAN listener and a
-plain zenoh-python client that puts commands (a rogue, or a station with another role's
-certificate). Written from docs/protocol.md and the DBC only, like any third-party client."""
+"""A program the namespace tests start on a lab host: a plain zenoh-python client that puts
+commands (a rogue, or a station with another role's certificate), written from
+docs/protocol.md only, like any third-party client."""
 
 import json
 import sys
 import time
-from pathlib import Path
-
-DBC = Path(__file__).resolve().parent.parent / "slave" / "teleforce.dbc"
-
-
-def can_listener(port: int, out: str) -> None:
-    """Every VALVE_CMD frame on the host's simulated CAN bus as a JSON line: stamp and spools."""
-    import can
-    import cantools
-
-    # udp_multicast_lo is teleforce's python-can plugin (an entry point): loopback-confined udp_multicast.
-    db = cantools.database.load_file(str(DBC))
-    bus = can.Bus(interface="udp_multicast_lo", channel="239.74.163.2", port=port)
-    valve = db.get_message_by_name("VALVE_CMD")
-    with open(out, "w") as fh:
-        while True:
-            msg = bus.recv(timeout=0.5)
-            if msg is not None and msg.arbitration_id == valve.frame_id:
-                v = valve.decode(msg.data, decode_choices=False)
-                spools = [v[f"{a}_spool"] for a in ("glove", "swing", "boom", "arm")]
-                fh.write(json.dumps({"t": time.time(), "spools": spools}) + "\n")
-                fh.flush()
 
 
 def putter(endpoint: str, pki: str, role: str, master_id: str, seconds: float) -> None:
@@ -62,7 +40,4 @@ def putter(endpoint: str, pki: str, role: str, master_id: str, seconds: float) -
 
 
 if __name__ == "__main__":
-    if sys.argv[1] == "can":
-        can_listener(int(sys.argv[2]), sys.argv[3])
-    else:
-        putter(sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5], float(sys.argv[6]))
+    putter(sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5], float(sys.argv[6]))

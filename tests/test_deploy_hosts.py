@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from conftest import engage, finish, say, wait_for
+from teleforce.faults import Bus as CanLog
 from teleforce.lab import Lab, can_create_namespaces
 
 ok, why = can_create_namespaces()
@@ -36,17 +37,15 @@ def make_pki(tmp: Path, *hosts: str) -> Path:
 
 
 class Bus:
-    """The machine host's CAN bus seen by an independent listener process (python-can + the DBC)."""
+    """The machine host's CAN bus seen by an independent listener process (`teleforce canlog`,
+    cantools and the DBC), read through the fault campaign's reader."""
 
     def __init__(self, lab: Lab, tmp: Path) -> None:
-        self.path = tmp / "can.jsonl"
-        lab.spawn("machine", [sys.executable, TOOLS, "can", "43113", str(self.path)], tmp / "can.log")
+        lab.start("machine", ["canlog", "--out", str(tmp / "can.jsonl")], tmp / "can.log")
+        self.log = CanLog(tmp / "can.jsonl")
 
     def frames(self, since: float) -> list[list[float]]:
-        if not self.path.exists():
-            return []
-        rows = [json.loads(line) for line in self.path.read_text().splitlines() if line.endswith("}")]
-        return [r["spools"] for r in rows if r["t"] >= since]
+        return self.log.cmds(since)
 
     def glove_reaches(self, level: float, timeout_s: float, what: str) -> None:
         t0 = time.time()
