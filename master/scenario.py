@@ -61,7 +61,9 @@ class GraspRecord:
 
     The class and k_tm reported are those of the grasp that was felt, as they stood when it
     ended (the classifier back to none); later contacts in the same phase, such as a brief
-    reaction while opening the glove, do not overwrite them. The paper's grasps close the glove,
+    reaction while opening the glove, do not overwrite them. A felt contact that ends still
+    undetermined is not an object's grasp (a free-motion reaction on the approach) and is
+    forgotten, so the object's own grasp is the one recorded. The paper's grasps close the glove,
     so the reaction felt is a positive T_r in a contact that began pushing (f_s > 0): the glove
     run into its open end stop on the way to the next object, and its rebound, are not the
     object's.
@@ -89,6 +91,11 @@ class GraspRecord:
         if object_class is not ObjectClass.NONE:
             self.classes[grasp] = (k_tm, object_class.value)
         elif grasp in self.felt:
+            if self.classes.get(grasp, (1, ""))[1] == ObjectClass.UNDETERMINED.value:
+                # Over before Fig. 5 could tell soft from hard: a reaction in free motion (f_s
+                # briefly past f_pre while the piston accelerates), not the object's grasp.
+                del self.felt[grasp], self.classes[grasp]
+                return
             self._settled.add(grasp)  # the felt grasp is over
             return
         if grasp not in self.felt and t_r >= self.threshold and self._contact_pushing:

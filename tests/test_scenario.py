@@ -25,3 +25,19 @@ def test_grasp_record_keeps_the_felt_grasp():
     s = rec.summary()
     assert s["concrete"]["class"] == "hard" and s["concrete"]["felt_at"]["t_s"] == 1.01
     assert s["tyre"] == {"felt_at": None, "k_tm": 1, "class": "none"}
+
+
+def test_a_felt_reaction_that_ends_undetermined_is_not_the_objects_grasp():
+    from master.classifier import ObjectClass
+    from master.scenario import GraspRecord
+
+    rec = GraspRecord(0.17)
+    # a free-motion reaction on the approach: felt (T_s step), over before it is classified
+    rec.add("C3", 27.0, 0.17, 1, ObjectClass.UNDETERMINED, 0.45, 2600.0, 0.445, 0.6, 2603.0)
+    rec.add("C3", 27.2, 0.0, 1, ObjectClass.NONE, 0.41, 2618.0, 0.41, 0.55, 2618.0)
+    # the foam itself: felt, then found soft
+    rec.add("C3", 27.9, 0.17, 1, ObjectClass.UNDETERMINED, 0.3220, 1890.0, 0.3215, 0.42, 1892.0)
+    rec.add("C3", 28.1, 0.21, 4, ObjectClass.SOFT, 0.3220, 1890.0, 0.30, 0.40, 2380.0)
+    rec.add("C3", 29.8, 0.0, 1, ObjectClass.NONE, 0.31, -2110.0, 0.31, 0.41, -2110.0)
+    foam = rec.summary()["foam"]
+    assert foam["k_tm"] == 4 and foam["class"] == "soft" and foam["felt_at"]["t_s"] == 27.9
