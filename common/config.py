@@ -33,6 +33,31 @@ def finite(value: float, name: str) -> None:
     require(math.isfinite(value), f"{name} must be a finite number, got {value!r}")
 
 
+def bounded(default: Any, lo: float, hi: float) -> Any:
+    """A dataclass field with physical bounds [lo, hi] (each element, for a tuple); see check_bounds."""
+    return dataclasses.field(default=default, metadata={"bounds": (lo, hi)})
+
+
+def bounds_of(cls: type, name: str) -> tuple[float, float] | None:
+    """The physical bounds of field ``name`` of dataclass ``cls`` (None: unbounded)."""
+    for f in dataclasses.fields(cls):
+        if f.name == name:
+            return f.metadata.get("bounds")
+    raise ConfigError(f"{cls.__name__} has no field {name!r}")
+
+
+def check_bounds(obj: Any) -> None:
+    """Every bounded field of dataclass ``obj`` lies within its physical bounds (ConfigError naming it)."""
+    for f in dataclasses.fields(obj):
+        lim = f.metadata.get("bounds")
+        if lim is None:
+            continue
+        value = getattr(obj, f.name)
+        for v in value if isinstance(value, tuple) else (value,):
+            finite(v, f.name)
+            require(lim[0] <= v <= lim[1], f"{f.name} = {v:g} lies outside its physical bounds [{lim[0]:g}, {lim[1]:g}]")
+
+
 def from_mapping(cls: type[T], data: Any, where: str = "") -> T:
     """Build dataclass ``cls`` from ``data``, recursing into nested dataclasses."""
     if not isinstance(data, dict):

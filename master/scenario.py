@@ -5,13 +5,21 @@ closing on the first object; C1–C3, the concrete block, the tyre and the foam 
 turn until the operator feels the reaction, then released (the next object is put between the
 open forks); C4, a stepwise squeeze of the foam until the largest reaction is felt; D, release.
 
-The operator knows the objects' sizes (they see them): the paper's concrete block is grasped
-across 300 mm, the tyre across its 490 mm diameter, the foam block across 330 mm.
+The operator knows the objects' sizes (they see them): the widths between the forks come from
+the plant (``MachineConfig.objects``); ``PAPER_OBJECT_WIDTHS_M`` are the textbook plant's.
+
+One scenario parameter is the operator's, not the machine's: ``grasp_stick``, the stick level
+at which they close on an object until they feel it (C1–C3); the stepwise squeeze (C4) keeps
+its own steps. The paper says only that the grasp was slow; it is the same for both controls. The identification
+of the paper's machine from its conventional run (``teleforce identify --targets``,
+docs/identification/) found 0.52 for it (``experiment paper --grasp-stick``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from common.config import bounded, check_bounds
 
 from master.classifier import ObjectClass
 from master.operator_sim import FreeMotion, GraspUntilFelt, Gesture, Hold, MoveTo, StepwiseSqueeze
@@ -24,14 +32,23 @@ OPEN_D_M = 0.70  # open enough to swap objects
 
 
 @dataclass(frozen=True, slots=True)
+class ScenarioConfig:
+    grasp_stick: float = bounded(0.3, 0.05, 1.0)  # Y_m while grasping (C1–C3)
+
+    def __post_init__(self) -> None:
+        check_bounds(self)
+
+
+@dataclass(frozen=True, slots=True)
 class Step:
     object: str | None  # what lies between the forks during this gesture
     gesture: Gesture
 
 
-def paper_scenario(widths_m: dict[str, float] | None = None) -> list[Step]:
+def paper_scenario(widths_m: dict[str, float] | None = None, cfg: ScenarioConfig | None = None) -> list[Step]:
     """Object placements and the operator's gestures, phase by phase."""
     widths = widths_m or PAPER_OBJECT_WIDTHS_M
+    stick = (cfg or ScenarioConfig()).grasp_stick
     steps: list[Step] = [  # free motion about mid stroke, clear of the end stops
         Step(None, MoveTo("A", 0.6, 0.5, label="to mid stroke")),
         Step(None, FreeMotion("A")),
@@ -42,7 +59,7 @@ def paper_scenario(widths_m: dict[str, float] | None = None) -> list[Step]:
         close_phase = "B" if phase == "C1" else phase
         steps += [
             Step(name, MoveTo(close_phase, 0.6, widths[name] + 0.04, label="close on the object")),
-            Step(name, GraspUntilFelt(phase)),
+            Step(name, GraspUntilFelt(phase, y_m=stick)),
             Step(name, Hold(phase, 0.5)),
             Step(name, MoveTo(phase, -0.6, OPEN_D_M, label="release")),
             Step(name, Hold(phase, 0.3)),
@@ -75,6 +92,7 @@ class GraspRecord:
         self.classes: dict[str, tuple[int, str]] = {}
         self._settled: set[str] = set()
         self._contact_pushing: bool | None = None  # how the current contact began
+        self.peaks: dict[str, dict] = {}  # per grasp: the largest closing and force rise of its contact
 
     def add(self, phase: str, t_s: float, t_r: float, k_tm: int, object_class: ObjectClass,
             d_star_m: float, f_s_star_n: float, d_m: float, D: float, f_s_n: float,
@@ -90,14 +108,18 @@ class GraspRecord:
             return
         if object_class is not ObjectClass.NONE:
             self.classes[grasp] = (k_tm, object_class.value)
+            self._update_peak(grasp, d_star_m - d_m, f_s_n - f_s_star_n, D)
         elif grasp in self.felt:
             if self.classes.get(grasp, (1, ""))[1] == ObjectClass.UNDETERMINED.value:
                 # Over before Fig. 5 could tell soft from hard: a reaction in free motion (f_s
                 # briefly past f_pre while the piston accelerates), not the object's grasp.
                 del self.felt[grasp], self.classes[grasp]
+                self.peaks.pop(grasp, None)
                 return
             self._settled.add(grasp)  # the felt grasp is over
             return
+        else:
+            self.peaks.pop(grasp, None)  # a contact that was never felt is not the grasp
         if grasp not in self.felt and t_r >= self.threshold and self._contact_pushing:
             entry = {"t_s": round(t_s, 4), "compression_m": d_star_m - d_m, "D": D, "f_s_n": f_s_n,
                      "f_s_rise_n": f_s_n - f_s_star_n}
@@ -105,11 +127,21 @@ class GraspRecord:
                 entry["object_compression_m"] = object_compression_m
             self.felt[grasp] = entry
 
+    def _update_peak(self, grasp: str, compression_m: float, f_s_rise_n: float, D: float) -> None:
+        peak = self.peaks.setdefault(grasp, {"compression_m": compression_m, "f_s_rise_n": f_s_rise_n, "D": D})
+        if compression_m > peak["compression_m"]:
+            peak["compression_m"], peak["D"] = compression_m, D
+        peak["f_s_rise_n"] = max(peak["f_s_rise_n"], f_s_rise_n)
+
     def summary(self) -> dict:
+        """Per grasp: ``felt_at`` (when T_r first reached the threshold), ``peak`` (over the felt
+        grasp's contact: the largest d* − d, the largest f_s − f_s*, and D at that largest
+        closing), k_tm and the class."""
         out = {}
         for grasp in GRASPS.values():
             k_tm, cls = self.classes.get(grasp, (1, "none"))
-            out[grasp] = {"felt_at": self.felt.get(grasp), "k_tm": k_tm, "class": cls}
+            out[grasp] = {"felt_at": self.felt.get(grasp), "peak": self.peaks.get(grasp) if grasp in self.felt else None,
+                          "k_tm": k_tm, "class": cls}
         return out
 
 

@@ -71,7 +71,7 @@ class Processes:
         self.stop()
 
 
-def default_rates(duration_s: float, free_port, can_port: int) -> dict:
+def default_rates(duration_s: float, free_port, can_port: int, plant: Path | None = None) -> dict:
     """sim + slave + master at their default rates (200 Hz sim and slave, 500 Hz master): the
     loops' period statistics and overruns, CPU per process, the CAN bus load."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -79,8 +79,9 @@ def default_rates(duration_s: float, free_port, can_port: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp, Processes() as ps:
         stats = {role: Path(tmp) / f"{role}.json" for role in ("slave", "master")}
         ps.start("slave", ["slave", "--listen", endpoint, *can, "--stats", str(stats["slave"])])
-        ps.start("sim", ["sim", "--connect", endpoint, *can])
-        ps.start("master", ["master", "--connect", endpoint, "--stats", str(stats["master"])])
+        plant_flag = ["--plant", str(plant)] if plant is not None else []
+        ps.start("sim", ["sim", "--connect", endpoint, *can, *plant_flag])
+        ps.start("master", ["master", "--connect", endpoint, "--stats", str(stats["master"]), *plant_flag])
         time.sleep(3.0)  # imports, sessions, the scripted operator under way
         cpu = ps.cpu_percent(duration_s)
         ps.stop()

@@ -10,6 +10,8 @@ from pathlib import Path
 from common.config import ConfigError, dump_toml, from_mapping, load_toml, to_mapping
 from master.law_config import ControlLawConfig
 from teleforce.configs import COMMAND_TABLES, apply_command_options, law_config, merge_file_lists
+from teleforce.identify.cli import add_parsers as add_identify_parsers
+from teleforce.identify.cli import add_plant_flag
 from teleforce.roles import add_role_parsers
 
 DESCRIPTION = """\
@@ -26,7 +28,10 @@ def _cmd_experiment_paper(args: argparse.Namespace) -> int:
 
     law = law_config(args.config)
     controls = ["conventional", "improved"] if args.control == "both" else [args.control]
-    summary = run(args.out, controls, law, seed=args.seed, plot=not args.no_plots)
+    from master.scenario import ScenarioConfig
+
+    summary = run(args.out, controls, law, seed=args.seed, plot=not args.no_plots, plant=_plant(args),
+                  scenario=ScenarioConfig(grasp_stick=args.grasp_stick))
     print(f"wrote {args.out}/timeline.csv, summary.json" + ("" if args.no_plots else " and figures"))
     print(f"{'control':13} {'object':14} {'felt at t_s':>11} {'closing m':>10} {'D':>6} {'f_s kN':>7} "
           f"{'k_tm':>4}  class")
@@ -43,6 +48,12 @@ def _cmd_experiment_paper(args: argparse.Namespace) -> int:
     print(f"simulated {summary['sim_time_s']:.1f} s in {summary['wall_time_s']:.2f} s of wall time "
           f"({summary['sim_time_s'] / max(summary['wall_time_s'], 1e-9):.0f}x real time)")
     return 0
+
+
+def _plant(args: argparse.Namespace):
+    from slave.sim.plant import plant_or_default
+
+    return plant_or_default(args.plant)
 
 
 def _floats(text: str) -> list[float]:
@@ -66,7 +77,7 @@ def _cmd_experiment_latency(args: argparse.Namespace) -> int:
     from teleforce.experiments.latency import run_sweep
 
     results = run_sweep(args.out, args.delays, args.control, args.trials, args.jitter_ms, args.loss,
-                        law_config(args.config), rtt_budget_ms=args.rtt_budget_ms)
+                        law_config(args.config), rtt_budget_ms=args.rtt_budget_ms, plant=_plant(args))
     print(f"wrote {args.out}/results.csv, report.md and plots ({len(results)} runs)")
     return 0
 
@@ -75,7 +86,7 @@ def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
     from teleforce.experiments.calibrate import calibrate
 
     law = law_config(args.config)
-    result = calibrate(law, seed=args.seed, offset_step_n=args.offset_step_n)
+    result = calibrate(law, seed=args.seed, offset_step_n=args.offset_step_n, plant=_plant(args))
     data = load_toml(args.out) if args.out.exists() else {}
     law_table = data.setdefault("law", {})
     law_table["f_pre"] = to_mapping(result.curve)
@@ -142,7 +153,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     else:
         from teleforce.bench import run_bench
 
-        result = run_bench(quick=args.quick, progress=lambda line: print(f"bench: {line}", file=sys.stderr))
+        _plant(args)  # a bad plant file stops here
+        result = run_bench(quick=args.quick, progress=lambda line: print(f"bench: {line}", file=sys.stderr),
+                           plant_path=args.plant)
     text = json.dumps(result, indent=2)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -179,7 +192,9 @@ def _cmd_faults(args: argparse.Namespace) -> int:
         print(f"teleforce faults: unknown fault(s) {', '.join(unknown)}; known: "
               f"{', '.join(f.name for f in FAULTS)}", file=sys.stderr)
         return 2
-    body = run_campaign(args.out, args.trials, kinds)
+    if args.plant is not None:
+        _plant(args)  # a bad plant file stops here
+    body = run_campaign(args.out, args.trials, kinds, plant=args.plant)
     print(f"wrote {args.out}/faults.json and faults.md")
     return 0 if body["all_passed"] else 1
 
@@ -189,7 +204,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     summary = run_demo(args.out, control=args.control, duration_s=args.duration, port=args.port,
                        can_port=args.can_port, machine=args.machine, config=args.config, status=not args.quiet,
-                       http_port=args.http_port)
+                       http_port=args.http_port, plant=args.plant)
     rtt = summary["rtt_ms"]
     print(f"wrote {args.out}/summary.json and timeline.csv (logs: {args.out}/*.log)")
     for obj in ("concrete", "tyre", "foam", "foam_stepwise"):
@@ -230,6 +245,10 @@ def build_parser() -> argparse.ArgumentParser:
                             "(for instance one written by `teleforce calibrate f-pre`)")
     paper.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     paper.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    add_plant_flag(paper)
+    paper.add_argument("--grasp-stick", type=float, default=0.3, metavar="Y",
+                       help="the operator's stick level while closing on an object until felt, C1-C3 (default "
+                            "0.3; the paper machine's identification found 0.52)")
     paper.set_defaults(func=_cmd_experiment_paper)
 
     lat = exp_sub.add_parser(
@@ -250,6 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     lat.add_argument("--trials", type=int, default=1, help="trials per condition (default 1)")
     lat.add_argument("--rtt-budget-ms", type=float, default=250.0, help="the slave's RTT stop budget (default 250)")
     lat.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table")
+    add_plant_flag(lat)
     mode = lat.add_mutually_exclusive_group()
     mode.add_argument("--simulated", action="store_true", help="simulated time, one process (default)")
     mode.add_argument("--live", action="store_true", help="real processes through the relay, in real time (root)")
@@ -272,6 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
     fpre.add_argument("--offset-step-n", type=float, default=20.0, metavar="N",
                       help="offset raised per step, in N (default 20)")
     fpre.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    add_plant_flag(fpre)
     fpre.set_defaults(func=_cmd_calibrate_f_pre)
 
     perc = cal_sub.add_parser(
@@ -305,6 +326,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("what", nargs="?", choices=("rtt",), help="rtt: the round-trip comparison")
     bench.add_argument("--quick", action="store_true", help="shorter runs")
     bench.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")
+    add_plant_flag(bench)
     bench.set_defaults(func=_cmd_bench)
 
     demo = sub.add_parser(
@@ -325,6 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--http-port", type=int, default=8080,
                       help="the display's port on 127.0.0.1 (default 8080; another free one if taken)")
     demo.add_argument("--quiet", action="store_true", help="no live status line")
+    add_plant_flag(demo)
     demo.set_defaults(func=_cmd_demo)
 
     certs = sub.add_parser(
@@ -357,9 +380,11 @@ def build_parser() -> argparse.ArgumentParser:
     faults.add_argument("--out", type=Path, default=Path("out/faults"), metavar="DIR",
                         help="output directory (default out/faults)")
     faults.add_argument("--only", metavar="KIND,...", help="run only these fault kinds")
+    add_plant_flag(faults)
     faults.set_defaults(func=_cmd_faults)
 
     add_role_parsers(sub)
+    add_identify_parsers(sub)
     return parser
 
 

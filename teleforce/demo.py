@@ -23,6 +23,7 @@ from pathlib import Path
 from common.keys import Keys
 from common.messages import Event, LatencyReport, State
 from common.transport import ZenohConfig, open_session
+from slave.sim.plant import load_plant
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
@@ -97,7 +98,7 @@ def _free_or_any(port: int) -> int:
 
 def run_demo(out: Path, control: str = "improved", duration_s: float | None = None, port: int = 7447,
              can_port: int = 43113, machine: str = "ex5", config: Path | None = None, status: bool = True,
-             http_port: int = 8080) -> dict:
+             http_port: int = 8080, plant: Path | None = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/127.0.0.1:{port}"
     base = [sys.executable, "-m", "teleforce.cli"]
@@ -111,6 +112,10 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
         master_cmd += ["--duration-s", str(duration_s)]
     if config is not None:
         master_cmd += ["--config", str(config)]
+    plant_flag = ["--plant", str(plant)] if plant is not None else []
+    if plant is not None:
+        load_plant(plant)  # a bad plant file stops here, before any process starts
+        master_cmd += plant_flag
     logs = {name: (out / f"{name}.log").open("w") for name in ("slave", "sim", "master", "record", "display")}
     http_port = _free_or_any(http_port)
     procs: dict[str, subprocess.Popen] = {}
@@ -121,7 +126,7 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
         procs["slave"] = subprocess.Popen([*base, "slave", "--listen", endpoint, *common, *can,
                                            "--stats", str(out / "slave-stats.json")],
                                           stdout=logs["slave"], stderr=subprocess.STDOUT, env=ENV)
-        procs["sim"] = subprocess.Popen([*base, "sim", "--connect", endpoint, *common, *can],
+        procs["sim"] = subprocess.Popen([*base, "sim", "--connect", endpoint, *common, *can, *plant_flag],
                                         stdout=logs["sim"], stderr=subprocess.STDOUT, env=ENV)
         procs["record"] = subprocess.Popen([*observer, "record", "--connect", endpoint, *common, "--out",
                                             str(out / "run.mcap")], stdout=logs["record"], stderr=subprocess.STDOUT,

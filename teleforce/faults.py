@@ -136,7 +136,7 @@ class Bus:
 class Rig:
     """One fault kind's hosts and processes."""
 
-    def __init__(self, lab: Lab, out: Path, fault: Fault) -> None:
+    def __init__(self, lab: Lab, out: Path, fault: Fault, plant: Path | None = None) -> None:
         self.lab, self.out, self.fault = lab, out, fault
         self.addr = lab.address
         self.procs: dict[str, subprocess.Popen] = {}
@@ -146,7 +146,7 @@ class Rig:
             self.start("router", "router", ["router", "--listen", f"tcp/{self.addr['router']}:{SLAVE_PORT}"])
             time.sleep(0.5)
         self.start_slave()
-        self.start("sim", "machine", ["sim", "--no-zenoh"])
+        self.start("sim", "machine", ["sim", "--no-zenoh", *(["--plant", str(plant)] if plant else [])])
         self.start("canlog", "machine", ["canlog", "--out", str(out / "can.jsonl")])
         if fault.path == "relay":
             self.start("relay", "operator", ["relay", "--listen", f"127.0.0.1:{RELAY_PORT}", "--target",
@@ -236,12 +236,12 @@ def _signal(proc: subprocess.Popen, sig: int) -> None:
     proc.send_signal(sig)  # ``ip netns exec`` execs the program: the pid is the process's own
 
 
-def run_fault(fault: Fault, trials: int, out: Path, subnet: int) -> Result:
+def run_fault(fault: Fault, trials: int, out: Path, subnet: int, plant: Path | None = None) -> Result:
     result = Result(fault)
     out.mkdir(parents=True, exist_ok=True)
     segments = {"site": ("operator", "machine", "rogue", "router")}
     with Lab(subnet=subnet, segments=segments) as lab:
-        rig = Rig(lab, out, fault)
+        rig = Rig(lab, out, fault, plant)
         time.sleep(1.0)
         killed: set[str] = set()
         for trial in range(trials):
@@ -380,11 +380,11 @@ def _host() -> str:
 
 
 def run_campaign(out: Path, trials: int, kinds: list[str] | None = None,
-                 progress: Callable[[str], None] = print) -> dict:
+                 progress: Callable[[str], None] = print, plant: Path | None = None) -> dict:
     chosen = [f for f in FAULTS if kinds is None or f.name in kinds]
     results = []
     for k, fault in enumerate(chosen):
-        r = run_fault(fault, trials, out / fault.name, subnet=90 + k)
+        r = run_fault(fault, trials, out / fault.name, subnet=90 + k, plant=plant)
         d = r.as_dict()
         progress(f"{fault.name:20s} {'pass' if r.passed else 'FAIL'}  median {d['median_ms']} ms, max {d['max_ms']} ms"
                  f"  (bound {fault.bound_ms} ms), crashes {r.crashes}" + (f"; {'; '.join(r.notes)}" if r.notes else ""))

@@ -18,6 +18,7 @@ from master.reaction import AxisReaction, ReactionSample
 from common.glove import normalised_distance
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
 from slave.sim.machine import MachineConfig, SimulatedMachine
+from slave.sim.plant import default_plant
 
 
 @dataclass(frozen=True, slots=True)
@@ -26,7 +27,7 @@ class LoopConfig:
     law: ControlLawConfig = field(default_factory=ControlLawConfig)
     servo: ServoConfig = field(default_factory=ServoConfig)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
-    machine: MachineConfig = field(default_factory=MachineConfig)
+    machine: MachineConfig = field(default_factory=default_plant)
     seed: int = 0
 
 
@@ -67,7 +68,7 @@ class ClosedLoop:
         stroke, p_c, p_r = self.machine.sense()
         ydot = [est.update(float(y), self.cfg.period_s) for est, y in zip(self.estimators, stroke)]
         f_s = self._cylinders[GLOVE].driving_force_n(float(p_c[GLOVE]), float(p_r[GLOVE]))
-        d = self.cfg.machine.glove.finger_distance_m(float(stroke[GLOVE]))
+        d = self.cfg.machine.linkage.finger_distance_m(float(stroke[GLOVE]))
         self._ydot = ydot
         return float(stroke[GLOVE]), ydot[GLOVE], f_s, d
 
@@ -80,7 +81,7 @@ class ClosedLoop:
         spools = [servo.update(y, v, self.cfg.period_s) for servo, y, v in zip(self.servos, commands, self._ydot)]
         self.machine.command(spools)
         cycle = Cycle(self.t_s, y_m_glove, y_s, ydot_s, f_s, d,
-                      normalised_distance(d, self.cfg.machine.glove.d_open_m, self.cfg.machine.glove.d_closed_m), sample)
+                      normalised_distance(d, self.cfg.machine.linkage.d_open_m, self.cfg.machine.linkage.d_closed_m), sample)
         self.machine.advance(self.cfg.period_s)
         self.t_s += self.cfg.period_s
         return cycle

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from common.keys import DEFAULT_MACHINE, Keys
 from common.transport import ZenohConfig
+from teleforce.identify.cli import add_plant_flag
 
 DEFAULT_SLAVE_ENDPOINT = "tcp/127.0.0.1:7447"
 LOCAL_LISTEN = "tcp/127.0.0.1:0"
@@ -97,6 +98,7 @@ def _logging(args: argparse.Namespace, role: str) -> None:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
+    from slave.sim.plant import plant_or_default
     from slave.sim.process import DeviceFaults, run_sim
 
     _logging(args, "sim")
@@ -105,7 +107,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGUSR1, lambda *_: faults.toggle_sensors())
     signal.signal(signal.SIGUSR2, lambda *_: faults.toggle_drivers())
     run_sim(can_config(args), zcfg, Keys(args.machine), _stop_on_signals(), rate_hz=args.rate_hz,
-            initial_object=args.object or "", seed=args.seed, faults=faults)
+            initial_object=args.object or "", seed=args.seed, faults=faults, plant=plant_or_default(args.plant))
     return 0
 
 
@@ -155,7 +157,10 @@ def cmd_master(args: argparse.Namespace) -> int:
         device = SdlJoystick(joystick_config(args.config, args.joystick_index))
         logging.getLogger("teleforce.master").info("joystick: %s", device.name)
     else:
-        device = ScriptedDevice(paper_scenario())
+        from slave.sim.plant import plant_or_default
+
+        widths = {name: obj.width_m for name, obj in plant_or_default(args.plant).objects().items()}
+        device = ScriptedDevice(paper_scenario(widths))
     stop = _stop_on_signals()
     if args.duration_s is not None:
         threading.Timer(args.duration_s, stop.set).start()
@@ -178,6 +183,7 @@ def add_role_parsers(sub) -> None:
     sim.add_argument("--rate-hz", type=float, default=200.0, help="physics and sensor-frame rate (default 200)")
     sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
     sim.add_argument("--no-zenoh", action="store_true", help="CAN only: no object requests")
+    add_plant_flag(sim)
     add_zenoh_flags(sim, listens=False)
     add_can_flags(sim)
     sim.set_defaults(func=cmd_sim)
@@ -230,6 +236,7 @@ def add_role_parsers(sub) -> None:
     master.add_argument("--rate-hz", type=float, default=500.0, help="loop rate (default 500)")
     master.add_argument("--state-timeout-s", type=float, default=0.1, help="state timeout (default 0.1 s)")
     master.add_argument("--record", type=Path, metavar="DIR", help="write timeline.csv and master.json into DIR")
+    add_plant_flag(master, "the scripted operator: the sizes of the objects it sees")
     master.add_argument("--exit-when-done", action="store_true",
                         help="exit when the operator is done (the scenario ends, or stdin closes / 'quit')")
     master.add_argument("--duration-s", type=float, metavar="S", help="stop after S seconds")

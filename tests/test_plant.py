@@ -11,6 +11,7 @@ from master.law_config import ControlLawConfig
 from master.operator_sim import FreeMotion, MoveTo, ScriptedOperator
 from slave.sim import hydraulics as hy
 from slave.sim.machine import MachineConfig, SimulatedMachine
+from slave.sim.plant import default_plant
 from slave.sim.objects import Foam, RigidBlock, Tyre
 from teleforce.loop import ClosedLoop, LoopConfig
 
@@ -68,9 +69,10 @@ def _squeeze(obj, stick=0.3, after_contact_s=1.5):
 
 
 def test_foam_compresses_and_concrete_does_not():
-    foam_x, foam_f = _squeeze(Foam())
-    concrete_x, concrete_f = _squeeze(RigidBlock())
-    tyre_x, _ = _squeeze(Tyre())
+    plant = default_plant()
+    foam_x, foam_f = _squeeze(plant.foam)
+    concrete_x, concrete_f = _squeeze(plant.concrete)
+    tyre_x, _ = _squeeze(plant.tyre)
     assert concrete_x < 0.003  # the block does not deform: millimetres of structural give
     assert foam_x > 0.10  # 1.5 s of slow closing crushes the sponge by over 10 cm
     assert concrete_x < tyre_x < foam_x
@@ -81,7 +83,7 @@ def test_stall_forces_are_the_paper_limits():
     for spool, limit in ((1.0, 11.7e3), (-1.0, -6.8e3)):
         m = SimulatedMachine()
         m.states[GLOVE] = hy.CylinderState(y_m=0.1)
-        m.place_object(RigidBlock(width_m=m.finger_distance_m - 0.001 if spool > 0 else 0.1))
+        m.place_object(RigidBlock(size_m=(m.finger_distance_m - 0.001 if spool > 0 else 0.1, 0.15, 0.2), across=0))
         if spool < 0:  # push the glove open against its end stop instead
             m.place_object(None)
         _steady(m, spool, 3.0)
@@ -110,7 +112,7 @@ def test_implicit_step_is_stable_on_stiff_contact_at_a_coarse_step():
     fine = SimulatedMachine(MachineConfig(step_s=0.001))
     coarse = SimulatedMachine(MachineConfig(step_s=0.01))
     for m in (fine, coarse):
-        m.place_object(RigidBlock(width_m=0.5))
+        m.place_object(RigidBlock(size_m=(0.5, 0.15, 0.2), across=0))
         _steady(m, 0.5, 3.0)
     assert fine.object_compression_m() == pytest.approx(coarse.object_compression_m(), rel=0.05)
     assert abs(coarse.states[GLOVE].v_mps) < 1e-4

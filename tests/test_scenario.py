@@ -1,10 +1,10 @@
 from master.classifier import ObjectClass
 from master.scenario import PAPER_OBJECT_WIDTHS_M, GraspRecord, paper_scenario
-from slave.sim.objects import paper_objects
+from slave.sim.machine import MachineConfig
 
 
-def test_the_operator_knows_the_simulated_objects_sizes():
-    assert PAPER_OBJECT_WIDTHS_M == {name: obj.width_m for name, obj in paper_objects().items()}
+def test_the_scenarios_fallback_widths_are_the_textbook_plants():
+    assert PAPER_OBJECT_WIDTHS_M == {name: obj.width_m for name, obj in MachineConfig().objects().items()}
 
 
 def test_scenario_phases_in_the_papers_order():
@@ -24,7 +24,7 @@ def test_grasp_record_keeps_the_felt_grasp():
     rec.add("C1", 2.5, 0.2, 1, ObjectClass.UNDETERMINED, **args)  # a later brush while opening
     s = rec.summary()
     assert s["concrete"]["class"] == "hard" and s["concrete"]["felt_at"]["t_s"] == 1.01
-    assert s["tyre"] == {"felt_at": None, "k_tm": 1, "class": "none"}
+    assert s["tyre"] == {"felt_at": None, "peak": None, "k_tm": 1, "class": "none"}
 
 
 def test_a_felt_reaction_that_ends_undetermined_is_not_the_objects_grasp():

@@ -30,7 +30,7 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from common.config import finite, require
+from common.config import bounded, check_bounds, finite, require
 from slave.geometry import CylinderGeometry
 
 
@@ -43,10 +43,11 @@ class FrictionCurve:
     the paper measured sat about that far below it.
     """
 
-    expand_n: tuple[float, float, float] = (-150e3, 46e3, 380.0)
-    contract_n: tuple[float, float, float] = (-1.1e3, 38.7e3, 580.0)
+    expand_n: tuple[float, float, float] = bounded((-150e3, 46e3, 380.0), -1e6, 1e6)
+    contract_n: tuple[float, float, float] = bounded((-1.1e3, 38.7e3, 580.0), -1e6, 1e6)
 
     def __post_init__(self) -> None:
+        check_bounds(self)
         for coeffs in (self.expand_n, self.contract_n):
             require(len(coeffs) == 3, "friction curves need three coefficients (c2, c1, c0)")
             for c in coeffs:
@@ -64,27 +65,22 @@ class CylinderParams:
     """One axis of the machine: cylinder, valve, moving mass, friction and loads."""
 
     geometry: CylinderGeometry
-    mass_kg: float = 40.0
-    supply_pa: float = 9.31e6  # relief setting; with the glove's areas gives 11.7 / −6.8 kN stall
-    tank_pa: float = 0.0  # gauge
-    valve_k: float = 6.57e-8  # m³/s per √Pa at full opening (3.9 L/min at 1 MPa per land)
-    spool_overlap: float = 0.02  # dead band of the spool, fraction of full opening
-    spool_time_constant_s: float = 0.02  # the spool follows its command as a first-order lag
+    mass_kg: float = bounded(40.0, 1.0, 5000.0)  # moving mass reflected to the piston
+    supply_pa: float = bounded(9.31e6, 1e6, 35e6)  # relief setting; with the glove's areas 11.7 / −6.8 kN stall
+    tank_pa: float = bounded(0.0, 0.0, 1e6)  # gauge
+    valve_k: float = bounded(6.57e-8, 1e-9, 1e-5)  # m³/s per √Pa at full opening (3.9 L/min at 1 MPa per land)
+    spool_overlap: float = bounded(0.02, 0.0, 0.3)  # dead band of the spool, fraction of full opening
+    spool_time_constant_s: float = bounded(0.02, 0.0, 0.5)  # the spool follows its command as a first-order lag
     friction: FrictionCurve = field(default_factory=FrictionCurve)
-    gravity_n: float = 0.0  # load force resisting extension at mid stroke (boom, arm)
-    gravity_slope_n_per_m: float = 0.0  # its change per metre of stroke
-    hold_back_pa: float = 0.3e6  # pressure left in the unloaded chamber when the valve locks
-    end_stop_n_per_m: float = 5e7
-    end_stop_ns_per_m: float = 2e5
+    gravity_n: float = bounded(0.0, -1e5, 1e5)  # load force resisting extension at mid stroke (boom, arm)
+    gravity_slope_n_per_m: float = bounded(0.0, -1e6, 1e6)  # its change per metre of stroke
+    hold_back_pa: float = bounded(0.3e6, 0.0, 5e6)  # pressure left in the unloaded chamber when the valve locks
+    end_stop_n_per_m: float = bounded(5e7, 1e5, 1e10)
+    end_stop_ns_per_m: float = bounded(2e5, 0.0, 1e8)
 
     def __post_init__(self) -> None:
-        for name in ("mass_kg", "supply_pa", "tank_pa", "valve_k", "spool_overlap", "spool_time_constant_s", "gravity_n",
-                     "gravity_slope_n_per_m", "hold_back_pa", "end_stop_n_per_m", "end_stop_ns_per_m"):
-            finite(getattr(self, name), name)
-        require(self.mass_kg > 0.0 and self.valve_k > 0.0, "mass_kg and valve_k must be > 0")
-        require(self.supply_pa > self.tank_pa >= 0.0, "need supply_pa > tank_pa >= 0")
-        require(0.0 <= self.spool_overlap < 0.5, "spool_overlap must lie in [0, 0.5)")
-        require(self.spool_time_constant_s >= 0.0, "spool_time_constant_s must be >= 0")
+        check_bounds(self)
+        require(self.supply_pa > self.tank_pa, "need supply_pa > tank_pa")
         g = self.geometry
         # The valve's R must dominate a negative quadratic friction term at full opening,
         # or the velocity quadratic would have no positive root.

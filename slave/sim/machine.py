@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from common.axes import AXES, GLOVE
-from common.config import require
+from common.config import bounded, check_bounds, require
 from slave import geometry
 from slave.geometry import GloveGeometry
 from slave.sim import hydraulics as hy
-from slave.sim.objects import GraspObject
+from slave.sim.objects import Foam, GraspObject, RigidBlock, Tyre
 from slave.sim.sensors import SensorModel, SensorParams
 
 
@@ -32,47 +32,73 @@ def _scaled_friction(scale: float) -> hy.FrictionCurve:
     return hy.FrictionCurve(tuple(c * scale for c in base.expand_n), tuple(c * scale for c in base.contract_n))
 
 
-def default_cylinders(glove: GloveGeometry) -> tuple[hy.CylinderParams, ...]:
-    """Glove, swing, boom, arm (``common.axes.AXES`` order)."""
-    glove_cyl, swing, boom, arm = geometry.default_cylinders(glove)
-    area = glove_cyl.a_c_m2
-    return (
-        hy.CylinderParams(glove_cyl),
-        hy.CylinderParams(swing, mass_kg=400.0, valve_k=1.02e-7, friction=_scaled_friction(swing.a_c_m2 / area)),
-        hy.CylinderParams(boom, mass_kg=600.0, valve_k=1.6e-7, friction=_scaled_friction(boom.a_c_m2 / area),
-                          gravity_n=6e3, gravity_slope_n_per_m=-8e3),
-        hy.CylinderParams(arm, mass_kg=300.0, valve_k=1.02e-7, friction=_scaled_friction(arm.a_c_m2 / area),
-                          gravity_n=2.5e3, gravity_slope_n_per_m=-4e3),
-    )
+_GEOMETRY = geometry.default_cylinders(GloveGeometry())
+_GLOVE_AREA = _GEOMETRY[GLOVE].a_c_m2
+
+
+def _cylinder(i: int, **kw) -> hy.CylinderParams:
+    return hy.CylinderParams(_GEOMETRY[i], friction=_scaled_friction(_GEOMETRY[i].a_c_m2 / _GLOVE_AREA), **kw)
 
 
 @dataclass(frozen=True, slots=True)
 class MachineConfig:
-    glove: GloveGeometry = field(default_factory=GloveGeometry)
-    cylinders: tuple[hy.CylinderParams, ...] = ()
+    """The whole simulated machine as data: what a plant file (``slave.sim.plant``) holds.
+
+    The defaults are the textbook machine described in the module docstring (rigid forks: the
+    contact laws carry the structure's give), ``textbook.toml``, the default plant.
+    """
+
+    linkage: GloveGeometry = field(default_factory=GloveGeometry)
+    fork_stiffness_n_per_m: float = bounded(1e9, 1e4, 1e9)  # forks and pins at the tips, in series with any object
+    glove: hy.CylinderParams = field(default_factory=lambda: hy.CylinderParams(_GEOMETRY[GLOVE]))
+    swing: hy.CylinderParams = field(default_factory=lambda: _cylinder(1, mass_kg=400.0, valve_k=1.02e-7))
+    boom: hy.CylinderParams = field(default_factory=lambda: _cylinder(
+        2, mass_kg=600.0, valve_k=1.6e-7, gravity_n=6e3, gravity_slope_n_per_m=-8e3))
+    arm: hy.CylinderParams = field(default_factory=lambda: _cylinder(
+        3, mass_kg=300.0, valve_k=1.02e-7, gravity_n=2.5e3, gravity_slope_n_per_m=-4e3))
     sensors: SensorParams = field(default_factory=SensorParams)
-    step_s: float = 0.001
-    initial_stroke_m: tuple[float, ...] = (0.0, 0.125, 0.175, 0.15)
+    concrete: RigidBlock = field(default_factory=RigidBlock)
+    tyre: Tyre = field(default_factory=Tyre)
+    foam: Foam = field(default_factory=Foam)
+    step_s: float = bounded(0.001, 1e-5, 0.01)
+    initial_stroke_m: tuple[float, float, float, float] = (0.0, 0.125, 0.175, 0.15)
 
     def __post_init__(self) -> None:
-        if not self.cylinders:
-            object.__setattr__(self, "cylinders", default_cylinders(self.glove))
-        require(len(self.cylinders) == len(AXES), f"need {len(AXES)} cylinders ({', '.join(AXES)})")
-        require(len(self.initial_stroke_m) == len(AXES), "need one initial stroke per axis")
-        require(0.0 < self.step_s <= 0.01, "step_s must lie in (0, 0.01]")
-        for cyl, y in zip(self.cylinders, self.initial_stroke_m):
-            require(0.0 <= y <= cyl.geometry.stroke_m, "initial strokes must lie within the strokes")
+        check_bounds(self)
+        stroke = self.linkage.stroke_m
+        require(abs(self.glove.geometry.stroke_m - stroke) < 1e-4,
+                f"glove.geometry.stroke_m = {self.glove.geometry.stroke_m:.4f} must be the linkage's stroke {stroke:.4f}")
+        for name, cyl, y in zip(AXES, self.cylinders, self.initial_stroke_m):
+            require(0.0 <= y <= cyl.geometry.stroke_m,
+                    f"initial_stroke_m: {name} at {y} m lies outside its stroke [0, {cyl.geometry.stroke_m:.4f}]")
+        for obj in self.objects().values():
+            require(obj.width_m < self.linkage.d_open_m,
+                    f"{obj.name}: {obj.width_m} m across does not fit the open glove ({self.linkage.d_open_m} m)")
+
+    @property
+    def cylinders(self) -> tuple[hy.CylinderParams, ...]:
+        """Glove, swing, boom, arm (``common.axes.AXES`` order)."""
+        return (self.glove, self.swing, self.boom, self.arm)
+
+    def objects(self) -> dict[str, GraspObject]:
+        """The paper's three objects, by name."""
+        return {"concrete": self.concrete, "tyre": self.tyre, "foam": self.foam}
 
 
 class SimulatedMachine:
     """The plant. ``command`` spools, ``advance`` time, ``sense`` what the sensors report."""
 
     def __init__(self, cfg: MachineConfig | None = None, seed: int = 0) -> None:
-        self.cfg = cfg or MachineConfig()
+        if cfg is None:
+            from slave.sim.plant import default_plant
+
+            cfg = default_plant()
+        self.cfg = cfg
         self._sensors = SensorModel(self.cfg.sensors, np.random.default_rng(seed))
         self._stroke_max = np.array([c.geometry.stroke_m for c in self.cfg.cylinders])
         self.t_s = 0.0
         self.object: GraspObject | None = None
+        self._object_compression_m = 0.0  # the object's own share of the closing (forks in series)
         self.spools = [0.0] * len(AXES)  # commanded
         self.spool_positions = [0.0] * len(AXES)  # actual, lagging the command
         self.states = [hy.CylinderState(y_m=y) for y in self.cfg.initial_stroke_m]
@@ -89,18 +115,18 @@ class SimulatedMachine:
             raise ValueError(f"cannot place the {obj.name} ({obj.width_m} m): the glove is open only "
                              f"{self.finger_distance_m:.3f} m")
         self.object = obj
+        self._object_compression_m = 0.0
 
     @property
     def finger_distance_m(self) -> float:
-        return self.cfg.glove.finger_distance_m(self.states[GLOVE].y_m)
+        return self.cfg.linkage.finger_distance_m(self.states[GLOVE].y_m)
 
     def driving_force_n(self, axis: int) -> float:
         return self.states[axis].driving_force_n(self.cfg.cylinders[axis].geometry)
 
     def object_compression_m(self) -> float:
-        if self.object is None:
-            return 0.0
-        return max(0.0, self.object.width_m - self.finger_distance_m)
+        """How far the object itself is squeezed (the forks' deflection not included)."""
+        return self._object_compression_m if self.object is not None else 0.0
 
     def advance(self, duration_s: float) -> None:
         """Step the plant for ``duration_s`` (a whole number of steps, at least one)."""
@@ -126,16 +152,37 @@ class SimulatedMachine:
         load, stiffness, damping = hy.end_stop_load(p, s.y_m)
         load += hy.gravity_load(p, s.y_m)
         if i == GLOVE and self.object is not None:
-            d = self.cfg.glove.finger_distance_m(s.y_m)
-            compression = self.object.width_m - d
-            if compression > 0.0:
-                jac = self.cfg.glove.jacobian(s.y_m)
-                force, k_tip = self.object.reaction(compression)
+            d = self.cfg.linkage.finger_distance_m(s.y_m)
+            closing = self.object.width_m - d
+            if closing > 0.0:
+                jac = self.cfg.linkage.jacobian(s.y_m)
+                force, k_tip, share = self._contact(closing)
                 # Virtual work: a tip force F resists the piston with F·J, stiffness k·J².
                 load += force * jac
                 stiffness += k_tip * jac * jac
-                damping += self.object.damping_ns_per_m * jac * jac
+                damping += self.object.damping_ns_per_m * share * jac * jac
+            else:
+                self._object_compression_m = 0.0
         return hy.step(p, s, spool, load, stiffness, damping, dt)
+
+    def _contact(self, closing_m: float) -> tuple[float, float, float]:
+        """(tip force, its stiffness, the object's share of a closing increment) for a closing δ.
+
+        The object and the forks are springs in series: δ = δ_o + F(δ_o)/k_f. Newton's method
+        from the last step's δ_o (the contact moves little per step) finds the object's δ_o.
+        """
+        k_f = self.cfg.fork_stiffness_n_per_m
+        x = min(max(self._object_compression_m, 0.0), closing_m)
+        for _ in range(4):
+            force, k_o = self.object.reaction(x)
+            g = x + force / k_f - closing_m
+            if abs(g) < 1e-9:
+                break
+            x = min(max(x - g / (1.0 + k_o / k_f), 0.0), closing_m)
+        force, k_o = self.object.reaction(x)
+        self._object_compression_m = x
+        share = k_f / (k_o + k_f)
+        return force, k_o * share, share
 
     def sense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(stroke_m, p_c_pa, p_r_pa) per axis, as the sensors report them."""

@@ -24,8 +24,7 @@ from common.rate import Rate
 from common.transport import ZenohConfig, open_session
 from slave.can_bus import CanConfig, CanPort
 from slave.can_codec import CanCodec
-from slave.sim.machine import SimulatedMachine
-from slave.sim.objects import paper_objects
+from slave.sim.machine import MachineConfig, SimulatedMachine
 from slave.sim.valve_driver import ValveDriver
 
 log = logging.getLogger("teleforce.sim")
@@ -50,12 +49,12 @@ class DeviceFaults:
 
 def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop: threading.Event,
             rate_hz: float = 200.0, initial_object: str = "", seed: int = 0,
-            faults: DeviceFaults | None = None) -> dict:
+            faults: DeviceFaults | None = None, plant: MachineConfig | None = None) -> dict:
     codec = CanCodec()
-    machine = SimulatedMachine(seed=seed)
+    machine = SimulatedMachine(plant, seed=seed)
     driver = ValveDriver(codec)
     faults = faults or DeviceFaults()
-    objects = paper_objects()
+    objects = machine.cfg.objects()
     if initial_object:
         machine.place_object(objects[initial_object])
     session = open_session(zenoh_cfg) if zenoh_cfg is not None else None

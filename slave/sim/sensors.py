@@ -11,21 +11,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.config import finite, require
+from common.config import bounded, check_bounds, require
 
 
 @dataclass(frozen=True, slots=True)
 class SensorParams:
-    stroke_noise_m: float = 5e-6
-    stroke_lsb_m: float = 1e-5
-    pressure_noise_pa: float = 1e4
-    pressure_lsb_pa: float = 1e3
-    pressure_max_pa: float = 25e6
+    stroke_noise_m: float = bounded(5e-6, 0.0, 1e-3)
+    stroke_lsb_m: float = bounded(1e-5, 1e-7, 1e-3)
+    pressure_noise_pa: float = bounded(1e4, 0.0, 1e6)
+    pressure_lsb_pa: float = bounded(1e3, 1.0, 1e5)
+    pressure_max_pa: float = bounded(25e6, 1e6, 100e6)
 
     def __post_init__(self) -> None:
-        for name in ("stroke_noise_m", "stroke_lsb_m", "pressure_noise_pa", "pressure_lsb_pa", "pressure_max_pa"):
-            finite(getattr(self, name), name)
-            require(getattr(self, name) >= 0.0, f"{name} must be >= 0")
+        check_bounds(self)
         require(self.stroke_lsb_m > 0.0 and self.pressure_lsb_pa > 0.0, "sensor steps must be > 0")
 
 

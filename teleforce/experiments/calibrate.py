@@ -20,6 +20,8 @@ import numpy as np
 
 from master.law_config import ControlLawConfig, FPreCurve
 from master.operator_sim import FreeMotion, Gesture, Hold, MoveTo, ScriptedOperator
+from slave.sim.machine import MachineConfig
+from slave.sim.plant import default_plant
 from teleforce.loop import ClosedLoop, LoopConfig
 
 SWEEP_LEVELS = (0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
@@ -53,9 +55,13 @@ def _play(loop: ClosedLoop, gestures: list[Gesture], settle_s: float = 0.5):
         yield cycle, steady
 
 
-def sweep(law: ControlLawConfig, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def _loop(law: ControlLawConfig, seed: int, plant: MachineConfig | None) -> ClosedLoop:
+    return ClosedLoop(LoopConfig(law=law, seed=seed, machine=plant or default_plant()))
+
+
+def sweep(law: ControlLawConfig, seed: int = 0, plant: MachineConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Steady (ẏ_s, f_s) samples of free motion at every sweep level, both directions."""
-    loop = ClosedLoop(LoopConfig(law=law, seed=seed))
+    loop = _loop(law, seed, plant)
     gestures: list[Gesture] = [MoveTo("A", 0.6, OPEN_D_M)] if loop.machine.finger_distance_m > OPEN_D_M else []
     for level in SWEEP_LEVELS:
         gestures += [MoveTo("A", level, CLOSED_D_M), Hold("A", 0.3), MoveTo("A", -level, OPEN_D_M), Hold("A", 0.3)]
@@ -82,9 +88,9 @@ def fit(v: np.ndarray, f: np.ndarray) -> tuple[FPreCurve, tuple[float, float]]:
     return FPreCurve(expand_n=expand, contract_n=contract), (residuals[0], residuals[1])
 
 
-def free_motion_trips(law: ControlLawConfig, seed: int = 1) -> tuple[int, int]:
+def free_motion_trips(law: ControlLawConfig, seed: int = 1, plant: MachineConfig | None = None) -> tuple[int, int]:
     """Cycles with T > 0 in a varied free-motion run: (while expanding, while contracting)."""
-    loop = ClosedLoop(LoopConfig(law=law, seed=seed))
+    loop = _loop(law, seed, plant)
     gestures: list[Gesture] = [
         MoveTo("A", 0.6, 0.45),
         FreeMotion("A", amplitudes=(0.2, 0.4, 0.6, 0.8, 1.0), period_s=3.0),
@@ -103,14 +109,14 @@ def free_motion_trips(law: ControlLawConfig, seed: int = 1) -> tuple[int, int]:
 
 
 def calibrate(law: ControlLawConfig, seed: int = 0, offset_step_n: float = 20.0,
-              verify_runs: int = 3, max_iterations: int = 100) -> Calibration:
-    v, f = sweep(law, seed)
+              verify_runs: int = 3, max_iterations: int = 100, plant: MachineConfig | None = None) -> Calibration:
+    v, f = sweep(law, seed, plant)
     fitted, rms = fit(v, f)
     curve = fitted
     trips: list[int] = []
     for _ in range(max_iterations):
         cfg = replace(law, f_pre=curve)
-        runs = [free_motion_trips(cfg, seed + 1 + k) for k in range(verify_runs)]
+        runs = [free_motion_trips(cfg, seed + 1 + k, plant) for k in range(verify_runs)]
         expand, contract = sum(r[0] for r in runs), sum(r[1] for r in runs)
         trips.append(expand + contract)
         if expand + contract == 0:

@@ -25,11 +25,9 @@ from master.law_config import ControlLawConfig
 from master.operator_sim import ScriptedOperator
 from master.reaction import AxisReaction
 from master.scenario import GraspRecord, paper_scenario
-from slave.geometry import default_cylinders
 from slave.safety import RUNNING, SafetyLatch
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
-from slave.sim.machine import SimulatedMachine
-from slave.sim.objects import paper_objects
+from slave.sim.machine import MachineConfig, SimulatedMachine
 
 PERIOD_S = 0.01
 CMD_TIMEOUT_S = 0.1
@@ -70,15 +68,15 @@ class _State:
 
 
 def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None = None,
-                  keep_trace: bool = False) -> dict:
+                  keep_trace: bool = False, plant: MachineConfig | None = None) -> dict:
     seed = cond.trial
     law = replace(law, mode=cond.control)
     imp = Impairment(delay_ms=cond.delay_ms / 2.0, jitter_ms=cond.jitter_ms, loss=cond.loss)
     up = Channel(Schedule.constant(imp), seed=2 * seed + 1)
     down = Channel(Schedule.constant(imp), seed=2 * seed + 2)
-    objects = paper_objects()
-    machine = SimulatedMachine(seed=seed)
-    glove_cyl = default_cylinders(machine.cfg.glove)[GLOVE]
+    machine = SimulatedMachine(plant, seed=seed)
+    objects = machine.cfg.objects()
+    glove_cyl = machine.cfg.glove.geometry
     servo = VelocityServo(ServoConfig())
     estimator = VelocityEstimator(EstimatorConfig())
     latch = SafetyLatch()
@@ -114,7 +112,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         stroke, p_c, p_r = machine.sense()
         ydot = estimator.update(float(stroke[GLOVE]), PERIOD_S)
         f_s = glove_cyl.driving_force_n(float(p_c[GLOVE]), float(p_r[GLOVE]))
-        d = machine.cfg.glove.finger_distance_m(float(stroke[GLOVE]))
+        d = machine.cfg.linkage.finger_distance_m(float(stroke[GLOVE]))
         while up_q and up_q[0][0] <= t:
             arrival, _, c = heapq.heappop(up_q)
             if cmd is None or c.seq > cmd.seq:
@@ -154,7 +152,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
                        sample.f_s_star_n, new_state.d_m, D, new_state.f_s_n, machine.object_compression_m())
         fresh = state is not None and t - state_rx_s <= STATE_TIMEOUT_S
         torque = t_r if fresh else 0.0
-        seen_d = state.d_m if state is not None else machine.cfg.glove.d_open_m
+        seen_d = state.d_m if state is not None else machine.cfg.linkage.d_open_m
         if state is not None and not state.running:
             intent = 0.0  # a stopped machine waits for the sticks at centre: the operator centres them
         else:

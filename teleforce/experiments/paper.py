@@ -14,19 +14,21 @@ from pathlib import Path
 from master.law_config import ControlLawConfig
 from master.operator_sim import OperatorConfig, ScriptedOperator
 from master.scenario import TIMELINE_COLUMNS as COLUMNS
-from master.scenario import GraspRecord, paper_scenario, timeline_row, write_timeline
-from slave.sim.objects import paper_objects
+from master.scenario import GraspRecord, ScenarioConfig, paper_scenario, timeline_row, write_timeline
+from slave.sim.machine import MachineConfig
+from slave.sim.plant import default_plant
 from teleforce.loop import ClosedLoop, LoopConfig
 
 __all__ = ["COLUMNS", "run", "run_control"]
 
 
-def run_control(control: str, law: ControlLawConfig, seed: int = 0,
-                operator: OperatorConfig | None = None) -> tuple[list[dict], dict]:
+def run_control(control: str, law: ControlLawConfig, seed: int = 0, operator: OperatorConfig | None = None,
+                plant: MachineConfig | None = None, scenario: ScenarioConfig | None = None) -> tuple[list[dict], dict]:
     """Run the scenario under one control; returns (timeline rows, per-grasp summary)."""
-    objects = paper_objects()
-    loop = ClosedLoop(LoopConfig(law=replace(law, mode=control), seed=seed))
-    steps = paper_scenario({name: obj.width_m for name, obj in objects.items()})
+    plant = plant or default_plant()
+    objects = plant.objects()
+    loop = ClosedLoop(LoopConfig(law=replace(law, mode=control), seed=seed, machine=plant))
+    steps = paper_scenario({name: obj.width_m for name, obj in objects.items()}, scenario)
     op = ScriptedOperator([s.gesture for s in steps], operator)
     record = GraspRecord(op.cfg.perception_threshold)
     rows: list[dict] = []
@@ -55,8 +57,8 @@ def run_control(control: str, law: ControlLawConfig, seed: int = 0,
     return rows, summary
 
 
-def run(out: Path, controls: list[str], law: ControlLawConfig, seed: int = 0,
-        plot: bool = True) -> dict:
+def run(out: Path, controls: list[str], law: ControlLawConfig, seed: int = 0, plot: bool = True,
+        plant: MachineConfig | None = None, scenario: ScenarioConfig | None = None) -> dict:
     """Run every control, write timeline.csv, summary.json and the figures into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     summary: dict = {}
@@ -64,7 +66,7 @@ def run(out: Path, controls: list[str], law: ControlLawConfig, seed: int = 0,
     started = time.perf_counter()
     for control in controls:
         t0 = time.perf_counter()
-        rows, s = run_control(control, law, seed)
+        rows, s = run_control(control, law, seed, plant=plant, scenario=scenario)
         s["wall_time_s"] = round(time.perf_counter() - t0, 3)
         summary[control] = s
         all_rows += rows

@@ -1,0 +1,100 @@
+"""``teleforce identify`` and ``teleforce plant show``: the simulated machine from measurements."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from common.config import ConfigError
+
+
+def add_plant_flag(p: argparse.ArgumentParser, what: str = "the simulated machine") -> None:
+    """The one ``--plant FILE`` option every command that builds a simulated machine takes."""
+    p.add_argument("--plant", type=Path, metavar="FILE",
+                   help=f"plant file (TOML) for {what}; default: the textbook machine (`teleforce plant "
+                        "show` prints it); slave/sim/paper.toml is the paper's, identified")
+
+
+def _names(text: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("expected one or more parameter paths, comma-separated")
+    return names
+
+
+def _cmd_plant_show(args: argparse.Namespace) -> int:
+    from slave.sim.plant import TEXTBOOK_PLANT, dumps_plant, load_plant
+
+    path = args.plant or TEXTBOOK_PLANT
+    plant = load_plant(path)
+    sys.stdout.write(path.read_text() if args.plant is None else dumps_plant(plant))
+    return 0
+
+
+def _progress(line: str) -> None:
+    print(f"\ridentify: {line}"[:160].ljust(160), end="", file=sys.stderr, flush=True)
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from teleforce.identify import run
+
+    if args.targets is None and not args.recordings:
+        raise ConfigError("identify needs --targets FILE or --from RUN.mcap (one or more)")
+    if args.targets is not None and args.recordings:
+        raise ConfigError("identify takes --targets or --from, not both")
+    if args.targets is not None:
+        report = run.from_targets(args.targets, args.out, args.plant, args.free, args.workers, args.max_iterations,
+                                  _progress)
+    else:
+        report = run.from_recordings(args.recordings, args.out, args.plant, args.free, args.workers,
+                                     args.max_iterations, _progress)
+    print(file=sys.stderr)
+    for p in report["parameters"]:
+        sigma = "∞" if p["sigma_rel"] is None else f"{100 * p['sigma_rel']:.1f} %"
+        print(f"  {p['name']:34} {p['prior']:12.5g} -> {p['value']:12.5g}  σ {sigma:>8}  "
+              + ("determined" if p["determined"] else f"NOT determined: {p['why']}"))
+    bad = [r for r in report["residuals"] if r.get("within") is False]
+    print(f"cost {report['cost']['prior']:.4g} -> {report['cost']['fit']:.4g} in {report['simulations']} simulations, "
+          f"{report['wall_time_s']} s; {len(bad)} residual(s) outside tolerance")
+    print(f"wrote {args.out}/plant.toml, report.md, report.json and fit.png")
+    return 0
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    plant = sub.add_parser("plant", help="plant files: the simulated machine as data",
+                           description="Plant files (TOML) hold every physical parameter of the simulated machine.")
+    plant_sub = plant.add_subparsers(dest="plant_command", metavar="ACTION", required=True)
+    show = plant_sub.add_parser("show", help="print the default plant (or check and print FILE)",
+                                description="Print the default plant file (the textbook machine); with --plant "
+                                            "FILE, load and validate FILE and print it in full (slave/sim/paper.toml "
+                                            "is the paper's machine as identified).")
+    show.add_argument("--plant", type=Path, metavar="FILE", help="a plant file to validate and print in full")
+    show.set_defaults(func=_cmd_plant_show)
+
+    ident = sub.add_parser(
+        "identify", help="fit the simulated machine to reported figures or to a machine's recordings",
+        description="System identification by bounded least squares (scipy.optimize.least_squares). "
+                    "--targets FILE matches reported figures (such as the paper's, "
+                    "teleforce/identify/paper-targets.toml) by re-running the paper's scenario in simulated "
+                    "time; --from RUN.mcap matches a recording (`teleforce record`, or a demo's run.mcap) by "
+                    "replaying its valve commands into the simulated machine and comparing strokes and driving "
+                    "forces (output error). Writes DIR/plant.toml, DIR/report.md and report.json (each "
+                    "parameter's value, bounds, uncertainty from the Jacobian and whether the data determine "
+                    "it; the residuals) and DIR/fit.png (measured against simulated).")
+    src = ident.add_argument_group("data (one of)")
+    src.add_argument("--targets", type=Path, metavar="FILE", help="reported figures to match (TOML)")
+    src.add_argument("--from", dest="recordings", type=Path, action="append", metavar="RUN.mcap",
+                     help="a recording to match (repeatable)")
+    ident.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
+    ident.add_argument("--plant", type=Path, metavar="FILE",
+                       help="the prior plant (default: slave/sim/paper-prior.toml for --targets, the default plant "
+                            "for --from)")
+    ident.add_argument("--free", type=_names, metavar="NAME,...",
+                       help="parameters to fit, as paths into the plant (foam.e_pa, glove.valve_k, glove.friction "
+                            "scales the whole curve) or scenario.grasp_stick; the rest stay at the prior (default: "
+                            "the targets file's list, or for --from glove.valve_k,glove.friction)")
+    ident.add_argument("--workers", type=int, metavar="N", help="parallel simulations (default: one per core)")
+    ident.add_argument("--max-iterations", type=int, default=40, metavar="N",
+                       help="most residual evaluations of the optimiser (default 40)")
+    ident.set_defaults(func=_cmd_identify)

@@ -1,0 +1,131 @@
+"""Reported figures as identification targets, matched by re-running the paper's scenario.
+
+A targets file (TOML) lists figures a publication or a test report gives, each the value of one
+metric of one grasp in ``teleforce experiment paper``'s summary, with its tolerance::
+
+    control = "conventional"        # the run the figures come from
+    seed = 0                        # sensor-noise seed of the simulated runs
+    free = ["fork_stiffness_n_per_m", "foam.e_pa"]   # what to fit unless --free says otherwise
+
+    [scenario]                      # the operator's part, not the machine's
+    grasp_stick = 0.3
+
+    [[target]]
+    label = "concrete, completely grasped: d* - d'"
+    grasp = "concrete"              # concrete, tyre, foam, foam_stepwise, or free_motion
+    at = "peak"                     # peak (largest over the grasp) or felt_at (when felt)
+    metric = "compression_m"        # compression_m, f_s_rise_n, f_s_n, D (free_motion: max_T)
+    value = 0.011
+    tolerance = 0.25                # relative; or abs_tolerance = 0.05
+
+Each residual is (simulated − value) / tolerance, so |r| ≤ 1 is a figure within its tolerance.
+A grasp never felt in the simulation counts as a residual of ``MISSED`` tolerances.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from common.config import ConfigError, bounded, check_bounds, from_mapping, load_toml, require
+from master.scenario import GRASPS, ScenarioConfig
+
+MISSED = 10.0
+GRASP_NAMES = (*GRASPS.values(), "free_motion")
+METRICS = ("compression_m", "f_s_rise_n", "f_s_n", "D", "max_T")
+
+
+@dataclass(frozen=True, slots=True)
+class Target:
+    grasp: str
+    metric: str
+    value: float
+    label: str = ""
+    at: Literal["peak", "felt_at"] = "felt_at"
+    tolerance: float = bounded(0.0, 0.0, 10.0)
+    abs_tolerance: float = bounded(0.0, 0.0, 1e9)
+
+    def __post_init__(self) -> None:
+        check_bounds(self)
+        require(self.grasp in GRASP_NAMES, f"grasp must be one of {', '.join(GRASP_NAMES)}, got {self.grasp!r}")
+        require(self.metric in METRICS, f"metric must be one of {', '.join(METRICS)}, got {self.metric!r}")
+        require((self.metric == "max_T") == (self.grasp == "free_motion"),
+                "max_T is free_motion's metric, and free_motion has only max_T")
+        require((self.tolerance > 0.0) != (self.abs_tolerance > 0.0),
+                "give exactly one of tolerance (relative, > 0) and abs_tolerance (> 0)")
+        require(self.abs_tolerance > 0.0 or self.value != 0.0, "a relative tolerance needs a nonzero value")
+
+    @property
+    def scale(self) -> float:
+        return self.abs_tolerance if self.abs_tolerance > 0.0 else self.tolerance * abs(self.value)
+
+    @property
+    def name(self) -> str:
+        return self.label or f"{self.grasp} {self.at} {self.metric}"
+
+
+@dataclass(frozen=True, slots=True)
+class TargetSet:
+    target: tuple[Target, ...]
+    control: Literal["conventional", "improved"] = "conventional"
+    seed: int = 0
+    free: tuple[str, ...] = ()
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+
+    def __post_init__(self) -> None:
+        require(len(self.target) > 0, "a targets file needs at least one [[target]]")
+
+
+def load_targets(path: str | Path) -> TargetSet:
+    try:
+        return from_mapping(TargetSet, load_toml(path))
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+def simulated(target: Target, summary: dict, free_motion_max_t: float) -> float | None:
+    """The simulated value of a target's metric (None: the grasp was never felt)."""
+    if target.grasp == "free_motion":
+        return free_motion_max_t
+    entry = summary[target.grasp].get(target.at)
+    return None if entry is None else float(entry[target.metric])
+
+
+def residuals(targets: TargetSet, summary: dict, free_motion_max_t: float) -> list[float]:
+    out = []
+    for t in targets.target:
+        v = simulated(t, summary, free_motion_max_t)
+        out.append(MISSED if v is None else (v - t.value) / t.scale)
+    return out
+
+
+def run_scenario(targets: TargetSet, plant, scenario: ScenarioConfig) -> tuple[dict, float]:
+    """The scenario in simulated time under the targets' control: (summary, free motion's max T)."""
+    from master.law_config import ControlLawConfig
+    from teleforce.experiments.paper import run_control
+
+    rows, summary = run_control(targets.control, ControlLawConfig(), targets.seed, plant=plant, scenario=scenario)
+    free_t = max((r["T"] for r in rows if r["phase"] == "A"), default=0.0)
+    return summary, free_t
+
+
+@dataclass(frozen=True)
+class TargetsObjective:
+    """Residuals of a target set for log factors x of the free parameters (picklable: runs in workers)."""
+
+    targets: TargetSet
+    model: object  # params.Model
+    free: tuple
+
+    def __call__(self, x) -> list[float]:
+        import math
+
+        from teleforce.identify.params import apply
+
+        try:
+            m = apply(self.model, list(self.free), [math.exp(v) for v in x])
+        except ConfigError:
+            return [MISSED] * len(self.targets.target)  # a combination the plant refuses
+        summary, free_t = run_scenario(self.targets, m.plant, m.scenario)
+        return residuals(self.targets, summary, free_t)
