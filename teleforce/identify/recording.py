@@ -113,6 +113,8 @@ def replay(plant: MachineConfig, rec: Recording) -> tuple[np.ndarray, np.ndarray
         s = machine.states[GLOVE]
         machine.states[GLOVE] = hy.CylinderState(float(rec.y_m[a]), float(rec.ydot_mps[a]), s.p_c_pa, s.p_r_pa)
         machine.spool_positions[GLOVE] = float(rec.spool[a])
+        # The object already between the forks when the segment starts (it may hold them apart).
+        machine.object = objects[rec.wanted[a]] if rec.wanted[a] else None
         for k in range(a, b - 1):
             name = rec.wanted[k]
             current = machine.object.name if machine.object is not None else ""

@@ -1,0 +1,127 @@
+"""Identification: plant files that refuse bad input, the paper's targets, and a recorded round trip."""
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from common.config import ConfigError
+from master.scenario import ScenarioConfig
+from slave.sim.plant import PAPER_PLANT, TEXTBOOK_PLANT, default_plant, load_plant, loads_plant, write_plant
+from teleforce.identify.params import Model, apply, resolve
+from teleforce.identify.recording import load_recording
+from teleforce.identify.targets import load_targets
+
+CLI = [sys.executable, "-m", "teleforce.cli"]
+
+
+def _cli(*args, timeout=900):
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_shipped_plants_load_and_the_default_is_the_textbook_machine():
+    assert default_plant() == load_plant(TEXTBOOK_PLANT)
+    paper = load_plant(PAPER_PLANT)
+    assert paper.concrete.width_m == 0.20 and paper.foam.width_m == 0.16  # the faces the paper's D says
+    out = _cli("plant", "show")
+    assert out.returncode == 0 and loads_plant(out.stdout) == default_plant()
+
+
+@pytest.mark.parametrize("edit, named", [
+    (("[foam]\n", "[foam]\nmodulus_pa = 3.0\n"), "modulus_pa"),  # unknown key
+    (("e_pa = 100000.0", "e_pa = 1e12"), "e_pa"),  # outside its physical bounds
+    (("mass_kg = 40.0", 'mass_kg = "heavy"'), "glove.mass_kg"),  # wrong type
+    (("across = 0\ne_pa", "across = 5\ne_pa"), "across"),  # no such dimension
+])
+def test_a_bad_plant_file_is_refused_naming_the_key(tmp_path, edit, named):
+    text = TEXTBOOK_PLANT.read_text()
+    assert edit[0] in text
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace(edit[0], edit[1], 1))
+    with pytest.raises(ConfigError, match=named):
+        load_plant(bad)
+    out = _cli("experiment", "paper", "--out", str(tmp_path / "x"), "--plant", str(bad), "--no-plots")
+    assert out.returncode == 2 and named in out.stderr and "config error" in out.stderr
+    assert not (tmp_path / "x").exists()  # nothing ran on a half-loaded plant
+
+
+def test_a_bad_targets_file_is_refused_naming_the_key(tmp_path):
+    text = (PAPER_PLANT.parent.parent.parent / "teleforce/identify/paper-targets.toml").read_text()
+    for old, new, named in (('metric = "compression_m"', 'metric = "closing"', "metric"),
+                            ("tolerance = 0.25", "tolerance = -1.0", "tolerance"),
+                            ("seed = 0", "seeds = 0", "seeds")):
+        bad = tmp_path / "t.toml"
+        bad.write_text(text.replace(old, new, 1))
+        with pytest.raises(ConfigError, match=named):
+            load_targets(bad)
+    out = _cli("identify", "--targets", str(bad), "--out", str(tmp_path / "id"))
+    assert out.returncode == 2 and "seeds" in out.stderr
+
+
+def test_unknown_free_parameters_are_refused():
+    model = Model(default_plant(), ScenarioConfig())
+    with pytest.raises(ConfigError, match="valve_gain"):
+        resolve(model, "glove.valve_gain")
+    with pytest.raises(ConfigError, match="face index"):
+        resolve(model, "foam.across")
+
+
+def test_a_recording_without_the_needed_channels_is_refused(tmp_path):
+    from mcap.writer import Writer
+
+    path = tmp_path / "run.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        schema = w.register_schema("State", "jsonschema", b"{}")
+        channel = w.register_channel("teleforce/ex5/state", "json", schema)
+        state = {"stamp_ns": 1, "y_s_m": [0, 0, 0, 0], "f_s_n": [0, 0, 0, 0], "d_m": 0.7, "safety": "running"}
+        w.add_message(channel, log_time=1, data=json.dumps(state).encode(), publish_time=1)
+        w.finish()
+    with pytest.raises(ConfigError, match="ydot_s_mps, spool"):
+        load_recording(path)
+    (tmp_path / "junk.mcap").write_bytes(b"not a recording")
+    with pytest.raises(ConfigError, match="not a readable MCAP"):
+        load_recording(tmp_path / "junk.mcap")
+
+
+def test_identify_targets_reproduces_the_shipped_paper_plant(tmp_path):
+    """The shipped paper plant is what `teleforce identify --targets` gives from the shipped prior."""
+    out = _cli("identify", "--targets", "teleforce/identify/paper-targets.toml", "--out", str(tmp_path))
+    assert out.returncode == 0, out.stderr[-2000:]
+    report = json.loads((tmp_path / "report.json").read_text())
+    shipped = Model(load_plant(PAPER_PLANT), ScenarioConfig())
+    for p in report["parameters"]:
+        if p["name"].startswith("scenario."):
+            continue
+        from teleforce.identify.params import value_of
+
+        want = value_of(shipped, p["name"])
+        sigma = p["sigma_rel"] if p["sigma_rel"] is not None else math.inf
+        assert abs(math.log(p["value"] / want)) <= max(sigma, 1e-9), (p["name"], p["value"], want)
+    # Every reported figure but the tyre's force when felt lands within its tolerance (README).
+    outside = [r["label"] for r in report["residuals"] if not r["within"]]
+    assert outside == ["tyre, when felt: f_s'"], outside
+
+
+def test_round_trip_identifies_a_recorded_machine(tmp_path):
+    """A demo on a machine with known parameter errors, recorded; identified from the recording alone."""
+    truth = {"glove.friction": 1.3, "foam.e_pa": 2.0, "glove.valve_k": 0.8}
+    model = Model(default_plant(), ScenarioConfig())
+    free = [resolve(model, name) for name in truth]
+    plant_path = tmp_path / "machine.toml"
+    write_plant(plant_path, apply(model, free, list(truth.values())).plant)
+    demo = _cli("demo", "--out", str(tmp_path / "demo"), "--control", "conventional", "--plant", str(plant_path),
+                "--quiet", "--port", "7493", "--can-port", "43193", "--http-port", "8093", timeout=300)
+    assert demo.returncode == 0, demo.stderr[-2000:]
+    out = _cli("identify", "--from", str(tmp_path / "demo" / "run.mcap"), "--free", ",".join(truth),
+               "--out", str(tmp_path / "id"))
+    assert out.returncode == 0, out.stderr[-2000:]
+    report = json.loads((tmp_path / "id" / "report.json").read_text())
+    determined = {p["name"]: p["factor"] for p in report["parameters"] if p["determined"]}
+    assert {"glove.friction", "glove.valve_k"} <= set(determined), report["parameters"]
+    for name, factor in determined.items():
+        assert factor == pytest.approx(truth[name], rel=0.10), (name, factor)
+    assert (tmp_path / "id" / "plant.toml").exists() and (tmp_path / "id" / "fit.png").exists()
