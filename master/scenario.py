@@ -6,13 +6,13 @@ turn until the operator feels the reaction, then released (the next object is pu
 open forks); C4, a stepwise squeeze of the foam until the largest reaction is felt; D, release.
 
 The operator knows the objects' sizes (they see them): the widths between the forks come from
-the plant (``MachineConfig.objects``); ``PAPER_OBJECT_WIDTHS_M`` are the textbook plant's.
+the plant (``MachineConfig.objects``); ``PAPER_OBJECT_WIDTHS_M`` are the default plant's.
 
 One scenario parameter is the operator's, not the machine's: ``grasp_stick``, the stick level
 at which they close on an object until they feel it (C1–C3); the stepwise squeeze (C4) keeps
-its own steps. The paper says only that the grasp was slow; it is the same for both controls. The identification
-of the paper's machine from its conventional run (``teleforce identify --targets``,
-docs/identification/) found 0.52 for it (``experiment paper --grasp-stick``).
+its own steps. The paper says only that the grasp was slow; it is the same for both controls. Its default, 0.52,
+is what the identification of the paper's machine from its conventional run found
+(``teleforce identify --targets``, docs/identification/; its prior was 0.3).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from common.config import bounded, check_bounds
 from master.classifier import ObjectClass
 from master.operator_sim import FreeMotion, GraspUntilFelt, Gesture, Hold, MoveTo, StepwiseSqueeze
 
-PAPER_OBJECT_WIDTHS_M = {"concrete": 0.30, "tyre": 0.49, "foam": 0.33}
+PAPER_OBJECT_WIDTHS_M = {"concrete": 0.20, "tyre": 0.344, "foam": 0.16}
 GRASPS = {"C1": "concrete", "C2": "tyre", "C3": "foam", "C4": "foam_stepwise"}
 TIMELINE_COLUMNS = ("control", "object", "phase", "t_s", "Y_m", "y_s_m", "ydot_s_mps", "f_s_n", "f_pre_n",
                     "T", "T_r", "k_tm", "d_m", "D", "object_class")
@@ -33,7 +33,7 @@ OPEN_D_M = 0.70  # open enough to swap objects
 
 @dataclass(frozen=True, slots=True)
 class ScenarioConfig:
-    grasp_stick: float = bounded(0.3, 0.05, 1.0)  # Y_m while grasping (C1–C3)
+    grasp_stick: float = bounded(0.52, 0.05, 1.0)  # Y_m while grasping (C1–C3): identified; prior 0.3
 
     def __post_init__(self) -> None:
         check_bounds(self)

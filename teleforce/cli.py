@@ -11,7 +11,7 @@ from common.config import ConfigError, dump_toml, from_mapping, load_toml, to_ma
 from master.law_config import ControlLawConfig
 from teleforce.configs import COMMAND_TABLES, apply_command_options, law_config, merge_file_lists
 from teleforce.identify.cli import add_parsers as add_identify_parsers
-from teleforce.identify.cli import add_plant_flag
+from teleforce.identify.cli import add_plant_flag, add_scenario_flag, scenario_config
 from teleforce.roles import add_role_parsers
 
 DESCRIPTION = """\
@@ -28,10 +28,8 @@ def _cmd_experiment_paper(args: argparse.Namespace) -> int:
 
     law = law_config(args.config)
     controls = ["conventional", "improved"] if args.control == "both" else [args.control]
-    from master.scenario import ScenarioConfig
-
     summary = run(args.out, controls, law, seed=args.seed, plot=not args.no_plots, plant=_plant(args),
-                  scenario=ScenarioConfig(grasp_stick=args.grasp_stick))
+                  scenario=scenario_config(args))
     print(f"wrote {args.out}/timeline.csv, summary.json" + ("" if args.no_plots else " and figures"))
     print(f"{'control':13} {'object':14} {'felt at t_s':>11} {'closing m':>10} {'D':>6} {'f_s kN':>7} "
           f"{'k_tm':>4}  class")
@@ -77,7 +75,8 @@ def _cmd_experiment_latency(args: argparse.Namespace) -> int:
     from teleforce.experiments.latency import run_sweep
 
     results = run_sweep(args.out, args.delays, args.control, args.trials, args.jitter_ms, args.loss,
-                        law_config(args.config), rtt_budget_ms=args.rtt_budget_ms, plant=_plant(args))
+                        law_config(args.config), rtt_budget_ms=args.rtt_budget_ms, plant=_plant(args),
+                        scenario=scenario_config(args))
     print(f"wrote {args.out}/results.csv, report.md and plots ({len(results)} runs)")
     return 0
 
@@ -246,9 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     paper.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     add_plant_flag(paper)
-    paper.add_argument("--grasp-stick", type=float, default=0.3, metavar="Y",
-                       help="the operator's stick level while closing on an object until felt, C1-C3 (default "
-                            "0.3; the paper machine's identification found 0.52)")
+    add_scenario_flag(paper)
     paper.set_defaults(func=_cmd_experiment_paper)
 
     lat = exp_sub.add_parser(
@@ -270,6 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     lat.add_argument("--rtt-budget-ms", type=float, default=250.0, help="the slave's RTT stop budget (default 250)")
     lat.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table")
     add_plant_flag(lat)
+    add_scenario_flag(lat)
     mode = lat.add_mutually_exclusive_group()
     mode.add_argument("--simulated", action="store_true", help="simulated time, one process (default)")
     mode.add_argument("--live", action="store_true", help="real processes through the relay, in real time (root)")

@@ -7,13 +7,15 @@ import sys
 
 import pytest
 
+from slave.sim.plant import TEXTBOOK_PLANT, default_plant
 from teleforce.experiments.paper import COLUMNS
 
+# The first wave's machine and operator: the textbook plant, closing at Y_m = 0.3.
+TEXTBOOK = ("--plant", str(TEXTBOOK_PLANT), "--grasp-stick", "0.3")
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("paper")
-    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "experiment", "paper", "--out", str(out)],
+
+def _paper(out, *extra):
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "experiment", "paper", "--out", str(out), *extra],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
@@ -22,6 +24,17 @@ def run(tmp_path_factory):
         header = reader.fieldnames
         rows = list(reader)
     return out, proc.stdout, summary, header, rows
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """The default: the paper's machine as identified."""
+    return _paper(tmp_path_factory.mktemp("paper"))
+
+
+@pytest.fixture(scope="module")
+def textbook_run(tmp_path_factory):
+    return _paper(tmp_path_factory.mktemp("paper-textbook"), *TEXTBOOK)
 
 
 def test_outputs_and_columns(run):
@@ -38,6 +51,9 @@ def test_outputs_and_columns(run):
             felt = s[obj]["felt_at"]
             assert felt is not None, (control, obj)
             assert set(felt) >= {"t_s", "compression_m", "D", "f_s_n", "f_s_rise_n"}
+            peak = s[obj]["peak"]
+            assert set(peak) == {"compression_m", "f_s_rise_n", "D"}, (control, obj)
+            assert peak["compression_m"] >= felt["compression_m"] and peak["f_s_rise_n"] >= felt["f_s_rise_n"]
     assert "foam" in stdout and "x real time" in stdout
 
 
@@ -56,7 +72,9 @@ def test_improved_feels_the_foam_with_far_less_compression(run):
     s = run[2]
     conv, impr = s["conventional"]["foam"]["felt_at"], s["improved"]["foam"]["felt_at"]
     assert impr["compression_m"] < 0.1 * conv["compression_m"]
-    assert conv["D"] < 0.3 < impr["D"]  # conventional: felt only once the foam is almost crushed
+    # Conventional: felt only once the foam is almost crushed; improved: with it barely deformed.
+    width = default_plant().foam.width_m
+    assert conv["object_compression_m"] > 0.5 * width and impr["object_compression_m"] < 0.1 * width
     assert impr["f_s_n"] < 0.5 * conv["f_s_n"]
 
 
@@ -83,8 +101,13 @@ def _holds(rows, control):
     return [sorted(h)[len(h) // 2] for h in holds if len(h) > 20]
 
 
-def test_reaction_rises_in_steps_during_the_stepwise_squeeze(run):
-    rows = run[4]
+@pytest.mark.parametrize("which", [
+    pytest.param("run", marks=pytest.mark.xfail(strict=True, reason=(
+        "on the identified machine the reaction rises in two steps (0.18, then 1.0: k_tm 6 saturates it), "
+        "not three; README"))),
+    "textbook_run"])
+def test_reaction_rises_in_steps_during_the_stepwise_squeeze(which, request):
+    rows = request.getfixturevalue(which)[4]
     improved = _holds(rows, "improved")
     assert len(improved) >= 3
     assert all(b > a + 0.03 for a, b in zip(improved, improved[1:])), improved

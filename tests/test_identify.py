@@ -9,6 +9,7 @@ import pytest
 
 from common.config import ConfigError
 from master.scenario import ScenarioConfig
+from slave.sim.machine import MachineConfig
 from slave.sim.plant import PAPER_PLANT, TEXTBOOK_PLANT, default_plant, load_plant, loads_plant, write_plant
 from teleforce.identify.params import Model, apply, resolve
 from teleforce.identify.recording import load_recording
@@ -21,9 +22,10 @@ def _cli(*args, timeout=900):
     return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout)
 
 
-def test_shipped_plants_load_and_the_default_is_the_textbook_machine():
-    assert default_plant() == load_plant(TEXTBOOK_PLANT)
-    paper = load_plant(PAPER_PLANT)
+def test_shipped_plants_load_and_the_default_is_the_papers_machine():
+    assert default_plant() == load_plant(PAPER_PLANT)
+    assert load_plant(TEXTBOOK_PLANT) == MachineConfig()
+    paper = default_plant()
     assert paper.concrete.width_m == 0.20 and paper.foam.width_m == 0.16  # the faces the paper's D says
     out = _cli("plant", "show")
     assert out.returncode == 0 and loads_plant(out.stdout) == default_plant()

@@ -11,7 +11,6 @@ from master.law_config import ControlLawConfig
 from master.operator_sim import FreeMotion, MoveTo, ScriptedOperator
 from slave.sim import hydraulics as hy
 from slave.sim.machine import MachineConfig, SimulatedMachine
-from slave.sim.plant import default_plant
 from slave.sim.objects import Foam, RigidBlock, Tyre
 from teleforce.loop import ClosedLoop, LoopConfig
 
@@ -54,8 +53,10 @@ def test_free_motion_in_the_closed_loop_never_grasps():
 
 
 def _squeeze(obj, stick=0.3, after_contact_s=1.5):
-    """Close on obj with a steady stick; return (compression, f_s) after_contact_s past contact."""
-    loop = ClosedLoop()
+    """Close on obj with a steady stick; return (compression, f_s) after_contact_s past contact.
+
+    On the textbook machine: these tests check the physics, not the identified parameters."""
+    loop = ClosedLoop(LoopConfig(machine=MachineConfig()))
     loop.machine.place_object(obj)
     contact_t = None
     while loop.t_s < 30.0:
@@ -69,7 +70,7 @@ def _squeeze(obj, stick=0.3, after_contact_s=1.5):
 
 
 def test_foam_compresses_and_concrete_does_not():
-    plant = default_plant()
+    plant = MachineConfig()
     foam_x, foam_f = _squeeze(plant.foam)
     concrete_x, concrete_f = _squeeze(plant.concrete)
     tyre_x, _ = _squeeze(plant.tyre)

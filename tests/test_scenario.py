@@ -1,10 +1,11 @@
 from master.classifier import ObjectClass
 from master.scenario import PAPER_OBJECT_WIDTHS_M, GraspRecord, paper_scenario
-from slave.sim.machine import MachineConfig
+from slave.sim.plant import default_plant
 
 
-def test_the_scenarios_fallback_widths_are_the_textbook_plants():
-    assert PAPER_OBJECT_WIDTHS_M == {name: obj.width_m for name, obj in MachineConfig().objects().items()}
+def test_the_scenarios_fallback_widths_are_the_default_plants():
+    widths = {name: round(obj.width_m, 3) for name, obj in default_plant().objects().items()}
+    assert PAPER_OBJECT_WIDTHS_M == widths
 
 
 def test_scenario_phases_in_the_papers_order():

@@ -45,7 +45,8 @@ class MachineConfig:
     """The whole simulated machine as data: what a plant file (``slave.sim.plant``) holds.
 
     The defaults are the textbook machine described in the module docstring (rigid forks: the
-    contact laws carry the structure's give), ``textbook.toml``, the default plant.
+    contact laws carry the structure's give), ``textbook.toml``; the default plant is the paper's
+    machine as identified, ``slave.sim.plant.default_plant()``.
     """
 
     linkage: GloveGeometry = field(default_factory=GloveGeometry)

@@ -7,12 +7,11 @@ Each value is checked against its physical bounds (``common.config.bounded``) an
 key, wrong type or value out of bounds is a ``ConfigError`` naming the key: a half-loaded plant
 never runs.
 
-``textbook.toml`` beside this module is the default (``MachineConfig()``'s defaults: the
-first wave's machine, whose figures the README reports). ``paper.toml`` is the paper's machine
-as identified by ``teleforce identify --targets`` from the paper's conventional-control figures,
-starting from ``paper-prior.toml`` (the textbook machine with the faces between the forks that
-the paper's D says, and forks with a finite stiffness). It is not yet the default: on it some of
-the paper's qualitative results do not hold as they do on the textbook machine (README).
+``paper.toml`` beside this module is the default: the paper's machine as identified by
+``teleforce identify --targets`` from the paper's conventional-control figures, starting from
+``paper-prior.toml`` (the textbook machine with the faces between the forks that the paper's D
+says, and forks of finite stiffness). ``textbook.toml`` is ``MachineConfig()``'s defaults, the
+first wave's machine.
 """
 
 from __future__ import annotations
@@ -59,8 +58,8 @@ def write_plant(path: Path, plant: MachineConfig, header: str = "") -> None:
 
 @functools.cache
 def default_plant() -> MachineConfig:
-    """The default plant (``textbook.toml``)."""
-    return load_plant(TEXTBOOK_PLANT)
+    """The default plant: the paper's machine, identified (``paper.toml``)."""
+    return load_plant(PAPER_PLANT)
 
 
 def plant_or_default(path: str | Path | None) -> MachineConfig:

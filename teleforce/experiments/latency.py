@@ -36,7 +36,7 @@ def progress(done: int, total: int, label: str, started: float) -> None:
 
 def run_sweep(out: Path, delays_ms: list[float], controls: list[str], trials: int = 1, jitter_ms: float = 0.0,
               loss_pct: float = 0.0, law: ControlLawConfig | None = None, rtt_budget_ms: float = 250.0,
-              show_progress: bool = True, plant=None) -> list[dict]:
+              show_progress: bool = True, plant=None, scenario=None) -> list[dict]:
     law = law or ControlLawConfig()
     out.mkdir(parents=True, exist_ok=True)
     conditions = [Condition(control, d, jitter_ms, loss_pct / 100.0, trial, rtt_budget_ms)
@@ -47,7 +47,7 @@ def run_sweep(out: Path, delays_ms: list[float], controls: list[str], trials: in
     for k, cond in enumerate(conditions):
         if show_progress:
             progress(k, len(conditions), f"{cond.control} {cond.delay_ms:g} ms trial {cond.trial}", started)
-        r = run_condition(cond, law, keep_trace=True, plant=plant)
+        r = run_condition(cond, law, keep_trace=True, plant=plant, scenario=scenario)
         trace = r.pop("trace")
         if cond.trial == 0:
             traces[(cond.control, cond.delay_ms)] = trace

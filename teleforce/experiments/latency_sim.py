@@ -68,7 +68,7 @@ class _State:
 
 
 def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None = None,
-                  keep_trace: bool = False, plant: MachineConfig | None = None) -> dict:
+                  keep_trace: bool = False, plant: MachineConfig | None = None, scenario=None) -> dict:
     seed = cond.trial
     law = replace(law, mode=cond.control)
     imp = Impairment(delay_ms=cond.delay_ms / 2.0, jitter_ms=cond.jitter_ms, loss=cond.loss)
@@ -84,7 +84,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     link = LinkMonitor()
     arm_model = ArmModel(arm or ArmConfig(), PERIOD_S)
     passivity = PassivityObserver()
-    steps = paper_scenario({n: o.width_m for n, o in objects.items()})
+    steps = paper_scenario({n: o.width_m for n, o in objects.items()}, scenario)
     op = ScriptedOperator([s.gesture for s in steps])
     record = GraspRecord(op.cfg.perception_threshold)
 

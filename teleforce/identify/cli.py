@@ -12,8 +12,21 @@ from common.config import ConfigError
 def add_plant_flag(p: argparse.ArgumentParser, what: str = "the simulated machine") -> None:
     """The one ``--plant FILE`` option every command that builds a simulated machine takes."""
     p.add_argument("--plant", type=Path, metavar="FILE",
-                   help=f"plant file (TOML) for {what}; default: the textbook machine (`teleforce plant "
-                        "show` prints it); slave/sim/paper.toml is the paper's, identified")
+                   help=f"plant file (TOML) for {what}; default: the paper's machine as identified "
+                        "(`teleforce plant show` prints it)")
+
+
+def add_scenario_flag(p: argparse.ArgumentParser) -> None:
+    """``--grasp-stick Y``: the scenario's one operator parameter (``master.scenario.ScenarioConfig``)."""
+    p.add_argument("--grasp-stick", type=float, metavar="Y",
+                   help="the operator's stick level while closing on an object until felt, C1-C3 (default 0.52, "
+                        "found by the paper machine's identification)")
+
+
+def scenario_config(args: argparse.Namespace):
+    from master.scenario import ScenarioConfig
+
+    return ScenarioConfig() if args.grasp_stick is None else ScenarioConfig(grasp_stick=args.grasp_stick)
 
 
 def _names(text: str) -> list[str]:
@@ -24,9 +37,9 @@ def _names(text: str) -> list[str]:
 
 
 def _cmd_plant_show(args: argparse.Namespace) -> int:
-    from slave.sim.plant import TEXTBOOK_PLANT, dumps_plant, load_plant
+    from slave.sim.plant import PAPER_PLANT, dumps_plant, load_plant
 
-    path = args.plant or TEXTBOOK_PLANT
+    path = args.plant or PAPER_PLANT
     plant = load_plant(path)
     sys.stdout.write(path.read_text() if args.plant is None else dumps_plant(plant))
     return 0
@@ -66,9 +79,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                            description="Plant files (TOML) hold every physical parameter of the simulated machine.")
     plant_sub = plant.add_subparsers(dest="plant_command", metavar="ACTION", required=True)
     show = plant_sub.add_parser("show", help="print the default plant (or check and print FILE)",
-                                description="Print the default plant file (the textbook machine); with --plant "
-                                            "FILE, load and validate FILE and print it in full (slave/sim/paper.toml "
-                                            "is the paper's machine as identified).")
+                                description="Print the default plant file, the paper's machine as identified "
+                                            "from the paper's conventional-control figures; with --plant FILE, load "
+                                            "and validate FILE and print it in full (slave/sim/textbook.toml is the "
+                                            "first wave's machine).")
     show.add_argument("--plant", type=Path, metavar="FILE", help="a plant file to validate and print in full")
     show.set_defaults(func=_cmd_plant_show)
 
