@@ -150,13 +150,9 @@ class RecordingObjective:
 
         from teleforce.identify.params import apply
 
-        n = sum(2 * len(replay_len(r)) for r in self.recordings)
         try:
             m = apply(self.model, list(self.free), [math.exp(v) for v in x])
-        except ConfigError:
+        except ConfigError:  # a combination the plant refuses: as bad as it gets, same length
+            n = sum(2 * (b - a - 1) for r in self.recordings for a, b in r.segments())
             return np.full(n, 1e3)
         return residuals(m.plant, list(self.recordings))
-
-
-def replay_len(rec: Recording) -> list[int]:
-    return [k for a, b in rec.segments() for k in range(a + 1, b)]
