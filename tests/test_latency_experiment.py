@@ -92,7 +92,7 @@ def test_measured_rtt_follows_the_added_delay(sweep):
 
 @pytest.mark.parametrize("which", [
     pytest.param("sweep", marks=pytest.mark.xfail(strict=True, reason=(
-        "on the identified machine the improved control's foam compression is about 30 % of the "
+        "on the identified machine the improved control's foam compression at 200 ms is 30 % of the "
         "conventional one, not under 25 %; README"))),
     "textbook_sweep"])
 def test_improved_feels_the_foam_earlier_at_every_delay_and_later_with_more_delay(which, request):
