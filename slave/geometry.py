@@ -58,8 +58,8 @@ class GloveGeometry:
         for name in ("fork_length_m", "base_m", "lever_m", "phi_open_deg", "d_open_m", "d_closed_m"):
             finite(getattr(self, name), name)
         require(self.fork_length_m > 0.0 and self.base_m > 0.0 and self.lever_m > 0.0, "lengths must be > 0")
-        require(self.d_closed_m < 0.0 < self.d_open_m < 2.0 * self.fork_length_m,
-                "need d_closed_m < 0 < d_open_m < 2·fork_length_m")
+        require(-2.0 * self.fork_length_m < self.d_closed_m < 0.0 < self.d_open_m < 2.0 * self.fork_length_m,
+                "need −2·fork_length_m < d_closed_m < 0 < d_open_m < 2·fork_length_m")
         require(self._phi_open_rad() > 0.0 and self._phi_closed_rad() < math.pi,
                 "the linkage must not pass through a dead centre over the stroke")
 

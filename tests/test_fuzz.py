@@ -1,4 +1,4 @@
-"""Property-based fuzzing (hypothesis) of the message decoder, the CAN decoder and the config loader.
+"""Property-based fuzzing (hypothesis) of the message and CAN decoders, the config and plant loaders.
 
 Every target must reject bad input with its own error and accept nothing its oracle (written
 from the protocol document and the DBC) calls invalid; anything else is a crash. The count per
@@ -20,7 +20,8 @@ from hypothesis import strategies as st
 from common.config import dump_toml, to_mapping
 from common.messages import Command, State
 from master.law_config import ControlLawConfig
-from fuzz.targets import _crc8, can_frame, law_config, message
+from fuzz.targets import _crc8, can_frame, law_config, message, plant_file
+from slave.sim.plant import PAPER_PLANT
 
 EXAMPLES = int(os.environ.get("TELEFORCE_FUZZ_EXAMPLES", "1500"))
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=False,
@@ -103,6 +104,32 @@ def mutated_toml(draw):
 @given(st.one_of(st.binary(max_size=300), mutated_toml()))
 def test_fuzz_config_loader(data):
     law_config(data)
+
+
+PLANT_TEXT = PAPER_PLANT.read_text()
+
+
+@st.composite
+def mutated_plant(draw):
+    """The default plant file with a few values replaced, keys renamed or text damaged."""
+    lines = PLANT_TEXT.splitlines()
+    for _ in range(draw(st.integers(min_value=1, max_value=3))):
+        i = draw(st.integers(min_value=0, max_value=len(lines) - 1))
+        if " = " in lines[i]:
+            key = lines[i].split(" = ")[0]
+            value = draw(st.one_of(st.floats(allow_nan=False, width=32).map(repr), st.integers().map(str),
+                                   st.sampled_from(['"x"', "true", "[]", "[1.0, 2.0]", "inf", "-0.0"])))
+            lines[i] = f"{draw(st.sampled_from([key, key + '_x']))} = {value}"
+        else:
+            lines[i] = draw(st.text(max_size=8))
+    return "\n".join(lines).encode("utf-8", "replace")
+
+
+@seed(20261214)
+@FUZZ
+@given(mutated_plant())
+def test_fuzz_plant_loader(data):
+    plant_file(data)
 
 
 @pytest.mark.skipif(importlib.util.find_spec("atheris") is None, reason="atheris does not install here")

@@ -129,4 +129,21 @@ def law_config(data: bytes) -> None:
     assert again == cfg, "an accepted config does not survive writing and reading back"
 
 
-TARGETS = {"message": message, "can_frame": can_frame, "law_config": law_config}
+def plant_file(data: bytes) -> None:
+    """The plant loader on any text: refused by name, or a plant within its bounds that runs."""
+    from slave.sim.machine import SimulatedMachine
+    from slave.sim.plant import dumps_plant, loads_plant
+
+    try:
+        plant = loads_plant(data.decode("utf-8"), "fuzz")
+    except (ConfigError, UnicodeDecodeError):
+        return
+    assert loads_plant(dumps_plant(plant)) == plant, "an accepted plant does not survive writing and reading back"
+    machine = SimulatedMachine(plant)
+    machine.command([0.5, -0.5, 0.5, -0.5])
+    machine.advance(0.05)
+    stroke, p_c, p_r = machine.sense()
+    assert all(math.isfinite(float(v)) for v in (*stroke, *p_c, *p_r)), "an accepted plant steps to a non-finite state"
+
+
+TARGETS = {"message": message, "can_frame": can_frame, "law_config": law_config, "plant_file": plant_file}
