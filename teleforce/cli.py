@@ -191,8 +191,7 @@ def _cmd_faults(args: argparse.Namespace) -> int:
         print(f"teleforce faults: unknown fault(s) {', '.join(unknown)}; known: "
               f"{', '.join(f.name for f in FAULTS)}", file=sys.stderr)
         return 2
-    if args.plant is not None:
-        _plant(args)  # a bad plant file stops here
+    _plant(args)  # a bad plant file stops here
     body = run_campaign(args.out, args.trials, kinds, plant=args.plant)
     print(f"wrote {args.out}/faults.json and faults.md")
     return 0 if body["all_passed"] else 1

@@ -12,6 +12,10 @@ never runs.
 ``paper-prior.toml`` (the textbook machine with the faces between the forks that the paper's D
 says, and forks of finite stiffness). ``textbook.toml`` is ``MachineConfig()``'s defaults, the
 first wave's machine.
+
+The slave computes f_s and d from its own geometry (``slave.geometry``, the slave's config), as
+it must on iron: a plant whose bores, rods or linkage differ from it needs the slave configured
+to match, or f_s and d are computed for another machine.
 """
 
 from __future__ import annotations
