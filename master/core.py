@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from common.axes import AXES, GLOVE
 from common.latency import LinkMonitor
 from common.messages import Command, DecodeError, RejectCounter, State
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 from master.operator import LinkStatus, OperatorInput
 from master.reaction import AxisReaction, ReactionSample
 from master.latency_policy import LatencyPolicy, LatencyPolicyConfig

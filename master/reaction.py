@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from master import control_law as law
-from master.classifier import GraspClassifier, ObjectClass
-from master.law_config import ControlLawConfig, FPreCurve
+from common import control_law as law
+from common.classifier import GraspClassifier, ObjectClass
+from common.law_config import ControlLawConfig, FPreCurve
 
 
 @dataclass(frozen=True, slots=True)

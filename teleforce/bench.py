@@ -13,7 +13,7 @@ import os
 import platform
 import time
 
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 from slave.sim.machine import SimulatedMachine
 from slave.sim.plant import default_plant, plant_or_default
 from teleforce.loop import ClosedLoop, LoopConfig

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from common.config import ConfigError, dump_toml, from_mapping, load_toml, to_mapping
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 from teleforce.configs import COMMAND_TABLES, apply_command_options, law_config, merge_file_lists
 from teleforce.identify.cli import add_parsers as add_identify_parsers
 from teleforce.identify.cli import add_plant_flag, add_scenario_flag, scenario_config

@@ -13,7 +13,7 @@ import argparse
 from pathlib import Path
 
 from common.config import ConfigError, from_mapping, load_toml
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 
 
 def law_config(path: Path | None) -> ControlLawConfig:

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from common.axes import AXES, GLOVE
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 from master.reaction import AxisReaction, ReactionSample
 from common.glove import normalised_distance
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo

@@ -139,7 +139,7 @@ def replay(path: Path, law=None, keys: Keys | None = None) -> dict:
     from dataclasses import replace
 
     from common.axes import GLOVE
-    from master.law_config import ControlLawConfig
+    from common.law_config import ControlLawConfig
     from master.reaction import AxisReaction
 
     keys = keys or Keys()

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from common.config import from_mapping, load_toml
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 from slave.sim.hydraulics import FrictionCurve
 from teleforce.experiments.calibrate import calibrate, free_motion_trips
 

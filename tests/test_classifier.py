@@ -2,8 +2,8 @@
 
 import math
 
-from master.classifier import GraspClassifier, ObjectClass
-from master.law_config import ControlLawConfig
+from common.classifier import GraspClassifier, ObjectClass
+from common.law_config import ControlLawConfig
 
 CFG = ControlLawConfig()  # d_t = 0.02 m, f_st = 2 kN, T_g = 0.04, release hold 0.2 s
 

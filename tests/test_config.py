@@ -3,7 +3,7 @@
 import pytest
 
 from common.config import ConfigError, dump_toml, from_mapping, load_toml, to_mapping
-from master.law_config import ControlLawConfig, FPreCurve
+from common.law_config import ControlLawConfig, FPreCurve
 
 
 def test_defaults_are_the_papers():

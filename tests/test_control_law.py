@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from master import control_law as law
-from master.law_config import ControlLawConfig
+from common import control_law as law
+from common.law_config import ControlLawConfig
 
 CFG = ControlLawConfig()
 

@@ -1,5 +1,5 @@
 from common.config import from_mapping, load_toml
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent

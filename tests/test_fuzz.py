@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from common.config import dump_toml, to_mapping
 from common.messages import Command, State
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 from fuzz.targets import _crc8, can_frame, law_config, message, plant_file
 from slave.sim.plant import PAPER_PLANT
 

@@ -6,7 +6,7 @@ import sys
 import pytest
 
 from common.config import from_mapping, load_toml
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 from master.perception import PerceptionConfig, SimulatedFeeler, Staircase, calibrate_simulated
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from common.axes import GLOVE
-from master import control_law as law
-from master.law_config import ControlLawConfig
+from common import control_law as law
+from common.law_config import ControlLawConfig
 from master.operator_sim import FreeMotion, MoveTo, ScriptedOperator
 from slave.sim import hydraulics as hy
 from slave.sim.machine import MachineConfig, SimulatedMachine

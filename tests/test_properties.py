@@ -4,8 +4,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from master import control_law as law
-from master.law_config import ControlLawConfig
+from common import control_law as law
+from common.law_config import ControlLawConfig
 from master.reaction import AxisReaction
 from slave.sim.hydraulics import FrictionCurve
 

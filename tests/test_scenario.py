@@ -1,4 +1,4 @@
-from master.classifier import ObjectClass
+from common.classifier import ObjectClass
 from master.scenario import PAPER_OBJECT_WIDTHS_M, GraspRecord, paper_scenario
 from slave.sim.plant import default_plant
 
@@ -29,7 +29,7 @@ def test_grasp_record_keeps_the_felt_grasp():
 
 
 def test_a_felt_reaction_that_ends_undetermined_is_not_the_objects_grasp():
-    from master.classifier import ObjectClass
+    from common.classifier import ObjectClass
     from master.scenario import GraspRecord
 
     rec = GraspRecord(0.17)

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from master.law_config import ControlLawConfig, FPreCurve
+from common.law_config import ControlLawConfig, FPreCurve
 from master.operator_sim import FreeMotion, Gesture, Hold, MoveTo, ScriptedOperator
 from slave.sim.machine import MachineConfig
 from slave.sim.plant import default_plant

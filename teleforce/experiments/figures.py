@@ -9,7 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from master.law_config import ControlLawConfig  # noqa: E402
+from common.law_config import ControlLawConfig  # noqa: E402
 
 PHASE_NAMES = {"A": "free", "B": "closing", "C1": "concrete", "C2": "tyre", "C3": "foam",
                "C4": "foam stepwise", "D": "release"}

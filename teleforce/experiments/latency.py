@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 from teleforce.experiments.latency_sim import Condition, run_condition
 
 RESULT_COLUMNS = ("delay_ms", "jitter_ms", "loss_pct", "control", "trial", "rtt_p50_ms", "rtt_p99_ms",

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from master.arm_model import oscillation_energy
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 from master.scenario import PAPER_OBJECT_WIDTHS_M
 from teleforce.experiments.latency import _report, plot_against_delay, progress, write_results
 from teleforce.lab import Lab, can_create_namespaces

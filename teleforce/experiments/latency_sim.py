@@ -21,7 +21,7 @@ from common.glove import normalised_distance
 from common.impairment import Channel, Impairment, Schedule
 from common.latency import LinkMonitor
 from master.arm_model import ArmConfig, ArmModel, PassivityObserver, oscillation_energy
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 from master.operator_sim import ScriptedOperator
 from master.reaction import AxisReaction
 from master.scenario import GraspRecord, paper_scenario

@@ -11,7 +11,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 from master.operator_sim import OperatorConfig, ScriptedOperator
 from master.scenario import TIMELINE_COLUMNS as COLUMNS
 from master.scenario import GraspRecord, ScenarioConfig, paper_scenario, timeline_row, write_timeline

@@ -110,5 +110,5 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                             "the targets file's list, or for --from glove.valve_k,glove.friction)")
     ident.add_argument("--workers", type=int, metavar="N", help="parallel simulations (default: one per core)")
     ident.add_argument("--max-iterations", type=int, default=40, metavar="N",
-                       help="most residual evaluations of the optimiser (default 40)")
+                       help="most residual evaluations per pass of the optimiser (two passes; default 40)")
     ident.set_defaults(func=_cmd_identify)

@@ -102,7 +102,7 @@ def residuals(targets: TargetSet, summary: dict, free_motion_max_t: float) -> li
 
 def run_scenario(targets: TargetSet, plant, scenario: ScenarioConfig) -> tuple[dict, float]:
     """The scenario in simulated time under the targets' control: (summary, free motion's max T)."""
-    from master.law_config import ControlLawConfig
+    from common.law_config import ControlLawConfig
     from teleforce.experiments.paper import run_control
 
     rows, summary = run_control(targets.control, ControlLawConfig(), targets.seed, plant=plant, scenario=scenario)

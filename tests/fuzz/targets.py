@@ -8,7 +8,7 @@ import msgpack
 
 from common.config import ConfigError, dump_toml, from_mapping, loads_toml, to_mapping
 from common.messages import Command, DecodeError, State
-from master.law_config import ControlLawConfig
+from common.law_config import ControlLawConfig
 from slave.can_codec import CanCodec, FrameError
 
 CODEC = CanCodec()

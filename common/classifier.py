@@ -27,8 +27,8 @@ from collections import deque
 from dataclasses import dataclass
 from enum import Enum
 
-from master.control_law import soft_gain
-from master.law_config import ControlLawConfig
+from common.control_law import soft_gain
+from common.law_config import ControlLawConfig
 
 
 class ObjectClass(str, Enum):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from master.law_config import ControlLawConfig, FPreCurve
+from common.law_config import ControlLawConfig, FPreCurve
 
 Array = NDArray[np.float64]
 
