@@ -65,6 +65,13 @@ def _floats(text: str) -> list[float]:
 
 
 def _cmd_experiment_latency(args: argparse.Namespace) -> int:
+    from teleforce.experiments.latency_sim import CONTROLS
+
+    known = ("conventional", "improved") if args.live else tuple(CONTROLS)
+    unknown = [c for c in args.control if c not in known]
+    if unknown or not args.control:
+        raise ConfigError(f"--control: unknown control(s) {', '.join(unknown) or '(none given)'}; "
+                          f"{'--live' if args.live else '--simulated'} knows {', '.join(known)}")
     if args.live:
         from teleforce.experiments.latency_live import run_live_sweep
 
@@ -261,7 +268,9 @@ def build_parser() -> argparse.ArgumentParser:
     lat.add_argument("--jitter-ms", type=float, default=0.0, help="jitter, σ per direction, ms (default 0)")
     lat.add_argument("--loss", type=float, default=0.0, help="message loss per direction, %% (default 0)")
     lat.add_argument("--control", type=lambda t: [c for c in t.split(",") if c], default=["conventional", "improved"],
-                     metavar="LIST", help="controls, comma-separated (default conventional,improved)")
+                     metavar="LIST", help="controls, comma-separated: conventional, improved, and in simulation "
+                                          "guarded (improved with the slave's grasp guard) (default "
+                                          "conventional,improved)")
     lat.add_argument("--trials", type=int, default=1, help="trials per condition (default 1)")
     lat.add_argument("--rtt-budget-ms", type=float, default=250.0, help="the slave's RTT stop budget (default 250)")
     lat.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table")

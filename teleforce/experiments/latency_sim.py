@@ -7,6 +7,10 @@ or not at all, exactly as the live relay would deliver them. The slave applies o
 command by seq, times out after cmd_timeout and stops when the master's measured RTT exceeds the
 budget; the master measures RTT from the echo, as the live system does. Seeded: a condition and
 trial give the same result every run.
+
+Controls: ``conventional`` and ``improved`` are the paper's; ``guarded`` is improved with the
+slave's grasp guard (``slave.grasp_guard``): each command says which state the master had last
+received, and a contact the operator has not seen yet stops the closing 1 cm past d*.
 """
 
 from __future__ import annotations
@@ -25,10 +29,12 @@ from common.law_config import ControlLawConfig
 from master.operator_sim import ScriptedOperator
 from master.reaction import AxisReaction
 from master.scenario import GraspRecord, paper_scenario
+from slave.grasp_guard import GraspGuard, GuardConfig
 from slave.safety import RUNNING, SafetyLatch
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
 from slave.sim.machine import MachineConfig, SimulatedMachine
 
+CONTROLS = {"conventional": ("conventional", False), "improved": ("improved", False), "guarded": ("improved", True)}
 PERIOD_S = 0.01
 CMD_TIMEOUT_S = 0.1
 STATE_TIMEOUT_S = 0.1
@@ -52,6 +58,7 @@ class _Cmd:
     y_m: float
     enable: bool
     rtt_ms: float
+    state_seq: int = -1  # the newest state the master had received when it sent this
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,7 +77,9 @@ class _State:
 def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None = None,
                   keep_trace: bool = False, plant: MachineConfig | None = None, scenario=None) -> dict:
     seed = cond.trial
-    law = replace(law, mode=cond.control)
+    mode, guarded = CONTROLS[cond.control]
+    law = replace(law, mode=mode)
+    guard = GraspGuard(GuardConfig(), law) if guarded else None
     imp = Impairment(delay_ms=cond.delay_ms / 2.0, jitter_ms=cond.jitter_ms, loss=cond.loss)
     up = Channel(Schedule.constant(imp), seed=2 * seed + 1)
     down = Channel(Schedule.constant(imp), seed=2 * seed + 2)
@@ -128,7 +137,11 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         if transition is not None and transition.state != RUNNING and t > 1.0:
             trips += 1
         running = latch.state == RUNNING
-        spool = servo.update(cmd.y_m, ydot, PERIOD_S) if running else 0.0
+        y_apply = cmd.y_m if cmd is not None else 0.0
+        if guard is not None:
+            guard.observe(t, seq, ydot, f_s, d)
+            y_apply = guard.limit(y_apply, cmd.state_seq if cmd is not None else -1, d)
+        spool = servo.update(y_apply, ydot, PERIOD_S) if running else 0.0
         if not running:
             servo.reset()
         machine.command([spool] + [0.0] * (len(AXES) - 1))
@@ -160,7 +173,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         y_m = arm_model.step(intent, torque)
         passivity.add(arm_model.motor_force_n(torque), arm_model.v_mps, PERIOD_S)
         seq += 1
-        c = _Cmd(seq, t, y_m, True, link.last_rtt_ms)
+        c = _Cmd(seq, t, y_m, True, link.last_rtt_ms, state.seq if state is not None else -1)
         arrival = up.decide(t, 100)
         if arrival is not None:
             heapq.heappush(up_q, (arrival, seq, c))
@@ -186,6 +199,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         "oscillation_energy": oscillation_energy(np.array(y_trace), PERIOD_S),
         "passivity_min_j": passivity.min_j,
         "failsafe_trips": trips,
+        "guard_holds": guard.holds if guard is not None else 0,
         "completed": op.done,
         "sim_time_s": round(t, 2),
     }

@@ -1,0 +1,63 @@
+"""The slave's grasp guard: a contact the operator has not yet seen stops the glove's closing.
+
+Over a delayed link the operator keeps closing for a whole round trip after a contact begins,
+because the state that shows it, and the torque it brings, are still on their way. The slave has
+the pressures without delay, so it runs Fig. 5's classifier (``common.classifier``) on its own
+sensor data. When a contact begins (T > 0), it remembers the seq of the first state that shows it
+and lets the glove close at most ``past_contact_m`` beyond d* (the finger distance just before
+the contact) until a command arrives that the master issued after it had received that state
+(``Command.state_seq``): from then on the operator has felt it, and their squeeze goes through as
+commanded, so a stepwise squeeze still works. The contact ends when the classifier releases it.
+
+The guard only ever slows or stops a closing the operator commanded: its output has the sign
+of the command and is no larger; opening and neutral pass unchanged; it never moves a valve by
+itself, and the safety state machine is untouched.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from common import control_law as law
+from common.classifier import GraspClassifier, ObjectClass
+from common.config import bounded, check_bounds
+from common.law_config import ControlLawConfig
+
+
+@dataclass(frozen=True, slots=True)
+class GuardConfig:
+    past_contact_m: float = bounded(0.01, 0.0, 0.2)  # closing allowed beyond d* before the operator has seen it
+
+    def __post_init__(self) -> None:
+        check_bounds(self)
+
+
+class GraspGuard:
+    """One per glove axis; ``observe`` every slave cycle, ``limit`` the command it applies."""
+
+    def __init__(self, cfg: GuardConfig, law_cfg: ControlLawConfig) -> None:
+        self.cfg = cfg
+        self._law = law_cfg
+        self._classifier = GraspClassifier(law_cfg)
+        self.contact_seq: int | None = None  # the first state that showed the current contact
+        self.d_star_m = float("nan")
+        self.holds = 0  # cycles the guard held a closing back (a figure for reports)
+
+    def observe(self, t_s: float, state_seq: int, ydot_s_mps: float, f_s_n: float, d_m: float) -> None:
+        """This cycle's sensor data, and the seq of the state that will carry them."""
+        f_pre = float(law.f_pre_n(ydot_s_mps, self._law.f_pre, self._law, f_s_n))
+        gain = float(law.overall_gain(f_s_n, f_pre, self._law))
+        c = self._classifier.update(t_s, gain, d_m, f_s_n, 0.0)
+        if c.object_class is ObjectClass.NONE:
+            self.contact_seq = None
+        elif self.contact_seq is None:
+            self.contact_seq, self.d_star_m = state_seq, c.d_star_m
+
+    def limit(self, y_m: float, cmd_state_seq: int, d_m: float) -> float:
+        """The glove command to apply for the operator's ``y_m`` (closing: y_m > 0)."""
+        if y_m <= 0.0 or self.contact_seq is None or cmd_state_seq >= self.contact_seq:
+            return y_m
+        if d_m > self.d_star_m - self.cfg.past_contact_m:
+            return y_m
+        self.holds += 1
+        return 0.0
