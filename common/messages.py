@@ -1,6 +1,6 @@
 """Wire messages: versioned msgpack maps, validated on decode (see docs/protocol.md).
 
-Every message is a msgpack map with string keys and ``"v": 2``. Decoding checks the version, the
+Every message is a msgpack map with string keys and ``"v": 3``. Decoding checks the version, the
 exact key set, every type (an int is not a bool), list lengths, that numbers are finite and within
 range; anything else raises ``DecodeError`` with a short reason, which the receiving loop counts
 and logs and then ignores. A bad payload never crashes a loop and never moves a valve.
@@ -14,7 +14,7 @@ from typing import Any, ClassVar
 
 import msgpack
 
-VERSION = 2
+VERSION = 3
 N_AXES = 4
 MAX_ID_LEN = 64
 MAX_PAYLOAD = 4096
@@ -139,10 +139,12 @@ class Command(Message):
     estop: bool
     rtt_ms: float  # the round trip the master measured last (−1: not yet), for the slave's budget
     release: bool = False  # give up ownership of the machine (the valves stop)
+    state_seq: int = -1  # the newest state the master had received when it sent this (−1: none)
+    guard: bool = False  # ask the slave's grasp guard to hold closings the master has not seen
 
     SPEC: ClassVar = {"seq": _int(0, U63), "master": _str(), "stamp_ns": _int(0, U63),
                       "y_m": _floats(-1.0, 1.0), "enable": _bool, "estop": _bool, "rtt_ms": _float(-1.0, 1e7),
-                      "release": _bool}
+                      "release": _bool, "state_seq": _int(-1, U63), "guard": _bool}
 
 
 @dataclass(frozen=True, slots=True)

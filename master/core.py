@@ -38,6 +38,12 @@ class MasterConfig:
     state_timeout_s: float = 0.1
     law: ControlLawConfig = field(default_factory=ControlLawConfig)
     latency: LatencyPolicyConfig = field(default_factory=LatencyPolicyConfig)
+    guard: bool = False  # ask for the slave's grasp guard (control "guarded")
+
+    @property
+    def control(self) -> str:
+        """The control's name: the law's mode, or guarded (improved with the slave's guard)."""
+        return "guarded" if self.guard else self.law.mode
 
 
 class MasterCore:
@@ -117,7 +123,8 @@ class MasterCore:
         self.seq += 1
         self.sent += 1
         return Command(seq=self.seq, master=self.cfg.master_id, stamp_ns=now_ns, y_m=y_m,
-                       enable=switches.enable, estop=switches.estop, rtt_ms=round(self.link.last_rtt_ms, 4))
+                       enable=switches.enable, estop=switches.estop, rtt_ms=round(self.link.last_rtt_ms, 4),
+                       state_seq=self.state.seq if self.state is not None else -1, guard=self.cfg.guard)
 
     def release_command(self, now_ns: int) -> Command:
         """Sticks centred, enable off, and the machine given up."""

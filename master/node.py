@@ -50,7 +50,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
         last_alarm = "no state"
         t0 = time.monotonic()
         done_at: float | None = None
-        log.info("master %s: %s, control %s", cfg.master_id, zenoh_cfg.connect or zenoh_cfg.listen, cfg.law.mode)
+        log.info("master %s: %s, control %s", cfg.master_id, zenoh_cfg.connect or zenoh_cfg.listen, cfg.control)
         while not stop.is_set():
             now = rate.wait()
             now_ns = time.monotonic_ns()
@@ -73,7 +73,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                     step = scripted.step
                     s = new_state
                     t_s = now - t0
-                    rows.append(timeline_row(cfg.law.mode, step.object, step.gesture.phase, t_s, op.y_m[GLOVE],
+                    rows.append(timeline_row(cfg.control, step.object, step.gesture.phase, t_s, op.y_m[GLOVE],
                                              s.y_s_m[GLOVE], s.ydot_s_mps[GLOVE], s.f_s_n[GLOVE], s.d_m, _D(s.d_m),
                                              sample))
                     grasps.add(step.gesture.phase, t_s, sample.t_r, sample.k_tm, sample.object_class,
@@ -101,7 +101,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
     if record is not None:
         record.mkdir(parents=True, exist_ok=True)
         write_timeline(record / "timeline.csv", rows)
-        summary = {cfg.law.mode: grasps.summary(), "master": stats}
+        summary = {cfg.control: grasps.summary(), "master": stats}
         (record / "master.json").write_text(json.dumps(summary, indent=2) + "\n")
     return stats
 

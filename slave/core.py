@@ -10,7 +10,9 @@ owning master gone, sensor frames older than ``sensor_timeout_s`` or out of rang
 from the valve drivers for as long, the master's round trip above ``rtt_stop_budget_ms``, the
 valve drivers reporting they went neutral on their own, or the loop itself stalled longer than
 the drivers' timeout. The swing may ramp to neutral over ``swing_ramp_s`` (at most 0.2 s)
-instead of stopping at once; every other axis stops at once.
+instead of stopping at once; every other axis stops at once. A command that asks for the grasp
+guard (``Command.guard``) has the glove's closing held at neutral while a contact the master has
+not yet seen is past the guard's allowance (``slave.grasp_guard``).
 """
 
 from __future__ import annotations
@@ -19,10 +21,12 @@ from dataclasses import dataclass, field
 
 from common.axes import AXES, GLOVE
 from common.config import require
+from common.law_config import ControlLawConfig
 from common.latency import SequenceTracker, Window
 from common.messages import Command, DecodeError, EStop, RejectCounter, State
 from slave.can_codec import CanCodec, FrameError
 from slave.geometry import CylinderGeometry, GloveGeometry, default_cylinders
+from slave.grasp_guard import GraspGuard, GuardConfig
 from slave.ownership import Notice, Ownership
 from slave.safety import RUNNING, SafetyLatch, Transition
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
@@ -49,6 +53,8 @@ class SlaveConfig:
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     glove: GloveGeometry = field(default_factory=GloveGeometry)
     cylinders: tuple[CylinderGeometry, ...] = ()
+    law: ControlLawConfig = field(default_factory=ControlLawConfig)  # the guard's Fig. 5 (the master's [law])
+    guard: GuardConfig = field(default_factory=GuardConfig)
 
     def __post_init__(self) -> None:
         if not self.cylinders:
@@ -88,6 +94,8 @@ class SlaveCore:
         self._ramp_from = 0.0
         self._stopped_ns = 0
         self.remote_estop = ""  # who holds an e-stop from outside the master ("": nobody)
+        self.guard = GraspGuard(cfg.guard, cfg.law)
+        self.commanded_spools = NEUTRAL  # what the servos asked this cycle, before the guard
 
     def on_estop(self, payload: bytes) -> None:
         try:
@@ -227,9 +235,16 @@ class SlaveCore:
             self.latch.trigger("owner_lost")
         transition = self.latch.update(self._active_faults(now_ns), cmd, self.accepted if cmd else -1)
         ydot = tuple(est.ydot_mps for est in self.estimators)
+        d_m = self._observe_grasp(now_ns, ydot[GLOVE])
         if self.latch.state == RUNNING:
-            self.spools = tuple(servo.update(y, v, period_s) for servo, y, v in zip(self.servos, cmd.y_m, ydot))
+            spools = [servo.update(y, v, period_s) for servo, y, v in zip(self.servos, cmd.y_m, ydot)]
+            self.commanded_spools = tuple(spools)
+            if cmd.guard and d_m is not None and self.guard.holds(cmd.y_m[GLOVE], cmd.state_seq, d_m):
+                spools[GLOVE] = 0.0  # hold the closing: neutral, and the servo restarts from rest
+                self.servos[GLOVE].reset()
+            self.spools = tuple(spools)
             return self.spools, transition
+        self.commanded_spools = NEUTRAL
         if transition is not None:  # just stopped
             self._stopped_ns, self._ramp_from = now_ns, self.spools[SWING]
             for servo in self.servos:
@@ -240,6 +255,16 @@ class SlaveCore:
             spools[SWING] = self._ramp_from * max(0.0, left)
         self.spools = tuple(spools)
         return self.spools, transition
+
+    def _observe_grasp(self, now_ns: int, ydot_mps: float) -> float | None:
+        """Feed the grasp guard this cycle's glove data (it carries the next state's seq); d, or None."""
+        if not all(k in self._sensors for k in SENSOR_FRAMES):
+            return None
+        glove = self.cfg.cylinders[GLOVE]
+        f_s = glove.driving_force_n(self._sensors["p_cap"][GLOVE], self._sensors["p_rod"][GLOVE])
+        d_m = self.cfg.glove.finger_distance_m(self._sensors["stroke"][GLOVE])
+        self.guard.observe(now_ns * 1e-9, self.seq + 1, ydot_mps, f_s, d_m)
+        return d_m
 
     def state(self, send_ns: int) -> State:
         """The state to publish, stamped ``send_ns`` (take it just before sending)."""
@@ -266,4 +291,4 @@ class SlaveCore:
                 "cmd_interval_ms": self.cmd_interval_ms.summary(self.cmd_rx_ns * 1e-9),
                 "master_rtt_ms": self.cmd.rtt_ms if self.cmd else -1.0, "owner": self.owner or "",
                 "refused": self.ownership.refused,
-                "safety": self.latch.state, "faults": list(self.faults)}
+                "safety": self.latch.state, "faults": list(self.faults), "guard_held_cycles": self.guard.held}

@@ -9,9 +9,10 @@ the contact) until a command arrives that the master issued after it had receive
 (``Command.state_seq``): from then on the operator has felt it, and their squeeze goes through as
 commanded, so a stepwise squeeze still works. The contact ends when the classifier releases it.
 
-The guard only ever slows or stops a closing the operator commanded: its output has the sign
-of the command and is no larger; opening and neutral pass unchanged; it never moves a valve by
-itself, and the safety state machine is untouched.
+The guard only ever stops a closing the operator commanded: where it holds, the glove's valve
+goes neutral instead of the servo's spool (and the servo restarts from rest when released), so
+every applied spool is the commanded one or neutral; opening passes unchanged; it never moves a
+valve by itself, and the safety state machine is untouched.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ class GuardConfig:
 
 
 class GraspGuard:
-    """One per glove axis; ``observe`` every slave cycle, ``limit`` the command it applies."""
+    """One per glove axis; ``observe`` every slave cycle, then ask whether it ``holds`` the command."""
 
     def __init__(self, cfg: GuardConfig, law_cfg: ControlLawConfig) -> None:
         self.cfg = cfg
@@ -41,7 +42,7 @@ class GraspGuard:
         self._classifier = GraspClassifier(law_cfg)
         self.contact_seq: int | None = None  # the first state that showed the current contact
         self.d_star_m = float("nan")
-        self.holds = 0  # cycles the guard held a closing back (a figure for reports)
+        self.held = 0  # cycles the guard held a closing (a figure for reports)
 
     def observe(self, t_s: float, state_seq: int, ydot_s_mps: float, f_s_n: float, d_m: float) -> None:
         """This cycle's sensor data, and the seq of the state that will carry them."""
@@ -53,11 +54,11 @@ class GraspGuard:
         elif self.contact_seq is None:
             self.contact_seq, self.d_star_m = state_seq, c.d_star_m
 
-    def limit(self, y_m: float, cmd_state_seq: int, d_m: float) -> float:
-        """The glove command to apply for the operator's ``y_m`` (closing: y_m > 0)."""
+    def holds(self, y_m: float, cmd_state_seq: int, d_m: float) -> bool:
+        """Whether the operator's glove command ``y_m`` (closing: y_m > 0) is held at neutral."""
         if y_m <= 0.0 or self.contact_seq is None or cmd_state_seq >= self.contact_seq:
-            return y_m
+            return False
         if d_m > self.d_star_m - self.cfg.past_contact_m:
-            return y_m
-        self.holds += 1
-        return 0.0
+            return False
+        self.held += 1
+        return True

@@ -67,16 +67,17 @@ def _floats(text: str) -> list[float]:
 def _cmd_experiment_latency(args: argparse.Namespace) -> int:
     from teleforce.experiments.latency_sim import CONTROLS
 
-    known = ("conventional", "improved") if args.live else tuple(CONTROLS)
+    known = tuple(CONTROLS)
     unknown = [c for c in args.control if c not in known]
     if unknown or not args.control:
         raise ConfigError(f"--control: unknown control(s) {', '.join(unknown) or '(none given)'}; "
-                          f"{'--live' if args.live else '--simulated'} knows {', '.join(known)}")
+                          f"known: {', '.join(known)}")
     if args.live:
         from teleforce.experiments.latency_live import run_live_sweep
 
         results = run_live_sweep(args.out, args.delays, args.control, args.trials, args.jitter_ms, args.loss,
-                                 law_config(args.config), config=args.config, duration_s=args.live_duration_s)
+                                 law_config(args.config), config=args.config, duration_s=args.live_duration_s,
+                                 rtt_budget_ms=args.rtt_budget_ms)
         print(f"wrote {args.out}/results.csv, report.md and plots ({len(results)} live runs)")
         return 0
     from teleforce.experiments.latency import run_sweep
@@ -268,9 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
     lat.add_argument("--jitter-ms", type=float, default=0.0, help="jitter, σ per direction, ms (default 0)")
     lat.add_argument("--loss", type=float, default=0.0, help="message loss per direction, %% (default 0)")
     lat.add_argument("--control", type=lambda t: [c for c in t.split(",") if c], default=["conventional", "improved"],
-                     metavar="LIST", help="controls, comma-separated: conventional, improved, and in simulation "
-                                          "guarded (improved with the slave's grasp guard) (default "
-                                          "conventional,improved)")
+                     metavar="LIST", help="controls, comma-separated: conventional, improved, guarded (improved "
+                                          "with the slave's grasp guard) (default conventional,improved)")
     lat.add_argument("--trials", type=int, default=1, help="trials per condition (default 1)")
     lat.add_argument("--rtt-budget-ms", type=float, default=250.0, help="the slave's RTT stop budget (default 250)")
     lat.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table")
@@ -343,8 +343,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "with a live status line, stop all three cleanly (also on Ctrl-C), and write "
                     "DIR/summary.json and DIR/timeline.csv.")
     demo.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR", help="output directory (default out/demo)")
-    demo.add_argument("--control", choices=("improved", "conventional"), default="improved",
-                      help="control law (default improved)")
+    demo.add_argument("--control", choices=("improved", "conventional", "guarded"), default="improved",
+                      help="control law (default improved; guarded: improved with the slave's grasp guard)")
     demo.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: the whole scenario)")
     demo.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table for the master")
     demo.add_argument("--port", type=int, default=7447, help="the slave's Zenoh TCP port on 127.0.0.1 (default 7447)")

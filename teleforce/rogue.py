@@ -21,7 +21,7 @@ from common.transport import ZenohConfig, open_session
 
 
 def _garbage(seq: int) -> bytes:
-    good = {"v": VERSION, "seq": seq, "master": "master", "stamp_ns": time.monotonic_ns(),
+    good = {"v": VERSION, "seq": seq, "master": "master", "stamp_ns": time.monotonic_ns(), "state_seq": -1, "guard": False,
             "y_m": [-0.9, 0.0, 0.0, 0.0], "enable": True, "estop": False, "rtt_ms": 0.5, "release": False}
     variants = [
         b"\xc1\xff\x00not msgpack",

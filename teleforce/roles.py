@@ -115,10 +115,14 @@ def cmd_slave(args: argparse.Namespace) -> int:
     from slave.core import SlaveConfig
     from slave.node import run_slave
 
+    from slave.grasp_guard import GuardConfig
+    from teleforce.configs import law_config
+
     _logging(args, "slave")
     cfg = SlaveConfig(slave_id=args.id, rate_hz=args.rate_hz, cmd_timeout_s=args.cmd_timeout_s,
                       rtt_stop_budget_ms=args.rtt_budget_ms, swing_ramp_s=args.swing_ramp_s,
-                      owner_timeout_s=args.owner_timeout_s, takeover_by=tuple(args.takeover_by or ()))
+                      owner_timeout_s=args.owner_timeout_s, takeover_by=tuple(args.takeover_by or ()),
+                      law=law_config(args.config), guard=GuardConfig(past_contact_m=args.guard_past_contact_m))
     run_slave(cfg, zenoh_config(args, listens=True), can_config(args), Keys(args.machine), _stop_on_signals(),
               stats_path=args.stats)
     return 0
@@ -137,8 +141,13 @@ def cmd_master(args: argparse.Namespace) -> int:
     _logging(args, "master")
     law = law_config(args.config)
     if args.control:
-        law = replace(law, mode=args.control)
-    cfg = MasterConfig(master_id=args.id, rate_hz=args.rate_hz, state_timeout_s=args.state_timeout_s, law=law)
+        law = replace(law, mode="improved" if args.control == "guarded" else args.control)
+    from master.latency_policy import LatencyPolicyConfig
+
+    policy = LatencyPolicyConfig(warn_ms=args.rtt_warn_ms, degrade_ms=args.rtt_degrade_ms, stop_ms=args.rtt_stop_ms,
+                                 degrade_scale=args.degrade_scale)
+    cfg = MasterConfig(master_id=args.id, rate_hz=args.rate_hz, state_timeout_s=args.state_timeout_s, law=law,
+                       latency=policy, guard=args.control == "guarded")
     if args.operator == "lines":
         from master.operator import LineDevice
 
@@ -210,6 +219,10 @@ def add_role_parsers(sub) -> None:
     slave.add_argument("--takeover-by", action="append", metavar="MASTER_ID",
                        help="a master that may take the machine from its owner (repeatable; default none: "
                             "another station waits until the owner releases or is lost)")
+    slave.add_argument("--guard-past-contact-m", type=float, default=0.01, metavar="M",
+                       help="grasp guard, for masters that ask for it (control guarded): how far past d* the glove may "
+                            "close on a contact the master has not seen yet (default 0.01 m); the config's [law] "
+                            "table gives its classifier")
     slave.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
     add_zenoh_flags(slave, listens=True)
     add_can_flags(slave)
@@ -230,13 +243,21 @@ def add_role_parsers(sub) -> None:
                              "force-feedback stick through /dev/input (FF_CONSTANT and FF_SPRING)")
     master.add_argument("--evdev-device", metavar="PATH", help="--operator evdev: the event device, /dev/input/eventN")
     master.add_argument("--joystick-index", type=int, metavar="N", help="--operator sdl: SDL device index")
-    master.add_argument("--control", choices=("conventional", "improved"), help="override the config's mode")
+    master.add_argument("--control", choices=("conventional", "improved", "guarded"),
+                        help="override the config's mode; guarded: improved, and the slave's grasp guard asked for")
     master.add_argument("--config", type=Path, metavar="FILE",
                         help="host config (TOML): [law] parameters, the [joystick] mapping, [master] options")
     master.add_argument("--rate-hz", type=float, default=500.0, help="loop rate (default 500)")
     master.add_argument("--state-timeout-s", type=float, default=0.1, help="state timeout (default 0.1 s)")
     master.add_argument("--record", type=Path, metavar="DIR", help="write timeline.csv and master.json into DIR")
     add_plant_flag(master, "the scripted operator: the sizes of the objects it sees")
+    pol = master.add_argument_group("latency policy (by the measured round trip; master/latency_policy.py)")
+    pol.add_argument("--rtt-warn-ms", type=float, default=100.0, metavar="MS", help="warn above (default 100)")
+    pol.add_argument("--rtt-degrade-ms", type=float, default=200.0, metavar="MS",
+                     help="scale sticks and torque by --degrade-scale above (default 200)")
+    pol.add_argument("--rtt-stop-ms", type=float, default=250.0, metavar="MS",
+                     help="drop enable above (default 250; keep it at the slave's --rtt-budget-ms)")
+    pol.add_argument("--degrade-scale", type=float, default=0.5, help="the degrade level's scale (default 0.5)")
     master.add_argument("--exit-when-done", action="store_true",
                         help="exit when the operator is done (the scenario ends, or stdin closes / 'quit')")
     master.add_argument("--duration-s", type=float, metavar="S", help="stop after S seconds")

@@ -43,7 +43,7 @@ VALID_STATE = State(seq=1, slave="s", stamp_ns=9, cmd_seq=7, cmd_stamp_ns=5, cmd
 @st.composite
 def mutated(draw, body):
     """A valid body with some fields replaced, removed or added, and the version sometimes off."""
-    out = {"v": draw(st.sampled_from([2, 2, 2, 1, 3, True, 2.0])), **body}
+    out = {"v": draw(st.sampled_from([3, 3, 3, 2, 4, True, 3.0])), **body}
     for key in draw(st.lists(st.sampled_from(sorted(body)), max_size=3)):
         out[key] = draw(ANY)
     for key in draw(st.lists(st.sampled_from(sorted(body)), max_size=1)):

@@ -1,4 +1,4 @@
-"""The slave's grasp guard: it only slows or stops a commanded closing, and only until the master saw the contact."""
+"""The slave's grasp guard: it only stops a commanded closing, and only until the master saw the contact."""
 
 import csv
 import subprocess
@@ -8,6 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.law_config import ControlLawConfig
+from common.messages import Command
+from slave.can_codec import CanCodec, ValveStatus
+from slave.core import SlaveConfig, SlaveCore
 from slave.grasp_guard import GraspGuard, GuardConfig
 
 LAW = ControlLawConfig()
@@ -27,13 +30,11 @@ def test_the_guard_never_moves_a_valve_by_itself(cycles):
     guard = GraspGuard(GuardConfig(), LAW)
     for k, (ydot, f_s, d, y_m, seen) in enumerate(cycles):
         guard.observe(0.01 * k, k, ydot, f_s, d)
-        out = guard.limit(y_m, seen, d)
+        held = guard.holds(y_m, seen, d)
         if y_m <= 0.0:
-            assert out == y_m  # opening and neutral pass unchanged
-        else:
-            assert 0.0 <= out <= y_m  # a closing is slowed or stopped, never reversed or enlarged
-        if guard.contact_seq is not None and seen >= guard.contact_seq:
-            assert out == y_m  # once the master has seen the contact, the squeeze goes through
+            assert not held  # opening and neutral pass unchanged
+        if guard.contact_seq is None or seen >= guard.contact_seq:
+            assert not held  # no contact, or the master has seen it: the squeeze goes through
 
 
 def test_the_guard_holds_a_closing_the_master_has_not_seen():
@@ -44,10 +45,10 @@ def test_the_guard_holds_a_closing_the_master_has_not_seen():
         guard.observe(0.01 * k, k, 0.03, f_s, d)
         d -= 0.002
     assert guard.contact_seq == 10
-    assert guard.limit(0.5, 5, d) == 0.0  # the master's command saw state 5: not yet the contact
-    assert guard.limit(0.5, 10, d) == 0.5  # it saw the contact: through
-    assert guard.limit(-0.5, 5, d) == -0.5  # opening is never held
-    assert guard.limit(0.5, 5, guard.d_star_m - 0.005) == 0.5  # within the allowance past d*
+    assert guard.holds(0.5, 5, d)  # the master's command saw state 5: not yet the contact
+    assert not guard.holds(0.5, 10, d)  # it saw the contact: through
+    assert not guard.holds(-0.5, 5, d)  # opening is never held
+    assert not guard.holds(0.5, 5, guard.d_star_m - 0.005)  # within the allowance past d*
 
 
 def test_guarded_control_feels_the_foam_sooner_over_a_delayed_link(tmp_path):
@@ -66,3 +67,76 @@ def test_guarded_control_feels_the_foam_sooner_over_a_delayed_link(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "teleforce.cli", "experiment", "latency", "--out", str(tmp_path / "x"),
                           "--control", "improved,guardd"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "guardd" in bad.stderr
+
+
+MS = 1_000_000
+CODEC = CanCodec()
+
+
+def _frames(core, now_ns, stroke_m, p_c_pa, p_r_pa):
+    for frame_id, data in CODEC.encode_sensors([stroke_m, 0.1, 0.1, 0.1], [p_c_pa, 1e6, 1e6, 1e6],
+                                               [p_r_pa, 1e6, 1e6, 1e6]):
+        core.on_frame(now_ns, frame_id, data, now_ns * 1e-9)
+    status = ValveStatus((0.0,) * 4, "active", 0, 0)
+    core.on_frame(now_ns, CODEC.VALVE_STATUS, CODEC.encode_valve_status(status), now_ns * 1e-9)
+
+
+def _cmd(seq, y, state_seq, others=(0.2, -0.2, 0.1)):
+    return Command(seq=seq, master="m", stamp_ns=seq, y_m=(y, *others), enable=True, estop=False,
+                   rtt_ms=0.5, state_seq=state_seq, guard=True)
+
+
+def _running_core():
+    core = SlaveCore(SlaveConfig(), CODEC)
+    _frames(core, 0, 0.15, 0.5e6, 0.3e6)
+    core.on_command(0, _cmd(1, 0.0, -1, others=(0.0, 0.0, 0.0)).encode())  # enable with every stick at centre
+    assert core.step(MS, 0.005)[1].state == "running"
+    return core
+
+
+slave_cycle = st.tuples(
+    st.floats(0.0, 0.25),  # glove stroke
+    st.floats(0.0, 20e6), st.floats(0.0, 20e6),  # chamber pressures
+    st.floats(-1.0, 1.0),  # the operator's glove command
+    st.integers(-1, 300),  # the state it saw
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(slave_cycle, min_size=1, max_size=120))
+def test_the_slave_with_the_guard_applies_the_commanded_spool_or_neutral(cycles):
+    core = _running_core()
+    running = 0
+    for k, (stroke, p_c, p_r, y, seen) in enumerate(cycles, start=1):
+        now = (1 + 5 * k) * MS
+        _frames(core, now, stroke, p_c, p_r)
+        core.on_command(now, _cmd(k + 1, y, seen).encode())
+        applied, _ = core.step(now + MS, 0.005)
+        commanded = core.commanded_spools
+        assert applied[1:] == commanded[1:]  # the other axes are never touched
+        assert applied[0] in (0.0, commanded[0])  # the glove: what the servo asked, or neutral
+        if applied[0] != commanded[0]:
+            assert y > 0.0  # only a closing is ever held
+        running += core.latch.state == "running"
+        core.state(now + 2 * MS)
+    assert running > 0  # the property was checked on a moving machine
+
+
+def test_the_slave_holds_a_closing_on_an_unseen_contact_until_a_command_saw_it():
+    core = _running_core()
+    stroke, held = 0.15, []
+    for k in range(2, 60):  # closing at Y_m 0.5; from cycle 20 the glove pushes on something hard
+        now = 5 * k * MS
+        stroke += 0.0005
+        p_c = 8e6 if k >= 20 else 1.2e6
+        _frames(core, now, stroke, p_c, 0.3e6)
+        core.on_command(now, _cmd(k, 0.5, 5, others=(0.0, 0.0, 0.0)).encode())  # the master is still on state 5
+        spools, _ = core.step(now + MS, 0.005)
+        held.append(spools[0] == 0.0 and core.commanded_spools[0] > 0.0)
+        core.state(now + 2 * MS)
+    assert not any(held[:18]) and any(held)  # free closing passes; the unseen contact is held
+    seen = core.guard.contact_seq
+    _frames(core, 61 * 5 * MS, stroke, 8e6, 0.3e6)
+    core.on_command(61 * 5 * MS, _cmd(61, 0.5, seen, others=(0.0, 0.0, 0.0)).encode())  # a command that saw it
+    spools, _ = core.step(61 * 5 * MS + MS, 0.005)
+    assert spools[0] == core.commanded_spools[0] > 0.0

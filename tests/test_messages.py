@@ -33,7 +33,7 @@ def test_round_trips():
 
 def test_payload_is_a_plain_versioned_map():
     body = msgpack.unpackb(command().encode())
-    assert body["v"] == 2 and body["y_m"] == [0.5, -0.25, 0.0, 1.0] and body["master"] == "m1"
+    assert body["v"] == 3 and body["y_m"] == [0.5, -0.25, 0.0, 1.0] and body["master"] == "m1"
 
 
 def _raw(**changes):
@@ -47,7 +47,10 @@ def _raw(**changes):
     (msgpack.packb([1, 2]), "not a map"),
     (_raw(v=1), "bad version"),
     (_raw(extra=1), "bad keys"),
-    (msgpack.packb({"v": 2, "seq": 1}), "bad keys"),
+    (msgpack.packb({"v": 3, "seq": 1}), "bad keys"),
+    (_raw(v=2), "bad version"),  # version 2 had no state_seq or guard
+    (_raw(state_seq=-2), "bad state_seq"),
+    (_raw(guard=1), "bad guard"),
     (_raw(seq=-1), "bad seq"),
     (_raw(seq=True), "bad seq"),
     (_raw(seq=1.0), "bad seq"),
@@ -68,7 +71,7 @@ def test_bad_payloads_are_rejected_with_a_reason(payload, reason):
 
 def test_reject_counter():
     counter = RejectCounter()
-    for payload in (b"\xc1", b"\xc1", _raw(v=3)):
+    for payload in (b"\xc1", b"\xc1", _raw(v=4)):
         try:
             Command.decode(payload)
         except DecodeError as exc:
@@ -87,7 +90,8 @@ def test_random_bytes_never_escape_as_another_error(data):
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.dictionaries(st.sampled_from(["v", "seq", "master", "stamp_ns", "y_m", "enable", "estop", "rtt_ms", "x"]),
+@given(st.dictionaries(st.sampled_from(["v", "seq", "master", "stamp_ns", "y_m", "enable", "estop", "rtt_ms",
+                                       "state_seq", "guard", "x"]),
                        st.one_of(st.integers(-2, 2**64 - 1), st.floats(), st.booleans(), st.text(max_size=70),
                                  st.lists(st.floats(), max_size=5)), max_size=9))
 def test_random_maps_are_valid_commands_or_rejected(body):

@@ -28,10 +28,11 @@ SLAVE_PORT, SIM_PORT, RELAY_PORT = 7447, 7448, 7000
 
 
 def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitter_ms: float, loss_pct: float,
-                       config: Path | None, duration_s: float | None) -> dict:
+                       config: Path | None, duration_s: float | None, rtt_budget_ms: float = 250.0) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     machine = lab.address["machine"]
-    lab.start("machine", ["slave", "--listen", f"tcp/{machine}:{SLAVE_PORT}"], out / "slave.log")
+    lab.start("machine", ["slave", "--listen", f"tcp/{machine}:{SLAVE_PORT}", "--rtt-budget-ms", str(rtt_budget_ms)],
+              out / "slave.log")
     lab.start("machine", ["sim", "--connect", f"tcp/{machine}:{SLAVE_PORT}", "--listen", f"tcp/{machine}:{SIM_PORT}"],
               out / "sim.log")
     relay = lab.start("operator", ["relay", "--listen", f"127.0.0.1:{RELAY_PORT}", "--target",
@@ -40,7 +41,10 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
     time.sleep(1.0)
     args = ["master", "--no-gossip", "--connect", f"tcp/127.0.0.1:{RELAY_PORT}", "--connect",
             f"tcp/{machine}:{SIM_PORT}", "--control", control, "--record", str(out), "--exit-when-done",
-            "--stats", str(out / "master-stats.json")]
+            "--stats", str(out / "master-stats.json"),
+            # the master's policy stops at the slave's budget and does not degrade first, as in simulation
+            "--rtt-warn-ms", str(min(100.0, rtt_budget_ms)), "--rtt-degrade-ms", str(rtt_budget_ms),
+            "--rtt-stop-ms", str(rtt_budget_ms)]
     if duration_s is not None:
         args += ["--duration-s", str(duration_s)]
     if config is not None:
@@ -83,7 +87,7 @@ def _trips(slave_log: str) -> int:
 
 def run_live_sweep(out: Path, delays_ms: list[float], controls: list[str], trials: int, jitter_ms: float,
                    loss_pct: float, law: ControlLawConfig, config: Path | None = None,
-                   duration_s: float | None = None) -> list[dict]:
+                   duration_s: float | None = None, rtt_budget_ms: float = 250.0) -> list[dict]:
     ok, why = can_create_namespaces()
     if not ok:
         raise RuntimeError(f"--live needs network namespaces: {why}")
@@ -95,13 +99,13 @@ def run_live_sweep(out: Path, delays_ms: list[float], controls: list[str], trial
         progress(k, len(conditions), f"live {control} {delay:g} ms trial {trial}", started)
         with Lab(subnet=79) as lab:
             r = run_condition_live(lab, out / f"{control}-{delay:g}ms-{trial}", control, delay, jitter_ms, loss_pct,
-                                   config, duration_s)
+                                   config, duration_s, rtt_budget_ms)
         r["trial"] = trial
         results.append(r)
     progress(len(conditions), len(conditions), "done", started)
     write_results(out / "results.csv", results)
     plots = _live_plots(out, results, controls)
-    _report(out, results, plots, controls, jitter_ms, loss_pct, trials, 250.0, time.monotonic() - started,
+    _report(out, results, plots, controls, jitter_ms, loss_pct, trials, rtt_budget_ms, time.monotonic() - started,
             mode="live: real processes on two namespace hosts, the Zenoh link through teleforce relay")
     return results
 

@@ -137,11 +137,12 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         if transition is not None and transition.state != RUNNING and t > 1.0:
             trips += 1
         running = latch.state == RUNNING
-        y_apply = cmd.y_m if cmd is not None else 0.0
         if guard is not None:
             guard.observe(t, seq, ydot, f_s, d)
-            y_apply = guard.limit(y_apply, cmd.state_seq if cmd is not None else -1, d)
-        spool = servo.update(y_apply, ydot, PERIOD_S) if running else 0.0
+        spool = servo.update(cmd.y_m, ydot, PERIOD_S) if running else 0.0
+        if running and guard is not None and guard.holds(cmd.y_m, cmd.state_seq, d):
+            spool = 0.0
+            servo.reset()
         if not running:
             servo.reset()
         machine.command([spool] + [0.0] * (len(AXES) - 1))
@@ -199,7 +200,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         "oscillation_energy": oscillation_energy(np.array(y_trace), PERIOD_S),
         "passivity_min_j": passivity.min_j,
         "failsafe_trips": trips,
-        "guard_holds": guard.holds if guard is not None else 0,
+        "guard_holds": guard.held if guard is not None else 0,
         "completed": op.done,
         "sim_time_s": round(t, 2),
     }

@@ -32,17 +32,17 @@ def _str(v, n=64):
 
 
 def command_is_valid(body) -> bool:
-    keys = {"v", "seq", "master", "stamp_ns", "y_m", "enable", "estop", "rtt_ms", "release"}
-    return (type(body) is dict and set(body) == keys and body["v"] == 2 and type(body["v"]) is int
+    keys = {"v", "seq", "master", "stamp_ns", "y_m", "enable", "estop", "rtt_ms", "release", "state_seq", "guard"}
+    return (type(body) is dict and set(body) == keys and body["v"] == 3 and type(body["v"]) is int
             and _int(body["seq"], 0, U63) and _str(body["master"]) and _int(body["stamp_ns"], 0, U63)
-            and _nums(body["y_m"], -1.0, 1.0) and all(type(body[k]) is bool for k in ("enable", "estop", "release"))
-            and _num(body["rtt_ms"], -1.0, 1e7))
+            and _nums(body["y_m"], -1.0, 1.0) and all(type(body[k]) is bool for k in ("enable", "estop", "release", "guard"))
+            and _num(body["rtt_ms"], -1.0, 1e7) and _int(body["state_seq"], -1, U63))
 
 
 def state_is_valid(body) -> bool:
     keys = {"v", "seq", "slave", "stamp_ns", "cmd_seq", "cmd_stamp_ns", "cmd_rx_ns", "hold_ns", "y_s_m",
             "ydot_s_mps", "p_c_pa", "p_r_pa", "f_s_n", "d_m", "spool", "safety", "faults", "owner", "cmd_master"}
-    return (type(body) is dict and set(body) == keys and body["v"] == 2 and type(body["v"]) is int
+    return (type(body) is dict and set(body) == keys and body["v"] == 3 and type(body["v"]) is int
             and _int(body["seq"], 0, U63) and _str(body["slave"]) and _int(body["stamp_ns"], 0, U63)
             and _int(body["cmd_seq"], -1, U63) and all(_int(body[k], 0, U63) for k in ("cmd_stamp_ns", "cmd_rx_ns", "hold_ns"))
             and _nums(body["y_s_m"], -10, 10) and _nums(body["ydot_s_mps"], -100, 100)
