@@ -101,7 +101,8 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
     if record is not None:
         record.mkdir(parents=True, exist_ok=True)
         write_timeline(record / "timeline.csv", rows)
-        summary = {cfg.control: grasps.summary(), "master": stats}
+        # t0 on this host's monotonic clock: the grasps' t_s are seconds after it
+        summary = {cfg.control: grasps.summary(), "master": stats, "t0_monotonic_s": t0}
         (record / "master.json").write_text(json.dumps(summary, indent=2) + "\n")
     return stats
 

@@ -5,7 +5,10 @@ the machine host, the master and ``teleforce relay`` on the operator host; the m
 and state link goes through the relay, which adds the condition's delay, jitter and loss; the
 object requests go straight to the simulated machine (they are the experiment's stage hands,
 not teleoperation traffic). The master's simulated operator plays the paper's scenario in real
-time (about a minute per condition). Results come from what the master recorded.
+time (about a minute per condition). Results come from what the master recorded, and the foam's
+compression when felt from a recorder on the machine host: the stroke the machine had at the
+moment the master felt the foam (the lab's hosts share one kernel, so the master's and the
+slave's monotonic clocks are one clock), not the master's delayed view of it.
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
               out / "slave.log")
     lab.start("machine", ["sim", "--connect", f"tcp/{machine}:{SLAVE_PORT}", "--listen", f"tcp/{machine}:{SIM_PORT}"],
               out / "sim.log")
+    recorder = lab.start("machine", ["record", "--connect", f"tcp/{machine}:{SLAVE_PORT}", "--out",
+                                     str(out / "machine.mcap")], out / "record.log")
     relay = lab.start("operator", ["relay", "--listen", f"127.0.0.1:{RELAY_PORT}", "--target",
                                    f"{machine}:{SLAVE_PORT}", "--delay-ms", str(delay_ms), "--jitter-ms",
                                    str(jitter_ms), "--loss", str(loss_pct)], out / "relay.log")
@@ -52,9 +57,13 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
     master = lab.start("operator", args, out / "master.log")
     master.wait(timeout=(duration_s or 200.0) + 60.0)
     relay.send_signal(signal.SIGINT)
+    recorder.send_signal(signal.SIGINT)
+    recorder.wait(timeout=15)
     stats = json.loads((out / "master-stats.json").read_text())
-    grasps = json.loads((out / "master.json").read_text())[control]
+    recorded = json.loads((out / "master.json").read_text())
+    grasps = recorded[control]
     foam = grasps["foam"]["felt_at"]
+    d_then = _machine_d_at(out / "machine.mcap", recorded["t0_monotonic_s"] + foam["t_s"]) if foam else None
     rtt = stats["rtt_lifetime_ms"]
     trips = _trips((out / "slave.log").read_text())
     with (out / "timeline.csv").open() as fh:
@@ -65,8 +74,8 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
     dt = float(np.mean(np.diff([float(r["t_s"]) for r in grasping]))) if len(grasping) > 1 else 0.005
     return {"delay_ms": delay_ms, "jitter_ms": jitter_ms, "loss_pct": loss_pct, "control": control, "trial": 0,
             "rtt_p50_ms": rtt.get("p50", float("nan")), "rtt_p99_ms": rtt.get("p99", float("nan")),
-            # the compression the stroke sensor shows: the object's width less the finger distance
-            "foam_compression_felt_m": PAPER_OBJECT_WIDTHS_M["foam"] - (foam["D"] * 0.76) if foam else float("nan"),
+            # the closing the machine's stroke showed when the master felt the foam: the width less d
+            "foam_compression_felt_m": PAPER_OBJECT_WIDTHS_M["foam"] - d_then if d_then is not None else float("nan"),
             "foam_felt_t_s": foam["t_s"] if foam else float("nan"),
             "peak_torque": max(t_r, default=0.0), "oscillation_energy": oscillation_energy(y, dt),
             "passivity_min_j": float("nan"),  # no hand model in the loop live: the stick is the script's
@@ -83,6 +92,18 @@ def _trips(slave_log: str) -> int:
         elif " slave INFO stopped" in line and running:
             running, trips, last = False, trips + 1, line
     return trips - 1 if "enable_released" in last else trips
+
+
+def _machine_d_at(path: Path, t_s: float) -> float | None:
+    """The finger distance in the machine's state nearest to monotonic time ``t_s`` (None: no state)."""
+    from common.keys import Keys
+    from teleforce.record import read
+
+    states = read(path).get(Keys().state, [])
+    if not states:
+        return None
+    nearest = min(states, key=lambda s: abs(s["stamp_ns"] * 1e-9 - t_s))
+    return float(nearest["d_m"]) if abs(nearest["stamp_ns"] * 1e-9 - t_s) < 0.05 else None
 
 
 def run_live_sweep(out: Path, delays_ms: list[float], controls: list[str], trials: int, jitter_ms: float,
