@@ -25,7 +25,7 @@ identification must respect.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar, Protocol
 
 from common.config import bounded, check_bounds, require
@@ -96,18 +96,14 @@ class Foam:
     max_strain: float = bounded(0.9, 0.5, 0.99)  # beyond this the crushed foam is taken as solid
     solid_n_per_m: float = bounded(3e6, 1e4, 1e9)
     damping_ns_per_m: float = bounded(200.0, 0.0, 1e6)
+    width_m: float = field(init=False)  # from size_m and across, once: reaction() runs every contact step
+    face_m2: float = field(init=False)
 
     def __post_init__(self) -> None:
         check_bounds(self)
-        _across(self.size_m, self.across)
-
-    @property
-    def width_m(self) -> float:
-        return self.size_m[self.across]
-
-    @property
-    def face_m2(self) -> float:
-        return _across(self.size_m, self.across)[1]
+        width, face = _across(self.size_m, self.across)
+        object.__setattr__(self, "width_m", width)
+        object.__setattr__(self, "face_m2", face)
 
     def _stress(self, eps: float) -> tuple[float, float]:
         a, e, b, n = self.plateau_pa, self.e_pa, self.densification_pa, self.densification_exp
