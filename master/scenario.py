@@ -19,9 +19,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from common.config import bounded, check_bounds
-
 from common.classifier import ObjectClass
+from common.config import bounded, check_bounds
 from master.operator_sim import FreeMotion, GraspUntilFelt, Gesture, Hold, MoveTo, StepwiseSqueeze
 
 PAPER_OBJECT_WIDTHS_M = {"concrete": 0.20, "tyre": 0.344, "foam": 0.16}

@@ -30,7 +30,7 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from common.config import bounded, check_bounds, finite, require
+from common.config import bounded, check_bounds, require
 from slave.geometry import CylinderGeometry
 
 
@@ -47,11 +47,9 @@ class FrictionCurve:
     contract_n: tuple[float, float, float] = bounded((-1.1e3, 38.7e3, 580.0), -1e6, 1e6)
 
     def __post_init__(self) -> None:
-        check_bounds(self)
+        check_bounds(self)  # finite, and within bounds
         for coeffs in (self.expand_n, self.contract_n):
             require(len(coeffs) == 3, "friction curves need three coefficients (c2, c1, c0)")
-            for c in coeffs:
-                finite(c, "friction coefficient")
             require(coeffs[1] >= 0.0 and coeffs[2] >= 0.0, "friction c1 and c0 must be >= 0")
 
     def magnitude_n(self, v_mps: float) -> float:

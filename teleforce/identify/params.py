@@ -15,7 +15,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from common.config import ConfigError
+from common.config import ConfigError, bounds_of
 from master.scenario import ScenarioConfig
 from slave.sim.machine import MachineConfig
 
@@ -86,7 +86,7 @@ def resolve(model: Model, path: str) -> Free:
     parts = rest.split(".")
     container, part, value = _walk(obj, parts, path)
     if isinstance(value, float) and not isinstance(container, tuple):
-        lim = dataclasses.fields(container)[[f.name for f in dataclasses.fields(container)].index(part)].metadata.get("bounds")
+        lim = bounds_of(type(container), part)
         if lim is None:
             raise ConfigError(f"{path}: has no physical bounds, so it cannot be fitted")
         if value <= 0.0 or lim[0] < 0.0:
