@@ -24,7 +24,7 @@ import numpy as np
 
 from master.arm_model import oscillation_energy
 from common.law_config import ControlLawConfig
-from master.scenario import PAPER_OBJECT_WIDTHS_M
+from slave.sim.plant import default_plant
 from teleforce.experiments.latency import _report, plot_against_delay, progress, write_results
 from teleforce.lab import Lab, can_create_namespaces
 
@@ -77,8 +77,9 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
     dt = float(np.mean(np.diff([float(r["t_s"]) for r in grasping]))) if len(grasping) > 1 else 0.005
     return {"delay_ms": delay_ms, "jitter_ms": jitter_ms, "loss_pct": loss_pct, "control": control, "trial": 0,
             "rtt_p50_ms": rtt.get("p50", float("nan")), "rtt_p99_ms": rtt.get("p99", float("nan")),
-            # the closing the machine's stroke showed when the master felt the foam: the width less d
-            "foam_compression_felt_m": PAPER_OBJECT_WIDTHS_M["foam"] - d_then if d_then is not None else float("nan"),
+            # the closing the machine's stroke showed when the master felt the foam: the width (the lab's
+            # simulated machine runs the default plant) less d
+            "foam_compression_felt_m": default_plant().foam.width_m - d_then if d_then is not None else float("nan"),
             "foam_felt_t_s": foam["t_s"] if foam else float("nan"),
             "peak_torque": max(t_r, default=0.0), "oscillation_energy": oscillation_energy(y, dt),
             "passivity_min_j": float("nan"),  # no hand model in the loop live: the stick is the script's

@@ -61,17 +61,19 @@ def from_recordings(paths: list[Path], out: Path, prior_path: Path | None, free_
     result = fit(objective, free, noise_residuals=True, workers=workers, max_iterations=max_iterations,
                  progress=progress)
     fitted = apply(prior, free, list(result.factors))
-    rows = []
+    rows, first = [], {}  # first: the first recording's replays, for the figure
     for r in recordings:
         for label, plant in (("prior", prior.plant), ("fitted", fitted.plant)):
-            idx, ys, fs = rec.replay(plant, r)
+            idx, ys, fs = replayed = rec.replay(plant, r)
+            if r is recordings[0]:
+                first[label] = replayed
             rows.append({"label": f"{Path(r.source).name} ({label})", "samples": len(idx),
                          "stroke_rms_m": float(np.sqrt(np.mean((ys - r.y_m[idx]) ** 2))),
                          "f_s_rms_n": float(np.sqrt(np.mean((fs - r.f_s_n[idx]) ** 2))),
                          "f_s_max_abs_n": float(np.max(np.abs(fs - r.f_s_n[idx])))})
     body = report.write(out, ", ".join(str(p) for p in paths), result, prior, fitted, rows,
                         {"segment_s": rec.SEGMENT_S})
-    _recording_figure(out / "fit.png", recordings[0], prior.plant, fitted.plant)
+    _recording_figure(out / "fit.png", recordings[0], first)
     return body
 
 
@@ -101,7 +103,8 @@ def _target_figure(path: Path, rows: list[dict]) -> None:
     plt.close(fig)
 
 
-def _recording_figure(path: Path, r: rec.Recording, prior, fitted) -> None:
+def _recording_figure(path: Path, r: rec.Recording, replays: dict) -> None:
+    """Measured against simulated: ``replays`` maps prior and fitted to (indices, stroke, f_s)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -111,8 +114,8 @@ def _recording_figure(path: Path, r: rec.Recording, prior, fitted) -> None:
     t0 = r.t_s[0]
     a1.plot(r.t_s - t0, r.y_m, "k", lw=1, label="measured")
     a2.plot(r.t_s - t0, r.f_s_n / 1e3, "k", lw=1, label="measured")
-    for plant, name, style in ((prior, "prior", ":"), (fitted, "identified", "-")):
-        idx, ys, fs = rec.replay(plant, r)
+    for key, name, style in (("prior", "prior", ":"), ("fitted", "identified", "-")):
+        idx, ys, fs = replays[key]
         a1.plot(r.t_s[idx] - t0, ys, style, lw=0.8, label=name)
         a2.plot(r.t_s[idx] - t0, fs / 1e3, style, lw=0.8, label=name)
     a1.set_ylabel("glove stroke y_s (m)")
