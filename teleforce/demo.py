@@ -11,11 +11,8 @@ every message of the run (``teleforce record``), which ``teleforce replay`` chec
 from __future__ import annotations
 
 import json
-import os
 import signal
-import shutil
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -24,8 +21,8 @@ from common.keys import Keys
 from common.messages import Event, LatencyReport, State
 from common.transport import ZenohConfig, open_session
 from slave.sim.plant import load_plant
+from teleforce.launch import ENV, role_argv
 
-ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
 
 class _Watch:
@@ -101,12 +98,9 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
              http_port: int = 8080, plant: Path | None = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/127.0.0.1:{port}"
-    base = [sys.executable, "-m", "teleforce.cli"]
-    # The recorder and the display only watch: they yield the CPU to the control loops.
-    observer = ["nice", "-n", "10", *base] if shutil.which("nice") else base
     common = ["--machine", machine, "--log-level", "INFO"]
     can = ["--can-port", str(can_port)]
-    master_cmd = [*base, "master", "--connect", endpoint, *common, "--control", control, "--record", str(out),
+    master_cmd = [*role_argv("master"), "--connect", endpoint, *common, "--control", control, "--record", str(out),
                   "--exit-when-done", "--stats", str(out / "master-stats.json")]
     if duration_s is not None:
         master_cmd += ["--duration-s", str(duration_s)]
@@ -123,15 +117,15 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
     started = time.monotonic()
     interrupted = False
     try:
-        procs["slave"] = subprocess.Popen([*base, "slave", "--listen", endpoint, *common, *can,
+        procs["slave"] = subprocess.Popen([*role_argv("slave"), "--listen", endpoint, *common, *can,
                                            "--stats", str(out / "slave-stats.json")],
                                           stdout=logs["slave"], stderr=subprocess.STDOUT, env=ENV)
-        procs["sim"] = subprocess.Popen([*base, "sim", "--connect", endpoint, *common, *can, *plant_flag],
+        procs["sim"] = subprocess.Popen([*role_argv("sim"), "--connect", endpoint, *common, *can, *plant_flag],
                                         stdout=logs["sim"], stderr=subprocess.STDOUT, env=ENV)
-        procs["record"] = subprocess.Popen([*observer, "record", "--connect", endpoint, *common, "--out",
+        procs["record"] = subprocess.Popen([*role_argv("record"), "--connect", endpoint, *common, "--out",
                                             str(out / "run.mcap")], stdout=logs["record"], stderr=subprocess.STDOUT,
                                            env=ENV)
-        procs["display"] = subprocess.Popen([*observer, "display", "--connect", endpoint, *common, "--http-port",
+        procs["display"] = subprocess.Popen([*role_argv("display"), "--connect", endpoint, *common, "--http-port",
                                              str(http_port)], stdout=logs["display"], stderr=subprocess.STDOUT, env=ENV)
         if status:
             print(f"display: http://127.0.0.1:{http_port}/", flush=True)

@@ -14,10 +14,11 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
-import sys
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from teleforce.launch import role_argv
 
 
 def can_create_namespaces() -> tuple[bool, str]:
@@ -116,8 +117,8 @@ class Lab:
         _ip("-n", self.switch, "link", "set", f"tv{k}s{i}{self.tag}", "up" if up else "down")
 
     def start(self, host: str, args: list[str], log: Path, stdin=None) -> subprocess.Popen:
-        """``teleforce ARGS`` inside ``host``'s namespace, output to ``log``."""
-        return self.spawn(host, [sys.executable, "-m", "teleforce.cli", *args], log, stdin)
+        """``teleforce ARGS`` inside ``host``'s namespace at the role's priority, output to ``log``."""
+        return self.spawn(host, role_argv(*args), log, stdin)
 
     def spawn(self, host: str, argv: list[str], log: Path, stdin=None) -> subprocess.Popen:
         """Any program inside ``host``'s namespace, output to ``log``; killed when the lab closes."""

@@ -1,12 +1,10 @@
 """Helpers for tests that start real teleforce processes (subprocess: never fork after Zenoh)."""
 
-import os
 import random
 import shutil
 import signal
 import socket
 import subprocess
-import sys
 import time
 
 import threading
@@ -14,8 +12,9 @@ from pathlib import Path
 
 import pytest
 
+from teleforce.launch import ENV, role_argv
+
 DBC = Path(__file__).resolve().parent.parent / "slave" / "teleforce.dbc"
-ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
 
 def free_tcp_port() -> int:
@@ -43,7 +42,8 @@ class Processes:
 
     def start(self, name, *args):
         log = open(self.tmp / f"{name}.log", "w")
-        self.procs[name] = (subprocess.Popen([sys.executable, "-m", "teleforce.cli", *args], stdout=log,
+        # At the role's priority, as deployed: the slave's and the machine's loops before the tests' tools.
+        self.procs[name] = (subprocess.Popen(role_argv(*args), stdout=log,
                                              stderr=subprocess.STDOUT, env=ENV), log)
         return self.procs[name][0]
 

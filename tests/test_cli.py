@@ -53,3 +53,12 @@ def test_help_of_the_roles(args):
 def test_bad_endpoint_is_a_clear_error():
     proc = teleforce("slave", "--listen", "127.0.0.1:7447", timeout=30)
     assert proc.returncode == 2 and "expected PROTOCOL/ADDRESS:PORT" in proc.stderr
+
+
+def test_roles_start_at_their_priority():
+    from teleforce.launch import CLI, may_raise_priority, role_argv
+
+    assert role_argv("master", "--x") == [*CLI, "master", "--x"]
+    assert role_argv("record")[:3] == ["nice", "-n", "10"]
+    expected = ["nice", "-n", "-10"] if may_raise_priority(-10) else []
+    assert role_argv("slave")[:len(expected)] == expected and role_argv("slave")[-1] == "slave"

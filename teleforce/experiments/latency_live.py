@@ -16,7 +16,6 @@ from __future__ import annotations
 import csv
 import json
 import signal
-import sys
 import time
 from pathlib import Path
 
@@ -39,10 +38,8 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
               out / "slave.log")
     lab.start("machine", ["sim", "--connect", f"tcp/{machine}:{SLAVE_PORT}", "--listen", f"tcp/{machine}:{SIM_PORT}"],
               out / "sim.log")
-    # The recorder only watches: niced, as in the demo, it yields the CPU to the control loops.
-    recorder = lab.spawn("machine", ["nice", "-n", "10", sys.executable, "-m", "teleforce.cli", "record", "--connect",
-                                     f"tcp/{machine}:{SLAVE_PORT}", "--out", str(out / "machine.mcap")],
-                         out / "record.log")
+    recorder = lab.start("machine", ["record", "--connect", f"tcp/{machine}:{SLAVE_PORT}", "--out",
+                                     str(out / "machine.mcap")], out / "record.log")
     relay = lab.start("operator", ["relay", "--listen", f"127.0.0.1:{RELAY_PORT}", "--target",
                                    f"{machine}:{SLAVE_PORT}", "--delay-ms", str(delay_ms), "--jitter-ms",
                                    str(jitter_ms), "--loss", str(loss_pct)], out / "relay.log")
