@@ -12,9 +12,40 @@ from pathlib import Path
 
 import pytest
 
+from teleforce.hostwatch import HostWatch
 from teleforce.launch import ENV, role_argv
 
 DBC = Path(__file__).resolve().parent.parent / "slave" / "teleforce.dbc"
+
+
+class HostFroze(AssertionError):
+    """A test failed while the host itself froze (teleforce.hostwatch): rerun once (pyproject's
+    ``--only-rerun HostFroze``). A second failure, or a failure with no freeze, fails."""
+
+
+def pytest_sessionstart(session):
+    session.config.host_watch = HostWatch()
+
+
+def pytest_sessionfinish(session):
+    session.config.host_watch.close()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    item.started_s = time.monotonic()
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_call(item):
+    try:
+        return (yield)
+    except AssertionError as exc:
+        freeze = item.config.host_watch.worst_since(getattr(item, "started_s", 0.0))
+        if freeze is None:
+            raise
+        raise HostFroze(f"the host froze for {freeze.gap_ms:.0f} ms during the test "
+                        f"({time.monotonic() - freeze.end_s:.1f} s before it failed)") from exc
 
 
 def free_tcp_port() -> int:
