@@ -25,7 +25,9 @@ from common.messages import Command, DecodeError, RejectCounter, State
 from common.law_config import ControlLawConfig
 from master.operator import LinkStatus, OperatorInput
 from master.reaction import AxisReaction, ReactionSample
+from master.grasp_model import GraspModel, Prediction
 from master.latency_policy import LatencyPolicy, LatencyPolicyConfig
+from master.passivity import PassivityConfig, PassivityController
 from master.safety import OperatorLatch
 
 ZERO = (0.0,) * len(AXES)
@@ -39,11 +41,13 @@ class MasterConfig:
     law: ControlLawConfig = field(default_factory=ControlLawConfig)
     latency: LatencyPolicyConfig = field(default_factory=LatencyPolicyConfig)
     guard: bool = False  # ask for the slave's grasp guard (control "guarded")
+    mediated: bool = False  # T_r from the local grasp model, with TDPA on the stick (control "mediated")
 
     @property
     def control(self) -> str:
-        """The control's name: the law's mode, or guarded (improved with the slave's guard)."""
-        return "guarded" if self.guard else self.law.mode
+        """The control's name: the law's mode, guarded (improved with the slave's guard) or
+        mediated (guarded, with the master's local grasp model and passivity controller)."""
+        return "mediated" if self.mediated else "guarded" if self.guard else self.law.mode
 
 
 class MasterCore:
@@ -61,6 +65,10 @@ class MasterCore:
         self.alarm = "no state"
         self.latch = OperatorLatch()
         self.policy = LatencyPolicy(cfg.latency)
+        self.model = GraspModel(cfg.law) if cfg.mediated else None
+        self.tdpa = PassivityController(PassivityConfig(tau_0r_nm=cfg.law.tau_0r_nm)) if cfg.mediated else None
+        self.prediction: Prediction | None = None
+        self._y_glove: float | None = None  # the stick's last position, for its velocity at the torque port
 
     def on_state(self, now_ns: int, payload: bytes) -> State | None:
         """Decode and account a state; returns it when it is new (the one to use)."""
@@ -77,15 +85,29 @@ class MasterCore:
         self.link.on_state(now_ns * 1e-9, state.cmd_stamp_ns * 1e-9, state.cmd_rx_ns * 1e-9,
                            state.stamp_ns * 1e-9, echo)
         self.state, self.state_rx_ns = state, now_ns
+        if self.model is not None:
+            self.model.on_state(now_ns * 1e-9, state.stamp_ns * 1e-9, state.cmd_seq if echo else -1, state.d_m,
+                                state.f_s_n[GLOVE], state.ydot_s_mps[GLOVE])
         return state
 
     def react(self, now_ns: int, y_m_glove: float) -> ReactionSample:
-        """The reaction law on the newest state (call once per new state)."""
+        """The reaction law on the newest state (call once per new state), or, mediated, on the
+        grasp the local model predicts (call every cycle)."""
         s = self.state
-        self.sample = self.reaction.step(self.state_rx_ns * 1e-9, y_m_glove, s.ydot_s_mps[GLOVE],
-                                         s.f_s_n[GLOVE], s.d_m)
+        if self.model is None:
+            self.sample = self.reaction.step(self.state_rx_ns * 1e-9, y_m_glove, s.ydot_s_mps[GLOVE],
+                                             s.f_s_n[GLOVE], s.d_m)
+            t_glove = self.sample.t_r
+        else:
+            dt = 1.0 / self.cfg.rate_hz
+            p = self.prediction = self.model.predict(now_ns * 1e-9, dt)
+            self.sample = self.reaction.step(now_ns * 1e-9, y_m_glove, self.model.measured_ydot_mps, p.f_s_n, p.d_m)
+            previous = y_m_glove if self._y_glove is None else self._y_glove
+            v_mps = (y_m_glove - previous) * self.cfg.law.y_0m_m / dt
+            self._y_glove = y_m_glove
+            t_glove = self.tdpa.step(self.sample.t_r, v_mps, dt)
         t_r = [0.0] * len(AXES)
-        t_r[GLOVE] = self.sample.t_r
+        t_r[GLOVE] = t_glove
         self.t_r = tuple(t_r)
         return self.sample
 
@@ -122,6 +144,8 @@ class MasterCore:
         y_m = op.y_m if scale == 1.0 else tuple(y * scale for y in op.y_m)
         self.seq += 1
         self.sent += 1
+        if self.model is not None:
+            self.model.on_command(self.seq, y_m[GLOVE], 1.0 / self.cfg.rate_hz)
         return Command(seq=self.seq, master=self.cfg.master_id, stamp_ns=now_ns, y_m=y_m,
                        enable=switches.enable, estop=switches.estop, rtt_ms=round(self.link.last_rtt_ms, 4),
                        state_seq=self.state.seq if self.state is not None else -1, guard=self.cfg.guard)

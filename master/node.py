@@ -65,8 +65,12 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                     object_pub.put(SimObject(wanted).encode())
                     published_object, last_object_put = wanted, now
             cmd_pub.put(core.command(time.monotonic_ns(), op).encode())  # stamped as it leaves
+            mediated = core.model is not None and core.state is not None
+            if mediated:
+                sample = core.react(now_ns, op.y_m[GLOVE])  # every cycle: the local model moves with the stick
             if new_state is not None:
-                sample = core.react(now_ns, op.y_m[GLOVE])
+                if not mediated:
+                    sample = core.react(now_ns, op.y_m[GLOVE])
                 reaction_pub.put(Reaction(cfg.master_id, cfg.law.mode, new_state.seq, core.state_rx_ns, op.y_m[GLOVE], sample.gain,
                                           sample.f_pre_n, core.t_r, sample.k_tm, sample.object_class.value).encode())
                 if record is not None and scripted is not None and not scripted.done:
@@ -76,7 +80,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                     rows.append(timeline_row(cfg.control, step.object, step.gesture.phase, t_s, op.y_m[GLOVE],
                                              s.y_s_m[GLOVE], s.ydot_s_mps[GLOVE], s.f_s_n[GLOVE], s.d_m, _D(s.d_m),
                                              sample))
-                    grasps.add(step.gesture.phase, t_s, sample.t_r, sample.k_tm, sample.object_class,
+                    grasps.add(step.gesture.phase, t_s, core.t_r[GLOVE], sample.k_tm, sample.object_class,
                                sample.d_star_m, sample.f_s_star_n, s.d_m, _D(s.d_m), s.f_s_n[GLOVE])
             device.feedback(now, core.torques(now_ns), core.status())
             if core.alarm != last_alarm:

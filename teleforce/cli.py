@@ -12,7 +12,7 @@ from common.law_config import ControlLawConfig
 from teleforce.configs import COMMAND_TABLES, apply_command_options, law_config, merge_file_lists
 from teleforce.identify.cli import add_parsers as add_identify_parsers
 from teleforce.identify.cli import add_plant_flag, add_scenario_flag, scenario_config
-from teleforce.roles import add_role_parsers
+from teleforce.roles import CONTROL_HELP, CONTROLS, add_role_parsers
 
 DESCRIPTION = """\
 teleforce: force-feedback teleoperation for hydraulic construction robots.
@@ -269,8 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
     lat.add_argument("--jitter-ms", type=float, default=0.0, help="jitter, σ per direction, ms (default 0)")
     lat.add_argument("--loss", type=float, default=0.0, help="message loss per direction, %% (default 0)")
     lat.add_argument("--control", type=lambda t: [c for c in t.split(",") if c], default=["conventional", "improved"],
-                     metavar="LIST", help="controls, comma-separated: conventional, improved, guarded (improved "
-                                          "with the slave's grasp guard) (default conventional,improved)")
+                     metavar="LIST", help=f"controls, comma-separated, of {', '.join(CONTROLS)} ({CONTROL_HELP}; "
+                                          "default conventional,improved)")
     lat.add_argument("--trials", type=int, default=1, help="trials per condition (default 1)")
     lat.add_argument("--rtt-budget-ms", type=float, default=250.0, help="the slave's RTT stop budget (default 250)")
     lat.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table")
@@ -343,8 +343,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "with a live status line, stop all three cleanly (also on Ctrl-C), and write "
                     "DIR/summary.json and DIR/timeline.csv.")
     demo.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR", help="output directory (default out/demo)")
-    demo.add_argument("--control", choices=("improved", "conventional", "guarded"), default="improved",
-                      help="control law (default improved; guarded: improved with the slave's grasp guard)")
+    demo.add_argument("--control", choices=CONTROLS, default="improved",
+                      help=f"control law (default improved; {CONTROL_HELP})")
     demo.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: the whole scenario)")
     demo.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table for the master")
     demo.add_argument("--port", type=int, default=7447, help="the slave's Zenoh TCP port on 127.0.0.1 (default 7447)")

@@ -19,6 +19,9 @@ from common.keys import DEFAULT_MACHINE, Keys
 from common.transport import ZenohConfig
 from teleforce.identify.cli import add_plant_flag
 
+CONTROLS = ("conventional", "improved", "guarded", "mediated")
+CONTROL_HELP = ("guarded: improved, with the slave's grasp guard; mediated: guarded, with T_r from the master's "
+                "local grasp model and a passivity controller on the stick")
 DEFAULT_SLAVE_ENDPOINT = "tcp/127.0.0.1:7447"
 LOCAL_LISTEN = "tcp/127.0.0.1:0"
 
@@ -141,13 +144,14 @@ def cmd_master(args: argparse.Namespace) -> int:
     _logging(args, "master")
     law = law_config(args.config)
     if args.control:
-        law = replace(law, mode="improved" if args.control == "guarded" else args.control)
+        law = replace(law, mode="improved" if args.control in ("guarded", "mediated") else args.control)
     from master.latency_policy import LatencyPolicyConfig
 
     policy = LatencyPolicyConfig(warn_ms=args.rtt_warn_ms, degrade_ms=args.rtt_degrade_ms, stop_ms=args.rtt_stop_ms,
                                  degrade_scale=args.degrade_scale)
     cfg = MasterConfig(master_id=args.id, rate_hz=args.rate_hz, state_timeout_s=args.state_timeout_s, law=law,
-                       latency=policy, guard=args.control == "guarded")
+                       latency=policy, guard=args.control in ("guarded", "mediated"),
+                       mediated=args.control == "mediated")
     if args.operator == "lines":
         from master.operator import LineDevice
 
@@ -243,8 +247,7 @@ def add_role_parsers(sub) -> None:
                              "force-feedback stick through /dev/input (FF_CONSTANT and FF_SPRING)")
     master.add_argument("--evdev-device", metavar="PATH", help="--operator evdev: the event device, /dev/input/eventN")
     master.add_argument("--joystick-index", type=int, metavar="N", help="--operator sdl: SDL device index")
-    master.add_argument("--control", choices=("conventional", "improved", "guarded"),
-                        help="override the config's mode; guarded: improved, and the slave's grasp guard asked for")
+    master.add_argument("--control", choices=CONTROLS, help=f"override the config's mode; {CONTROL_HELP}")
     master.add_argument("--config", type=Path, metavar="FILE",
                         help="host config (TOML): [law] parameters, the [joystick] mapping, [master] options")
     master.add_argument("--rate-hz", type=float, default=500.0, help="loop rate (default 500)")

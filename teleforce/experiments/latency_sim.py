@@ -10,7 +10,10 @@ trial give the same result every run.
 
 Controls: ``conventional`` and ``improved`` are the paper's; ``guarded`` is improved with the
 slave's grasp guard (``slave.grasp_guard``): each command says which state the master had last
-received, and a contact the operator has not seen yet stops the closing 1 cm past d*.
+received, and a contact the operator has not seen yet stops the closing 1 cm past d*;
+``mediated`` is guarded with the master's local grasp model (``master.grasp_model``: T_r from the
+grasp as the operator's own commands make it now) and a passivity controller on the stick
+(``master.passivity``).
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ from common.glove import normalised_distance
 from common.impairment import Channel, Impairment, Schedule
 from common.latency import LinkMonitor
 from master.arm_model import ArmConfig, ArmModel, PassivityObserver, oscillation_energy
+from master.grasp_model import GraspModel
+from master.passivity import PassivityConfig, PassivityController
 from common.law_config import ControlLawConfig
 from master.operator_sim import ScriptedOperator
 from master.reaction import AxisReaction
@@ -34,7 +39,9 @@ from slave.safety import RUNNING, SafetyLatch
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
 from slave.sim.machine import MachineConfig, SimulatedMachine
 
-CONTROLS = {"conventional": ("conventional", False), "improved": ("improved", False), "guarded": ("improved", True)}
+# control → (the law's mode, the slave's grasp guard, the master's local model and TDPA)
+CONTROLS = {"conventional": ("conventional", False, False), "improved": ("improved", False, False),
+            "guarded": ("improved", True, False), "mediated": ("improved", True, True)}
 PERIOD_S = 0.01
 CMD_TIMEOUT_S = 0.1
 STATE_TIMEOUT_S = 0.1
@@ -77,7 +84,7 @@ class _State:
 def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None = None,
                   keep_trace: bool = False, plant: MachineConfig | None = None, scenario=None) -> dict:
     seed = cond.trial
-    mode, guarded = CONTROLS[cond.control]
+    mode, guarded, mediated = CONTROLS[cond.control]
     law = replace(law, mode=mode)
     guard = GraspGuard(GuardConfig(), law) if guarded else None
     imp = Impairment(delay_ms=cond.delay_ms / 2.0, jitter_ms=cond.jitter_ms, loss=cond.loss)
@@ -93,6 +100,8 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     link = LinkMonitor()
     arm_model = ArmModel(arm or ArmConfig(), PERIOD_S)
     passivity = PassivityObserver()
+    model = GraspModel(law) if mediated else None
+    tdpa = PassivityController(PassivityConfig(arm_model.cfg.tau_0r_nm, arm_model.cfg.lever_m)) if mediated else None
     steps = paper_scenario({n: o.width_m for n, o in objects.items()}, scenario)
     op = ScriptedOperator([s.gesture for s in steps])
     record = GraspRecord(op.cfg.perception_threshold)
@@ -158,7 +167,18 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
                 state, state_rx_s, new_state = st, arrival, st
                 link.on_state(arrival, st.cmd_stamp_s, st.cmd_rx_s, st.stamp_s, st.cmd_seq >= 0)
         y_m = cmd_y = arm_model.x_m / arm_model.cfg.y_0m_m
-        if new_state is not None:
+        if model is not None:
+            if new_state is not None:
+                model.on_state(state_rx_s, new_state.stamp_s, new_state.cmd_seq, new_state.d_m, new_state.f_s_n,
+                               new_state.ydot_s_mps)
+            pred = model.predict(t, PERIOD_S)
+            if pred is not None:
+                sample = reaction.step(t, cmd_y, model.measured_ydot_mps, pred.f_s_n, pred.d_m)
+                t_r = tdpa.step(sample.t_r, arm_model.v_mps, PERIOD_S)
+                record.add(step.gesture.phase, t, t_r, sample.k_tm, sample.object_class, sample.d_star_m,
+                           sample.f_s_star_n, pred.d_m, normalised_distance(pred.d_m), pred.f_s_n,
+                           machine.object_compression_m())
+        elif new_state is not None:
             sample = reaction.step(state_rx_s, cmd_y, new_state.ydot_s_mps, new_state.f_s_n, new_state.d_m)
             t_r = sample.t_r
             D = normalised_distance(new_state.d_m)
@@ -178,6 +198,8 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         arrival = up.decide(t, 100)
         if arrival is not None:
             heapq.heappush(up_q, (arrival, seq, c))
+        if model is not None:
+            model.on_command(seq, y_m, PERIOD_S)
         if step.gesture.phase.startswith("C"):
             y_trace.append(y_m)
         if keep_trace:
@@ -201,6 +223,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         "passivity_min_j": passivity.min_j,
         "failsafe_trips": trips,
         "guard_holds": guard.held if guard is not None else 0,
+        "tdpa_dissipated_j": tdpa.dissipated_j if tdpa is not None else 0.0,
         "completed": op.done,
         "sim_time_s": round(t, 2),
     }

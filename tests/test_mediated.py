@@ -1,0 +1,109 @@
+"""The master's local grasp model and the passivity controller (control ``mediated``)."""
+
+import math
+
+from hypothesis import given, settings, strategies as st
+
+from common.law_config import ControlLawConfig
+from master.grasp_model import GraspModel, ModelConfig
+from master.passivity import PassivityConfig, PassivityController
+
+LAW = ControlLawConfig()
+DT = 0.01
+
+
+def free_closing(model, rate=-0.3, y=0.5, n=60, d0=0.7, f=2000.0, lag=10):
+    """Free motion at Y_m = y: states lag ``lag`` commands behind, as over a delayed link."""
+    d = d0
+    for i in range(n):
+        model.on_command(i, y, DT)
+        if i >= lag:
+            seen = i - lag
+            d = d0 + rate * y * DT * seen
+            model.on_state(i * DT, seen * DT, seen, d, f, rate * y * 0.3)
+    return d
+
+
+def test_the_closing_rate_is_learnt_and_the_unseen_commands_predict_the_glove():
+    model = GraspModel(LAW)
+    d = free_closing(model)
+    assert math.isclose(model.rate_m_per_s, -0.3, rel_tol=0.05)
+    p = model.predict(0.6, DT)
+    # ten commands of Y_m 0.5 for 10 ms each have not been seen: 0.3·0.5·0.1 = 15 mm further
+    assert math.isclose(d - p.d_m, 0.015, rel_tol=0.1)
+    assert not p.contact and p.f_s_n == 2000.0
+
+
+def test_a_measured_contact_is_remembered_while_the_glove_is_held_and_let_go_when_it_reopens():
+    model = GraspModel(LAW)
+    d = free_closing(model)
+    seq = 60
+    # squeezing: the force climbs past f_pre
+    for k in range(10):
+        d -= 0.002
+        model.on_command(seq, 0.5, DT)
+        model.on_state(seq * DT, seq * DT, seq - 10, d, 3000.0 + 400.0 * k, -0.05)
+        seq += 1
+    assert model.stiffness_n_per_m > 0
+    deepest = d
+    # held still (the slave's guard): the measured force relaxes, the object stays
+    for _ in range(30):
+        model.on_command(seq, 0.5, DT)
+        model.on_state(seq * DT, seq * DT, seq - 10, deepest, 500.0, 0.0)
+        p = model.predict(seq * DT, DT)
+        seq += 1
+    assert p.contact and p.f_s_n > 500.0
+    # reopened past the contact: the measurement wins, within |Δf| / max_rate
+    steps = 0
+    while True:
+        model.on_command(seq, -0.5, DT)
+        model.on_state(seq * DT, seq * DT, seq - 10, deepest + 0.05, 300.0, 0.05)
+        p = model.predict(seq * DT, DT)
+        seq += 1
+        steps += 1
+        if p.f_s_n == 300.0:
+            break
+        assert steps * DT <= LAW.f_e_max_n / ModelConfig().max_rate_n_per_s + DT
+    assert not p.contact
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(-1, 1), st.floats(-0.135, 0.76), st.floats(-8000, 12000),
+                          st.floats(-0.2, 0.2), st.booleans()), min_size=2, max_size=200))
+def test_the_rendered_force_never_jumps(events):
+    cfg = ModelConfig()
+    model = GraspModel(LAW, cfg)
+    previous = None
+    for i, (y, d, f, ydot, state) in enumerate(events):
+        model.on_command(i, y, DT)
+        if state:
+            model.on_state(i * DT, i * DT, i - 3, d, f, ydot)
+        p = model.predict(i * DT, DT)
+        if p is None:
+            continue
+        if previous is not None:
+            assert abs(p.f_s_n - previous) <= cfg.max_rate_n_per_s * DT + 1e-6
+        previous = p.f_s_n
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.floats(-1, 1), st.floats(-0.5, 0.5)), min_size=1, max_size=300))
+def test_the_port_never_runs_below_its_reserve_and_stays_in_the_motor_range(samples):
+    cfg = PassivityConfig(reserve_j=0.05, refill_w=0.0)
+    tdpa = PassivityController(cfg)
+    for t_r, v in samples:
+        out = tdpa.step(t_r, v, DT)
+        assert -1.0 <= out <= 1.0
+        if abs(v) > cfg.min_speed_mps and tdpa.energy_j < -cfg.reserve_j - 1e-9:
+            # only the motor's saturation can leave a deficit: the damper was at its limit
+            assert abs(out) == 1.0
+    assert tdpa.dissipated_j >= 0.0
+
+
+def test_a_passive_port_is_left_alone():
+    tdpa = PassivityController()
+    for k in range(200):
+        v = 0.1 * math.sin(k * 0.1)
+        # a spring-like torque resisting the motion: absorbs on the way out, returns at most as much
+        assert tdpa.step(0.5 * math.copysign(1.0, v) if v else 0.0, v, DT) == (0.5 * math.copysign(1.0, v) if v else 0.0)
+    assert tdpa.dissipated_j == 0.0 and tdpa.active_cycles == 0
