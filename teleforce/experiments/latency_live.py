@@ -80,6 +80,7 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
             "foam_felt_t_s": foam["t_s"] if foam else float("nan"),
             "peak_torque": max(t_r, default=0.0), "oscillation_energy": oscillation_energy(y, dt),
             "passivity_min_j": float("nan"),  # no hand model in the loop live: the stick is the script's
+            "tdpa_dissipated_j": float("nan"),
             "failsafe_trips": trips, "completed": grasps["foam_stepwise"]["felt_at"] is not None,
             "sim_time_s": float("nan")}
 
