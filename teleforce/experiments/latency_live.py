@@ -78,6 +78,7 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
             # simulated machine runs the default plant) less d
             "foam_compression_felt_m": default_plant().foam.width_m - d_then if d_then is not None else float("nan"),
             "foam_felt_t_s": foam["t_s"] if foam else float("nan"),
+            "foam_k_tm": grasps["foam"]["k_tm"] if foam else float("nan"),
             "peak_torque": max(t_r, default=0.0), "oscillation_energy": oscillation_energy(y, dt),
             "passivity_min_j": float("nan"),  # no hand model in the loop live: the stick is the script's
             "tdpa_dissipated_j": float("nan"),

@@ -218,6 +218,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         "rtt_p50_ms": rtt.get("p50", float("nan")), "rtt_p99_ms": rtt.get("p99", float("nan")),
         "foam_compression_felt_m": foam["object_compression_m"] if foam else float("nan"),
         "foam_felt_t_s": foam["t_s"] if foam else float("nan"),
+        "foam_k_tm": grasps["foam"]["k_tm"] if foam else float("nan"),
         "peak_torque": float(max((abs(x) for x in tr_trace), default=0.0)) if keep_trace else float("nan"),
         "oscillation_energy": oscillation_energy(np.array(y_trace), PERIOD_S),
         "passivity_min_j": passivity.min_j,
