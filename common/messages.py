@@ -192,10 +192,12 @@ class Reaction(Message):
     t_r: tuple[float, ...]  # reaction torque per axis, units of τ_0r
     k_tm: int
     object_class: str  # none, undetermined, soft, hard
+    model_d_m: float = -1.0  # control mediated: the finger distance its local model predicts (−1: no model)
 
     SPEC: ClassVar = {"master": _str(), "mode": _str(), "state_seq": _int(0, U63), "state_rx_ns": _int(0, U63),
                       "y_m": _float(-1.0, 1.0), "gain": _float(0.0, 1.0), "f_pre_n": _float(-1e7, 1e7),
-                      "t_r": _floats(-1.0, 1.0), "k_tm": _int(1, 1000), "object_class": _str()}
+                      "t_r": _floats(-1.0, 1.0), "k_tm": _int(1, 1000), "object_class": _str(),
+                      "model_d_m": _float(-1.0, 1.0)}
 
 
 @dataclass(frozen=True, slots=True)

@@ -5,7 +5,8 @@ measure the round trip from its echo (master clock only; the slave's hold time s
 run the reaction law on each new state; and build the command. No fresh state for
 ``state_timeout_s`` → torque to zero (centring spring only), an alarm, and enable dropped until
 the operator re-enables (``master.safety``); an e-stop input latches. The latency policy
-(``master.latency_policy``) warns, degrades (sticks and torque scaled down) or stops on the RTT.
+(``master.latency_policy``) warns, asks for the slave's grasp guard, degrades (sticks and torque
+scaled down) or stops on the RTT and its trend.
 The slave decides who owns the machine: while the state names another owner, this master's
 commands are refused there, so its torque is zero and its alarm says who has the machine. On
 exit it releases the machine (``release_command``).
@@ -135,7 +136,7 @@ class MasterCore:
 
     def command(self, now_ns: int, op: OperatorInput) -> Command:
         before = self.policy.level
-        level = self.policy.update(self.link.last_rtt_ms)
+        level = self.policy.update(self.link.last_rtt_ms, now_ns * 1e-9)
         if level != before:
             self.latch.events.append(("latency", f"RTT {self.link.last_rtt_ms:.1f} ms: {before} -> {level}"))
         # Above the stop threshold the link counts as lost: enable drops until the operator re-enables.
@@ -148,7 +149,8 @@ class MasterCore:
             self.model.on_command(self.seq, y_m[GLOVE], 1.0 / self.cfg.rate_hz)
         return Command(seq=self.seq, master=self.cfg.master_id, stamp_ns=now_ns, y_m=y_m,
                        enable=switches.enable, estop=switches.estop, rtt_ms=round(self.link.last_rtt_ms, 4),
-                       state_seq=self.state.seq if self.state is not None else -1, guard=self.cfg.guard)
+                       state_seq=self.state.seq if self.state is not None else -1,
+                       guard=self.cfg.guard or self.policy.guard)
 
     def release_command(self, now_ns: int) -> Command:
         """Sticks centred, enable off, and the machine given up."""

@@ -28,7 +28,7 @@ class LinkStatus:
 
     alarm: str  # "" when the state is fresh
     need_reenable: bool  # the master dropped enable: release the enabling device and press it again
-    latency_level: str  # ok, warn, degrade or stop (master.latency_policy)
+    latency_level: str  # ok, warn, guard, degrade or stop (master.latency_policy)
     estop_latched: bool
     slave_safety: str  # "running", "stopped" or "unknown"
     slave_faults: tuple[str, ...]

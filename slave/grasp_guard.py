@@ -8,6 +8,10 @@ and lets the glove close at most ``past_contact_m`` beyond d* (the finger distan
 the contact) until a command arrives that the master issued after it had received that state
 (``Command.state_seq``): from then on the operator has felt it, and their squeeze goes through as
 commanded, so a stepwise squeeze still works. The contact ends when the classifier releases it.
+A contact that returns after T stayed 0 for ``new_contact_after_s`` (the classifier still holding
+the grasp) is a new one: the master must see it too, and d* is where the glove was just before
+it. (A brief reaction in free motion, the guard's hold then stopping the glove short of the
+object, must not let the real contact's squeeze through unseen.)
 
 The guard only ever stops a closing the operator commanded: where it holds, the glove's valve
 goes neutral instead of the servo's spool (and the servo restarts from rest when released), so
@@ -28,6 +32,7 @@ from common.law_config import ControlLawConfig
 @dataclass(frozen=True, slots=True)
 class GuardConfig:
     past_contact_m: float = bounded(0.01, 0.0, 0.2)  # closing allowed beyond d* before the operator has seen it
+    new_contact_after_s: float = bounded(0.1, 0.0, 10.0)  # T = 0 this long, then T > 0: a new contact
 
     def __post_init__(self) -> None:
         check_bounds(self)
@@ -43,6 +48,8 @@ class GraspGuard:
         self.contact_seq: int | None = None  # the first state that showed the current contact
         self.d_star_m = float("nan")
         self.held = 0  # cycles the guard held a closing (a figure for reports)
+        self._free_since_s: float | None = None  # when T last became 0 within a contact
+        self._d_free_m = float("nan")  # d in the last cycle with T = 0
 
     def observe(self, t_s: float, state_seq: int, ydot_s_mps: float, f_s_n: float, d_m: float) -> None:
         """This cycle's sensor data, and the seq of the state that will carry them."""
@@ -53,6 +60,14 @@ class GraspGuard:
             self.contact_seq = None
         elif self.contact_seq is None:
             self.contact_seq, self.d_star_m = state_seq, c.d_star_m
+        elif gain > 0.0 and self._free_since_s is not None and t_s - self._free_since_s >= self.cfg.new_contact_after_s:
+            self.contact_seq, self.d_star_m = state_seq, self._d_free_m
+        if gain > 0.0:
+            self._free_since_s = None
+        else:
+            if self._free_since_s is None:
+                self._free_since_s = t_s
+            self._d_free_m = d_m
 
     def holds(self, y_m: float, cmd_state_seq: int, d_m: float) -> bool:
         """Whether the operator's glove command ``y_m`` (closing: y_m > 0) is held at neutral."""

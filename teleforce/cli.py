@@ -200,7 +200,7 @@ def _cmd_faults(args: argparse.Namespace) -> int:
               f"{', '.join(f.name for f in FAULTS)}", file=sys.stderr)
         return 2
     _plant(args)  # a bad plant file stops here
-    body = run_campaign(args.out, args.trials, kinds, plant=args.plant)
+    body = run_campaign(args.out, args.trials, kinds, plant=args.plant, control=args.control)
     print(f"wrote {args.out}/faults.json and faults.md")
     return 0 if body["all_passed"] else 1
 
@@ -386,6 +386,8 @@ def build_parser() -> argparse.ArgumentParser:
     faults.add_argument("--out", type=Path, default=Path("out/faults"), metavar="DIR",
                         help="output directory (default out/faults)")
     faults.add_argument("--only", metavar="KIND,...", help="run only these fault kinds")
+    faults.add_argument("--control", choices=CONTROLS, default="improved",
+                        help=f"the masters' control (default improved; {CONTROL_HELP})")
     add_plant_flag(faults)
     faults.set_defaults(func=_cmd_faults)
 

@@ -136,15 +136,18 @@ class Bus:
 class Rig:
     """One fault kind's hosts and processes."""
 
-    def __init__(self, lab: Lab, out: Path, fault: Fault, plant: Path | None = None) -> None:
-        self.lab, self.out, self.fault = lab, out, fault
+    def __init__(self, lab: Lab, out: Path, fault: Fault, plant: Path | None = None,
+                 control: str = "improved") -> None:
+        self.lab, self.out, self.fault, self.control = lab, out, fault, control
         self.addr = lab.address
         self.procs: dict[str, subprocess.Popen] = {}
         self.notes: list[str] = []
         self.bus = Bus(out / "can.jsonl")
         if fault.path == "router":
             self.start("router", "router", ["router", "--listen", f"tcp/{self.addr['router']}:{SLAVE_PORT}"])
-            time.sleep(0.5)
+            deadline = time.monotonic() + 15.0  # clients give up on a router that is not listening yet
+            while "listening" not in (out / "router.log").read_text() and time.monotonic() < deadline:
+                time.sleep(0.05)
         self.start_slave()
         self.start("sim", "machine", ["sim", "--no-zenoh", *(["--plant", str(plant)] if plant else [])])
         self.start("canlog", "machine", ["canlog", "--out", str(out / "can.jsonl")])
@@ -178,8 +181,8 @@ class Rig:
                 "--listen", f"tcp/{self.addr[host]}:{MASTER_PORT}"]  # reachable for peers that subscribe
 
     def start_master(self, name: str = "master", host: str = "operator", master_id: str = "master") -> None:
-        self.start(name, host, ["master", "--id", master_id, "--operator", "lines", *self.master_endpoint(host)],
-                   stdin=subprocess.PIPE)
+        self.start(name, host, ["master", "--id", master_id, "--operator", "lines", "--control", self.control,
+                                *self.master_endpoint(host)], stdin=subprocess.PIPE)
 
     def say(self, *lines: str, who: str = "master") -> None:
         proc = self.procs[who]
@@ -236,12 +239,13 @@ def _signal(proc: subprocess.Popen, sig: int) -> None:
     proc.send_signal(sig)  # ``ip netns exec`` execs the program: the pid is the process's own
 
 
-def run_fault(fault: Fault, trials: int, out: Path, subnet: int, plant: Path | None = None) -> Result:
+def run_fault(fault: Fault, trials: int, out: Path, subnet: int, plant: Path | None = None,
+              control: str = "improved") -> Result:
     result = Result(fault)
     out.mkdir(parents=True, exist_ok=True)
     segments = {"site": ("operator", "machine", "rogue", "router")}
     with Lab(subnet=subnet, segments=segments) as lab:
-        rig = Rig(lab, out, fault, plant)
+        rig = Rig(lab, out, fault, plant, control)
         time.sleep(1.0)
         killed: set[str] = set()
         for trial in range(trials):
@@ -351,8 +355,8 @@ def _bad_input(rig: Rig, fault: Fault, trial: int) -> bool:
     return len(frames) > 50 and not followed_bad
 
 
-def write_report(results: list[Result], out: Path, trials: int) -> dict:
-    body = {"trials": trials, "host": _host(), "faults": {r.fault.name: r.as_dict() for r in results},
+def write_report(results: list[Result], out: Path, trials: int, control: str = "improved") -> dict:
+    body = {"trials": trials, "control": control, "host": _host(), "faults": {r.fault.name: r.as_dict() for r in results},
             "all_passed": all(r.passed for r in results)}
     (out / "faults.json").write_text(json.dumps(body, indent=2) + "\n")
     lines = ["| fault | bound | median | max | stopped until re-enable at centre | crashes | result |",
@@ -366,7 +370,8 @@ def write_report(results: list[Result], out: Path, trials: int) -> dict:
             lines.append(f"| {r.fault.what} | {r.fault.bound_ms:.0f} ms | {d['median_ms']} ms | {d['max_ms']} ms | "
                          f"{sum(r.latched)}/{len(r.latched)} | {r.crashes} | {'pass' if r.passed else 'FAIL'} |")
     notes = [f"- {r.fault.name}: {n}" for r in results for n in r.notes]
-    text = (f"# Fault campaign: {trials} trials per fault\n\n{body['host']}\n\n" + "\n".join(lines) + "\n"
+    text = (f"# Fault campaign: {trials} trials per fault, control {control}\n\n{body['host']}\n\n"
+            + "\n".join(lines) + "\n"
             + ("\nNotes:\n" + "\n".join(notes) + "\n" if notes else ""))
     (out / "faults.md").write_text(text)
     return body
@@ -380,13 +385,14 @@ def _host() -> str:
 
 
 def run_campaign(out: Path, trials: int, kinds: list[str] | None = None,
-                 progress: Callable[[str], None] = print, plant: Path | None = None) -> dict:
+                 progress: Callable[[str], None] = print, plant: Path | None = None,
+                 control: str = "improved") -> dict:
     chosen = [f for f in FAULTS if kinds is None or f.name in kinds]
     results = []
     for k, fault in enumerate(chosen):
-        r = run_fault(fault, trials, out / fault.name, subnet=90 + k, plant=plant)
+        r = run_fault(fault, trials, out / fault.name, subnet=90 + k, plant=plant, control=control)
         d = r.as_dict()
         progress(f"{fault.name:20s} {'pass' if r.passed else 'FAIL'}  median {d['median_ms']} ms, max {d['max_ms']} ms"
                  f"  (bound {fault.bound_ms} ms), crashes {r.crashes}" + (f"; {'; '.join(r.notes)}" if r.notes else ""))
         results.append(r)
-    return write_report(results, out, trials)
+    return write_report(results, out, trials, control)

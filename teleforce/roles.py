@@ -147,8 +147,9 @@ def cmd_master(args: argparse.Namespace) -> int:
         law = replace(law, mode="improved" if args.control in ("guarded", "mediated") else args.control)
     from master.latency_policy import LatencyPolicyConfig
 
-    policy = LatencyPolicyConfig(warn_ms=args.rtt_warn_ms, degrade_ms=args.rtt_degrade_ms, stop_ms=args.rtt_stop_ms,
-                                 degrade_scale=args.degrade_scale)
+    policy = LatencyPolicyConfig(warn_ms=args.rtt_warn_ms, guard_ms=args.rtt_guard_ms, degrade_ms=args.rtt_degrade_ms,
+                                 stop_ms=args.rtt_stop_ms, degrade_scale=args.degrade_scale,
+                                 trend_horizon_s=args.rtt_trend_s)
     cfg = MasterConfig(master_id=args.id, rate_hz=args.rate_hz, state_timeout_s=args.state_timeout_s, law=law,
                        latency=policy, guard=args.control in ("guarded", "mediated"),
                        mediated=args.control == "mediated")
@@ -256,11 +257,16 @@ def add_role_parsers(sub) -> None:
     add_plant_flag(master, "the scripted operator: the sizes of the objects it sees")
     pol = master.add_argument_group("latency policy (by the measured round trip; master/latency_policy.py)")
     pol.add_argument("--rtt-warn-ms", type=float, default=100.0, metavar="MS", help="warn above (default 100)")
+    pol.add_argument("--rtt-guard-ms", type=float, default=150.0, metavar="MS",
+                     help="ask for the slave's grasp guard above, whatever the control (default 150)")
     pol.add_argument("--rtt-degrade-ms", type=float, default=200.0, metavar="MS",
                      help="scale sticks and torque by --degrade-scale above (default 200)")
     pol.add_argument("--rtt-stop-ms", type=float, default=250.0, metavar="MS",
                      help="drop enable above (default 250; keep it at the slave's --rtt-budget-ms)")
     pol.add_argument("--degrade-scale", type=float, default=0.5, help="the degrade level's scale (default 0.5)")
+    pol.add_argument("--rtt-trend-s", type=float, default=0.5, metavar="S",
+                     help="decide on the RTT this far ahead, from its rise over the last 2 s (default 0.5; 0: "
+                          "the measured RTT alone)")
     master.add_argument("--exit-when-done", action="store_true",
                         help="exit when the operator is done (the scenario ends, or stdin closes / 'quit')")
     master.add_argument("--duration-s", type=float, metavar="S", help="stop after S seconds")

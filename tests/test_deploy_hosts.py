@@ -115,6 +115,8 @@ def test_demo_scenario_through_two_routers_in_client_mode_with_mtls(tmp_path):
         lab.start("router_b", [*router, "--tls-dir", str(pki / "site_b"), "--listen", f"tls/{b_wan}:7447",
                                "--listen", f"tls/{b_site}:7447", "--connect", f"tls/{a_wan}:7447"],
                   tmp_path / "router_b.log")
+        # clients give up on a router that is not listening yet: start them once both are
+        wait_for(lambda: all("listening" in log(tmp_path, r) for r in ("router_a", "router_b")), 15, "the routers")
         client_slave = ["--zenoh-config", str(ZENOH / "client-slave-tls.json5"), "--tls-dir", str(pki / "slave"),
                         "--connect", f"tls/{b_site}:7447"]
         lab.start("machine", ["slave", *client_slave], tmp_path / "slave.log")

@@ -140,3 +140,18 @@ def test_the_slave_holds_a_closing_on_an_unseen_contact_until_a_command_saw_it()
     core.on_command(61 * 5 * MS, _cmd(61, 0.5, seen, others=(0.0, 0.0, 0.0)).encode())  # a command that saw it
     spools, _ = core.step(61 * 5 * MS + MS, 0.005)
     assert spools[0] == core.commanded_spools[0] > 0.0
+
+
+def test_a_contact_back_after_a_pause_is_a_new_one_the_master_must_see():
+    """A brief reaction on the approach, the guard's hold stopping the glove short of the object
+    (T = 0, the classifier still holding the grasp), then the real contact: its squeeze waits for
+    a command issued after the master saw the real one, not the first."""
+    guard = GraspGuard(GuardConfig(past_contact_m=0.01), LAW)  # a new contact after 0.1 s at T = 0
+    d = 0.30
+    forces = [1000.0] * 5 + [6000.0] * 2 + [1000.0] * 15 + [6000.0] * 10  # T = 0 for 0.15 s: < the release hold
+    for k, f_s in enumerate(forces):
+        guard.observe(0.01 * k, k, 0.03, f_s, d)
+        d -= 0.002
+    assert guard.contact_seq == 22, guard.contact_seq  # the second onset; since, the glove closed 2 cm
+    assert guard.holds(0.5, 10, d)  # saw the first reaction only: held
+    assert not guard.holds(0.5, 22, d)  # saw the real contact: through

@@ -24,14 +24,17 @@ def free_closing(model, rate=-0.3, y=0.5, n=60, d0=0.7, f=2000.0, lag=10):
     return d
 
 
-def test_the_closing_rate_is_learnt_and_the_unseen_commands_predict_the_glove():
+def test_the_closing_rate_is_learnt_and_in_contact_the_unseen_commands_predict_the_glove():
     model = GraspModel(LAW)
     d = free_closing(model)
     assert math.isclose(model.rate_m_per_s, -0.3, rel_tol=0.05)
     p = model.predict(0.6, DT)
-    # ten commands of Y_m 0.5 for 10 ms each have not been seen: 0.3·0.5·0.1 = 15 mm further
-    assert math.isclose(d - p.d_m, 0.015, rel_tol=0.1)
-    assert not p.contact and p.f_s_n == 2000.0
+    assert p.d_m == d and not p.contact and math.isclose(p.f_s_n, 2000.0)  # free motion: nothing ahead
+    model.on_state(0.6, 0.5, 49, d, 6000.0, -0.05)  # a contact: the commands before it are the guard's
+    for seq in range(60, 70):  # ten commands of Y_m 0.5 for 10 ms each, not seen yet
+        model.on_command(seq, 0.5, DT)
+    p = model.predict(0.7, DT)
+    assert p.contact and math.isclose(d - p.d_m, 0.3 * 0.5 * 0.1, rel_tol=0.1)  # 15 mm further
 
 
 def test_a_measured_contact_is_remembered_while_the_glove_is_held_and_let_go_when_it_reopens():
@@ -61,16 +64,16 @@ def test_a_measured_contact_is_remembered_while_the_glove_is_held_and_let_go_whe
         p = model.predict(seq * DT, DT)
         seq += 1
         steps += 1
-        if p.f_s_n == 300.0:
+        if math.isclose(p.f_s_n, 300.0, abs_tol=1e-6):
             break
-        assert steps * DT <= LAW.f_e_max_n / ModelConfig().max_rate_n_per_s + DT
+        assert steps * DT <= (LAW.f_e_max_n - LAW.f_c_max_n) / ModelConfig().max_rate_n_per_s + DT
     assert not p.contact
 
 
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(st.floats(-1, 1), st.floats(-0.135, 0.76), st.floats(-8000, 12000),
                           st.floats(-0.2, 0.2), st.booleans()), min_size=2, max_size=200))
-def test_the_rendered_force_never_jumps(events):
+def test_the_rendered_force_excess_never_jumps(events):
     cfg = ModelConfig()
     model = GraspModel(LAW, cfg)
     previous = None
@@ -81,9 +84,9 @@ def test_the_rendered_force_never_jumps(events):
         p = model.predict(i * DT, DT)
         if p is None:
             continue
-        if previous is not None:
-            assert abs(p.f_s_n - previous) <= cfg.max_rate_n_per_s * DT + 1e-6
-        previous = p.f_s_n
+        if previous is not None:  # the excess over f_pre is what T, and so the torque, is made of
+            assert abs(p.excess_n - previous) <= cfg.max_rate_n_per_s * DT + 1e-6
+        previous = p.excess_n
 
 
 @settings(max_examples=100, deadline=None)

@@ -174,9 +174,25 @@ def test_latency_policy_levels_actions_and_hysteresis():
     from master.latency_policy import LatencyPolicy
 
     p = LatencyPolicy()
-    assert [p.update(r) for r in (10, 120, 210, 260)] == ["ok", "warn", "degrade", "stop"]
+    assert [p.update(r) for r in (10, 120, 160, 210, 260)] == ["ok", "warn", "guard", "degrade", "stop"]
     assert p.stop and p.update(240) == "stop"  # within 10 % of the stop threshold: stays
-    assert p.update(200) == "degrade" and p.scale == 0.5 and not p.stop
-    assert p.update(185) == "degrade" and p.update(170) == "warn" and p.scale == 1.0
+    assert p.update(200) == "degrade" and p.scale == 0.5 and p.guard and not p.stop
+    assert p.update(185) == "degrade" and p.update(170) == "guard" and p.scale == 1.0 and p.guard
+    assert p.update(140) == "guard" and p.update(130) == "warn" and not p.guard
     assert p.update(-1.0) == "warn"  # unknown RTT keeps the level
     assert p.update(50) == "ok"
+
+
+def test_latency_policy_meets_a_rising_round_trip_ahead_of_it():
+    from master.latency_policy import LatencyPolicy, LatencyPolicyConfig
+
+    rising, steady = LatencyPolicy(), LatencyPolicy(LatencyPolicyConfig(trend_horizon_s=0.0))
+    for k in range(21):  # 50 → 150 ms over a second: 100 ms/s
+        t = 0.05 * k
+        level, plain = rising.update(50.0 + 100.0 * t, t), steady.update(50.0 + 100.0 * t, t)
+        if k == 10:  # 100 ms measured, 150 ahead
+            assert (plain, level) == ("warn", "guard")
+    assert rising.level == "degrade" and steady.level == "guard"  # 150 measured, 200 ahead
+    for k in range(60):  # steady at 150 ms for 3 s: the trend fades out of the window
+        rising.update(150.0, 1.05 + 0.05 * k)
+    assert rising.level == "guard" and abs(rising.slope_ms_per_s()) < 1e-9

@@ -47,9 +47,10 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
     args = ["master", "--no-gossip", "--connect", f"tcp/127.0.0.1:{RELAY_PORT}", "--connect",
             f"tcp/{machine}:{SIM_PORT}", "--control", control, "--record", str(out), "--exit-when-done",
             "--stats", str(out / "master-stats.json"),
-            # the master's policy stops at the slave's budget and does not degrade first, as in simulation
-            "--rtt-warn-ms", str(min(100.0, rtt_budget_ms)), "--rtt-degrade-ms", str(rtt_budget_ms),
-            "--rtt-stop-ms", str(rtt_budget_ms)]
+            # the master's policy stops at the slave's budget and neither guards nor degrades first,
+            # as in simulation: the control compared is the one named
+            "--rtt-warn-ms", str(min(100.0, rtt_budget_ms)), "--rtt-guard-ms", str(rtt_budget_ms),
+            "--rtt-degrade-ms", str(rtt_budget_ms), "--rtt-stop-ms", str(rtt_budget_ms), "--rtt-trend-s", "0"]
     if duration_s is not None:
         args += ["--duration-s", str(duration_s)]
     if config is not None:
