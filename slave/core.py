@@ -240,8 +240,8 @@ class SlaveCore:
             spools = [servo.update(y, v, period_s) for servo, y, v in zip(self.servos, cmd.y_m, ydot)]
             self.commanded_spools = tuple(spools)
             if cmd.guard and d_m is not None and self.guard.holds(cmd.y_m[GLOVE], cmd.state_seq, d_m):
-                spools[GLOVE] = 0.0  # hold the closing: neutral, and the servo restarts from rest
-                self.servos[GLOVE].reset()
+                spools[GLOVE] *= self.cfg.guard.creep  # hold the closing: neutral, or slowed to a creep
+                self.servos[GLOVE].reset()  # and the servo restarts from rest
             self.spools = tuple(spools)
             return self.spools, transition
         self.commanded_spools = NEUTRAL

@@ -13,10 +13,12 @@ the grasp) is a new one: the master must see it too, and d* is where the glove w
 it. (A brief reaction in free motion, the guard's hold then stopping the glove short of the
 object, must not let the real contact's squeeze through unseen.)
 
-The guard only ever stops a closing the operator commanded: where it holds, the glove's valve
-goes neutral instead of the servo's spool (and the servo restarts from rest when released), so
-every applied spool is the commanded one or neutral; opening passes unchanged; it never moves a
-valve by itself, and the safety state machine is untouched.
+The guard only ever slows or stops a closing the operator commanded: where it holds, the glove's
+valve goes neutral instead of the servo's spool, or, with ``creep`` > 0, to that share of it (the
+glove keeps closing slowly, so the contact's force stays that of a closing glove); the servo's
+integrator restarts from rest, so nothing winds up against the hold. Every applied spool lies
+between neutral and the commanded one; opening passes unchanged; it never moves a valve by
+itself, and the safety state machine is untouched.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from common.law_config import ControlLawConfig
 class GuardConfig:
     past_contact_m: float = bounded(0.01, 0.0, 0.2)  # closing allowed beyond d* before the operator has seen it
     new_contact_after_s: float = bounded(0.1, 0.0, 10.0)  # T = 0 this long, then T > 0: a new contact
+    creep: float = bounded(0.0, 0.0, 0.9)  # share of the commanded spool let through where it holds (0: stop)
 
     def __post_init__(self) -> None:
         check_bounds(self)

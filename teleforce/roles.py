@@ -125,7 +125,7 @@ def cmd_slave(args: argparse.Namespace) -> int:
     cfg = SlaveConfig(slave_id=args.id, rate_hz=args.rate_hz, cmd_timeout_s=args.cmd_timeout_s,
                       rtt_stop_budget_ms=args.rtt_budget_ms, swing_ramp_s=args.swing_ramp_s,
                       owner_timeout_s=args.owner_timeout_s, takeover_by=tuple(args.takeover_by or ()),
-                      law=law_config(args.config), guard=GuardConfig(past_contact_m=args.guard_past_contact_m))
+                      law=law_config(args.config), guard=GuardConfig(past_contact_m=args.guard_past_contact_m, creep=args.guard_creep))
     run_slave(cfg, zenoh_config(args, listens=True), can_config(args), Keys(args.machine), _stop_on_signals(),
               stats_path=args.stats)
     return 0
@@ -228,6 +228,10 @@ def add_role_parsers(sub) -> None:
                        help="grasp guard, for masters that ask for it (control guarded): how far past d* the glove may "
                             "close on a contact the master has not seen yet (default 0.01 m); the config's [law] "
                             "table gives its classifier")
+    slave.add_argument("--guard-creep", type=float, default=0.0, metavar="SHARE",
+                       help="grasp guard: share of the commanded spool let through where it holds, in [0, 0.9] "
+                            "(default 0: the closing stops; more keeps the force of a closing glove for Fig. 5, and "
+                            "lets the glove on into the object)")
     slave.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
     add_zenoh_flags(slave, listens=True)
     add_can_flags(slave)

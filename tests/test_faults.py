@@ -1,4 +1,5 @@
-"""The fault campaign in CI: ``teleforce faults --trials 3``, every kind present, every bound met.
+"""The fault campaign in CI: ``teleforce faults --trials 3``, every kind present, every bound met;
+and once more with the masters on control mediated, one trial per kind.
 
 Real processes on namespace hosts (needs root); the figures are printed. The 20-trial run that
 the README quotes is the same command with --trials 20.
@@ -17,9 +18,10 @@ ok, why = can_create_namespaces()
 pytestmark = [pytest.mark.netns, pytest.mark.skipif(not ok, reason=f"needs network namespaces: {why}")]
 
 
-def test_fault_campaign_three_trials(tmp_path, capsys):
-    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "faults", "--trials", "3", "--out", str(tmp_path)],
-                          capture_output=True, text=True, timeout=900)
+@pytest.mark.parametrize("control,trials", [("improved", 3), ("mediated", 1)])
+def test_fault_campaign(tmp_path, capsys, control, trials):
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "faults", "--trials", str(trials), "--control",
+                           control, "--out", str(tmp_path)], capture_output=True, text=True, timeout=900)
     with capsys.disabled():
         print("\n" + proc.stdout)
     body = json.loads((tmp_path / "faults.json").read_text())
@@ -28,8 +30,8 @@ def test_fault_campaign_three_trials(tmp_path, capsys):
         assert r["crashes"] == 0, (name, r)
         assert r["passed"], (name, r)
         if r["bound_ms"] is not None:
-            assert len(r["times_ms"]) == 3 and r["max_ms"] <= r["bound_ms"] and r["latched_until_reenable"], (name, r)
+            assert len(r["times_ms"]) == trials and r["max_ms"] <= r["bound_ms"] and r["latched_until_reenable"], (name, r)
         else:
-            assert r["unaffected"] and r["trials"] == 3, (name, r)
-    assert proc.returncode == 0 and body["all_passed"]
+            assert r["unaffected"] and r["trials"] == trials, (name, r)
+    assert proc.returncode == 0 and body["all_passed"] and body["control"] == control
     assert (tmp_path / "faults.md").read_text().count("| pass |") == len(FAULTS)

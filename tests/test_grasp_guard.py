@@ -86,8 +86,8 @@ def _cmd(seq, y, state_seq, others=(0.2, -0.2, 0.1)):
                    rtt_ms=0.5, state_seq=state_seq, guard=True)
 
 
-def _running_core():
-    core = SlaveCore(SlaveConfig(), CODEC)
+def _running_core(creep=0.0):
+    core = SlaveCore(SlaveConfig(guard=GuardConfig(creep=creep)), CODEC)
     _frames(core, 0, 0.15, 0.5e6, 0.3e6)
     core.on_command(0, _cmd(1, 0.0, -1, others=(0.0, 0.0, 0.0)).encode())  # enable with every stick at centre
     assert core.step(MS, 0.005)[1].state == "running"
@@ -103,9 +103,9 @@ slave_cycle = st.tuples(
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(slave_cycle, min_size=1, max_size=120))
-def test_the_slave_with_the_guard_applies_the_commanded_spool_or_neutral(cycles):
-    core = _running_core()
+@given(st.lists(slave_cycle, min_size=1, max_size=120), st.sampled_from([0.0, 0.3]))
+def test_the_slave_with_the_guard_applies_a_spool_between_neutral_and_the_commanded_one(cycles, creep):
+    core = _running_core(creep)
     running = 0
     for k, (stroke, p_c, p_r, y, seen) in enumerate(cycles, start=1):
         now = (1 + 5 * k) * MS
@@ -114,7 +114,10 @@ def test_the_slave_with_the_guard_applies_the_commanded_spool_or_neutral(cycles)
         applied, _ = core.step(now + MS, 0.005)
         commanded = core.commanded_spools
         assert applied[1:] == commanded[1:]  # the other axes are never touched
-        assert applied[0] in (0.0, commanded[0])  # the glove: what the servo asked, or neutral
+        # the glove: what the servo asked, or less of it the same way (neutral, or the guard's creep)
+        assert applied[0] * commanded[0] >= 0.0 and abs(applied[0]) <= abs(commanded[0])
+        if creep == 0.0:
+            assert applied[0] in (0.0, commanded[0])
         if applied[0] != commanded[0]:
             assert y > 0.0  # only a closing is ever held
         running += core.latch.state == "running"

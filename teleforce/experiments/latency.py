@@ -20,7 +20,8 @@ from teleforce.experiments.latency_sim import Condition, run_condition
 
 RESULT_COLUMNS = ("delay_ms", "jitter_ms", "loss_pct", "control", "trial", "rtt_p50_ms", "rtt_p99_ms",
                   "foam_compression_felt_m", "foam_felt_t_s", "foam_k_tm", "peak_torque", "oscillation_energy",
-                  "passivity_min_j", "failsafe_trips", "guard_holds", "tdpa_dissipated_j", "completed", "sim_time_s")
+                  "passivity_min_j", "failsafe_trips", "guard_holds", "tdpa_dissipated_j", "host_freezes", "completed",
+                  "sim_time_s")
 TRACE_DELAYS = 3  # T_r traces at this many delays (lowest, middle, highest)
 
 
@@ -156,7 +157,8 @@ def _plots(out: Path, results: list[dict], traces: dict, controls: list[str], tr
 
 def _report(out: Path, results: list[dict], plots: list[str], controls: list[str], jitter_ms: float,
             loss_pct: float, trials: int, rtt_budget_ms: float, wall_s: float,
-            mode: str = "simulated time; the paper's scenario with the operator's hand–stick model") -> None:
+            mode: str = "simulated time; the paper's scenario with the operator's hand–stick model",
+            notes: list[str] = ()) -> None:
     delays = sorted({r["delay_ms"] for r in results})
     lines = ["# Latency sweep", "",
              f"{mode[0].upper() + mode[1:]}; added round-trip "
@@ -181,6 +183,8 @@ def _report(out: Path, results: list[dict], plots: list[str], controls: list[str
     lines += ["", "Means over the trials in which the foam was felt (foam felt: how many). A trial without it: above the RTT budget "
               "the slave's fail-safe keeps the machine stopped; with mediated, a contact that the guard's "
               "hold relaxed below f_pre before Fig. 5 classified it (the record drops such contacts).", ""]
+    for note in notes:
+        lines += [note, ""]
     for p in plots:
         lines += [f"![{p}]({p})", ""]
     (out / "report.md").write_text("\n".join(lines) + "\n")

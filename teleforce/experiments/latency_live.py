@@ -25,6 +25,7 @@ from master.arm_model import oscillation_energy
 from common.law_config import ControlLawConfig
 from slave.sim.plant import default_plant
 from teleforce.experiments.latency import _report, plot_against_delay, progress, write_results
+from teleforce.hostwatch import HostWatch
 from teleforce.lab import Lab, can_create_namespaces
 
 SLAVE_PORT, SIM_PORT, RELAY_PORT = 7447, 7448, 7000
@@ -87,6 +88,9 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
             "sim_time_s": float("nan")}
 
 
+STALL_MS = 45.0  # a freeze this long holds the slave's 5 ms cycle past its 50 ms stall limit
+
+
 def _trips(slave_log: str) -> int:
     """Running → stopped transitions in the slave's log, less the operator's let-go at the end."""
     running, trips, last = False, 0, ""
@@ -120,18 +124,29 @@ def run_live_sweep(out: Path, delays_ms: list[float], controls: list[str], trial
     conditions = [(d, c, t) for d in delays_ms for c in controls for t in range(trials)]
     results = []
     started = time.monotonic()
-    for k, (delay, control, trial) in enumerate(conditions):
-        progress(k, len(conditions), f"live {control} {delay:g} ms trial {trial}", started)
-        with Lab(subnet=79) as lab:
-            r = run_condition_live(lab, out / f"{control}-{delay:g}ms-{trial}", control, delay, jitter_ms, loss_pct,
-                                   config, duration_s, rtt_budget_ms)
-        r["trial"] = trial
-        results.append(r)
+    watch = HostWatch()  # a trip during a freeze of the host itself says nothing about the control
+    try:
+        for k, (delay, control, trial) in enumerate(conditions):
+            progress(k, len(conditions), f"live {control} {delay:g} ms trial {trial}", started)
+            t0 = time.monotonic()
+            with Lab(subnet=79) as lab:
+                r = run_condition_live(lab, out / f"{control}-{delay:g}ms-{trial}", control, delay, jitter_ms,
+                                       loss_pct, config, duration_s, rtt_budget_ms)
+            r["trial"] = trial
+            r["host_freezes"] = sum(f.gap_ms >= STALL_MS and f.end_s >= t0 for f in watch.freezes)
+            results.append(r)
+    finally:
+        watch.close()
     progress(len(conditions), len(conditions), "done", started)
     write_results(out / "results.csv", results)
     plots = _live_plots(out, results, controls)
+    freezes = ", ".join(f"{r['control']} {r['delay_ms']:g} ms #{r['trial']}: {r['failsafe_trips']} trip(s), "
+                        f"{r['host_freezes']} freeze(s)" for r in results)
     _report(out, results, plots, controls, jitter_ms, loss_pct, trials, rtt_budget_ms, time.monotonic() - started,
-            mode="live: real processes on two namespace hosts, the Zenoh link through teleforce relay")
+            mode="live: real processes on two namespace hosts, the Zenoh link through teleforce relay",
+            notes=[f"Freezes of the host itself of {STALL_MS:g} ms or more (`teleforce.hostwatch`; the slave's "
+                   f"loop_stall and the valve drivers' timeout are 50 ms) beside the fail-safe trips, per run: "
+                   f"{freezes}."])
     return results
 
 

@@ -150,7 +150,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             guard.observe(t, seq, ydot, f_s, d)
         spool = servo.update(cmd.y_m, ydot, PERIOD_S) if running else 0.0
         if running and guard is not None and guard.holds(cmd.y_m, cmd.state_seq, d):
-            spool = 0.0
+            spool *= guard.cfg.creep
             servo.reset()
         if not running:
             servo.reset()
