@@ -134,7 +134,8 @@ def test_master_sigkill_neutral_within_50_ms(rig, capsys):
         rig.master.wait()
         wait_for(lambda: rig.bus.first("VALVE_CMD", t0, neutral) is not None, 2, "neutral valves")
         figures.append((rig.bus.first("VALVE_CMD", t0, neutral) - t0) * 1e3)
-        assert "owner_lost" in rig.safety()[1] or "cmd_timeout" in rig.safety()[1]
+        # the reason: the state saying so may come over Zenoh a moment after the frame on the CAN bus
+        wait_for(lambda: {"owner_lost", "cmd_timeout"} & set(rig.safety()[1]), 2, "the reason owner_lost or cmd_timeout")
     report(capsys, "master SIGKILL → all spools neutral", figures, 50)
     assert max(figures) <= 50.0
 
@@ -194,7 +195,7 @@ def test_estop_neutral_within_a_period_and_latched(rig, capsys):
         rig.say("estop 1")
         wait_for(lambda: rig.bus.first("VALVE_CMD", t0, neutral) is not None, 2, "neutral valves")
         figures.append((rig.bus.first("VALVE_CMD", t0, neutral) - t0) * 1e3)
-        assert "estop" in rig.safety()[1]
+        wait_for(lambda: "estop" in rig.safety()[1], 2, "the reason estop")  # the state may trail the frame
         rig.say("estop 0")
         assert rig.stays_neutral(0.3)  # released, not re-enabled
         rig.say("enable 0")
