@@ -21,8 +21,8 @@ class PassivityConfig:
     tau_0r_nm: float = 0.57  # T_r = 1 at the motor
     lever_m: float = 0.15  # motor torque → force at the handle
     min_speed_mps: float = 1e-4  # below, no damping can act (α would be unbounded)
-    reserve_j: float = 0.1  # the port may run this far below zero before the damper acts
-    refill_w: float = 0.02  # and a deficit refills at this rate: what the hand's own damping takes
+    reserve_j: float = 0.02  # the port may run this far below zero before the damper acts
+    refill_w: float = 0.01  # and a deficit refills at this rate: what the hand's own damping takes
 
     def __post_init__(self) -> None:
         for name in ("tau_0r_nm", "lever_m", "min_speed_mps"):
