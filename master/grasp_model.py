@@ -10,7 +10,9 @@ of the glove and of the object between the forks, learnt online from the states:
   acts. When a contact is first measured, the commands sent before it are dropped from the sum:
   the master asks for the slave's grasp guard, which holds them at the contact. In free motion
   d̂ = d: there is nothing to feel ahead, and Fig. 5's d* must be where the contact began;
-- the object: where the contact began, the deepest squeeze measured and the force excess there,
+- the object, once ``confirm_states`` states in a row show the contact (a single state past f_pre
+  in free motion is noise, rendered as measured and never remembered): where it began, the
+  deepest squeeze measured and the force excess there,
   e = f_s − f_pre(ẏ_s) (Eq. 4: what the object adds to free motion), and its local stiffness
   k = −∂e/∂d. It is kept while the glove is held on the object (by the guard, or the operator:
   held still, a soft object's static force falls below f_pre, which must not end the grasp) and
@@ -19,11 +21,12 @@ of the glove and of the object between the forks, learnt online from the states:
 
 The predicted excess: ê = e + k·(d − d̂) closing further than measured, and at least the deepest
 squeeze's excess (plus k beyond it) once d̂ is past it; without an object ê = e, the measurement.
-The master runs the reaction law (Eq. 2–6, Fig. 5) every cycle on d̂ and f̂_s = f_pre(ẏ_s) + ê,
-so the operator feels the squeeze as they make it. Each state re-anchors the prediction; the
-excess rendered follows ê at most ``max_rate_n_per_s``, so a correction never jumps, and a
-measurement that disagrees wins within |ê − e| / max_rate (under 0.5 s over the whole force range). A
-contact is first felt from a measured state: before one, the model predicts only motion.
+The master runs the reaction law (Eq. 2–6, Fig. 5) every cycle on d̂ and f̂_s = f_s + (ê − e), so
+the operator feels the squeeze as they make it. Each state re-anchors the prediction; what the
+model adds to the measurement, ê − e, is rendered at most ``max_rate_n_per_s`` from one cycle to
+the next, so a correction never jumps, and a measurement that disagrees wins within
+(ê − e) / max_rate (under 0.5 s over the whole force range). Without an object it adds nothing:
+free motion is rendered exactly as measured, and a contact is first felt from a measured state.
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ class ModelConfig:
     reopen_m: float = 0.005  # the glove this far open of the contact: the object is let go
     pass_through_m: float = 0.03  # closing this far past the deepest squeeze, moving, no force: no object
     moving_mps: float = 0.005  # piston speed that counts as moving
+    confirm_states: int = 3  # consecutive states in contact before the model holds an object (a blip is noise)
     max_rate_n_per_s: float = 40_000.0  # bound on the rendered force excess's change
 
     def __post_init__(self) -> None:
@@ -54,13 +58,14 @@ class ModelConfig:
                      "pass_through_m", "moving_mps"):
             require(getattr(self, name) > 0.0, f"{name} must be > 0")
         require(0.0 < self.learn <= 1.0, "learn must be in (0, 1]")
+        require(self.confirm_states >= 1, "confirm_states must be >= 1")
 
 
 @dataclass(frozen=True, slots=True)
 class Prediction:
     d_m: float  # d̂
-    f_s_n: float  # the force rendered: f_pre(ẏ_s) + the rate-bounded excess
-    excess_n: float  # the rate-bounded excess rendered over f_pre
+    f_s_n: float  # the force rendered: the measured one and what the model adds to it
+    added_n: float  # what the model adds, rate-bounded
     f_measured_n: float
     d_measured_m: float
     age_s: float  # of the measurement the prediction stands on
@@ -90,7 +95,8 @@ class GraspModel:
         self._meas_rx_s = 0.0
         self._rate_ref: tuple[float, float, float] | None = None  # (t, d, Y_m applied)
         self._stiff_ref: tuple[float, float] | None = None  # (d, e)
-        self._excess: float | None = None  # rendered
+        self._added = 0.0  # the force the model adds to the measurement, rendered (rate-bounded)
+        self._in_contact = 0  # consecutive states in contact
 
     def on_command(self, seq: int, y_m: float, dt_s: float) -> None:
         self._cmds.append((seq, y_m, dt_s))
@@ -121,8 +127,11 @@ class GraspModel:
         y_applied = self._applied[1] if self._applied[0] == cmd_seq else None
         f_pre = float(law.f_pre_n(ydot_s_mps, self.law.f_pre, self.law, f_s_n))
         excess = f_s_n - f_pre
-        if float(law.overall_gain(f_s_n, f_pre, self.law)) > 0.0 and f_s_n > 0.0:
-            self._squeezed(d_m, excess)
+        contact = float(law.overall_gain(f_s_n, f_pre, self.law)) > 0.0 and f_s_n > 0.0
+        self._in_contact = self._in_contact + 1 if contact else 0
+        if contact:
+            if self.object is not None or self._in_contact >= self.cfg.confirm_states:
+                self._squeezed(d_m, excess)  # (before that, rendered as measured)
         elif self.object is not None and self._left(d_m, ydot_s_mps):
             self.object, self._stiff_ref, self.stiffness_n_per_m = None, None, 0.0
         elif self.object is None and y_applied is not None:
@@ -177,11 +186,14 @@ class GraspModel:
                 e_hat = e + k * (d - d_hat)
             if d_hat <= obj.deepest_m:
                 e_hat = max(e_hat, obj.excess_n + k * (obj.deepest_m - d_hat))
+        # Only what the model adds to the measurement is rate-bounded: the measurement itself passes
+        # as improved control would render it, so free motion stays exactly as measured.
         step = self.cfg.max_rate_n_per_s * dt_s
-        prev = self._excess if self._excess is not None else e_hat
-        self._excess = float(np.clip(e_hat, prev - step, prev + step))
-        f_render = float(np.clip(f_pre + self._excess, self.law.f_c_max_n, self.law.f_e_max_n))
-        return Prediction(d_hat, f_render, self._excess, f, d, now_s - self._meas_rx_s, k, obj is not None)
+        self._added = float(np.clip(e_hat - e, self._added - step, self._added + step))
+        f_render = f + self._added
+        if self._added:  # the model's force stays within what the cylinder can drive
+            f_render = float(np.clip(f_render, self.law.f_c_max_n, self.law.f_e_max_n))
+        return Prediction(d_hat, f_render, self._added, f, d, now_s - self._meas_rx_s, k, obj is not None)
 
     @property
     def measured_ydot_mps(self) -> float:

@@ -30,11 +30,22 @@ def test_the_closing_rate_is_learnt_and_in_contact_the_unseen_commands_predict_t
     assert math.isclose(model.rate_m_per_s, -0.3, rel_tol=0.05)
     p = model.predict(0.6, DT)
     assert p.d_m == d and not p.contact and math.isclose(p.f_s_n, 2000.0)  # free motion: nothing ahead
-    model.on_state(0.6, 0.5, 49, d, 6000.0, -0.05)  # a contact: the commands before it are the guard's
+    for _ in range(ModelConfig().confirm_states):  # a contact, confirmed: the commands before it are the guard's
+        model.on_state(0.6, 0.5, 49, d, 6000.0, -0.05)
     for seq in range(60, 70):  # ten commands of Y_m 0.5 for 10 ms each, not seen yet
         model.on_command(seq, 0.5, DT)
     p = model.predict(0.7, DT)
     assert p.contact and math.isclose(d - p.d_m, 0.3 * 0.5 * 0.1, rel_tol=0.1)  # 15 mm further
+
+
+def test_a_blip_past_f_pre_is_not_an_object():
+    model = GraspModel(LAW)
+    d = free_closing(model)
+    model.on_state(0.6, 0.6, 50, d, 6000.0, -0.05)  # one state in contact, then free motion again
+    for k in range(1, 10):
+        model.on_state(0.6 + k * DT, 0.6 + k * DT, 50 + k, d - 0.002 * k, 2000.0, 0.05)
+        p = model.predict(0.6 + k * DT, DT)
+        assert not p.contact and p.f_s_n == 2000.0
 
 
 def test_a_measured_contact_is_remembered_while_the_glove_is_held_and_let_go_when_it_reopens():
@@ -73,7 +84,7 @@ def test_a_measured_contact_is_remembered_while_the_glove_is_held_and_let_go_whe
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(st.floats(-1, 1), st.floats(-0.135, 0.76), st.floats(-8000, 12000),
                           st.floats(-0.2, 0.2), st.booleans()), min_size=2, max_size=200))
-def test_the_rendered_force_excess_never_jumps(events):
+def test_what_the_model_adds_never_jumps(events):
     cfg = ModelConfig()
     model = GraspModel(LAW, cfg)
     previous = None
@@ -84,9 +95,11 @@ def test_the_rendered_force_excess_never_jumps(events):
         p = model.predict(i * DT, DT)
         if p is None:
             continue
-        if previous is not None:  # the excess over f_pre is what T, and so the torque, is made of
-            assert abs(p.excess_n - previous) <= cfg.max_rate_n_per_s * DT + 1e-6
-        previous = p.excess_n
+        if previous is not None:
+            assert abs(p.added_n - previous) <= cfg.max_rate_n_per_s * DT + 1e-6
+        previous = p.added_n
+        if not p.contact and p.added_n == 0.0:  # no object, nothing added: the measurement, exactly
+            assert p.f_s_n == p.f_measured_n
 
 
 @settings(max_examples=100, deadline=None)
