@@ -12,9 +12,9 @@ of the glove and of the object between the forks, learnt online from the states:
   d̂ = d: there is nothing to feel ahead, and Fig. 5's d* must be where the contact began;
 - the object, once ``confirm_states`` states in a row show the contact (a single state past f_pre
   in free motion is noise, rendered as measured and never remembered): where it began, the
-  deepest squeeze measured and the force excess there,
-  e = f_s − f_pre(ẏ_s) (Eq. 4: what the object adds to free motion), and its local stiffness
-  k = −∂e/∂d. It is kept while the glove is held on the object (by the guard, or the operator:
+  deepest squeeze measured and the force excess there, e = f_s − f_pre(ẏ_s) (Eq. 4: what the
+  object adds to free motion), and its local stiffness k = −∂e/∂d, learnt from the states in
+  contact. It is kept while the glove is held on the object (by the guard, or the operator:
   held still, a soft object's static force falls below f_pre, which must not end the grasp) and
   forgotten when the measurement says it is gone: the glove reopened past the contact, or
   closing on well past the deepest squeeze with no force.
