@@ -9,10 +9,11 @@ from pathlib import Path
 
 from common.config import ConfigError, dump_toml, from_mapping, load_toml, to_mapping
 from common.law_config import ControlLawConfig
+from master.controls import CONTROL_HELP, CONTROLS
 from teleforce.configs import COMMAND_TABLES, apply_command_options, law_config, merge_file_lists
 from teleforce.identify.cli import add_parsers as add_identify_parsers
 from teleforce.identify.cli import add_plant_flag, add_scenario_flag, scenario_config
-from teleforce.roles import CONTROL_HELP, CONTROLS, add_role_parsers
+from teleforce.roles import add_role_parsers
 
 DESCRIPTION = """\
 teleforce: force-feedback teleoperation for hydraulic construction robots.
@@ -65,8 +66,6 @@ def _floats(text: str) -> list[float]:
 
 
 def _cmd_experiment_latency(args: argparse.Namespace) -> int:
-    from teleforce.experiments.latency_sim import CONTROLS
-
     known = tuple(CONTROLS)
     unknown = [c for c in args.control if c not in known]
     if unknown or not args.control:

@@ -17,11 +17,9 @@ from pathlib import Path
 
 from common.keys import DEFAULT_MACHINE, Keys
 from common.transport import ZenohConfig
+from master.controls import CONTROL_HELP, CONTROLS
 from teleforce.identify.cli import add_plant_flag
 
-CONTROLS = ("conventional", "improved", "guarded", "mediated")
-CONTROL_HELP = ("guarded: improved, with the slave's grasp guard; mediated: guarded, with T_r from the master's "
-                "local grasp model and a passivity controller on the stick")
 DEFAULT_SLAVE_ENDPOINT = "tcp/127.0.0.1:7447"
 LOCAL_LISTEN = "tcp/127.0.0.1:0"
 
@@ -125,7 +123,8 @@ def cmd_slave(args: argparse.Namespace) -> int:
     cfg = SlaveConfig(slave_id=args.id, rate_hz=args.rate_hz, cmd_timeout_s=args.cmd_timeout_s,
                       rtt_stop_budget_ms=args.rtt_budget_ms, swing_ramp_s=args.swing_ramp_s,
                       owner_timeout_s=args.owner_timeout_s, takeover_by=tuple(args.takeover_by or ()),
-                      law=law_config(args.config), guard=GuardConfig(past_contact_m=args.guard_past_contact_m, creep=args.guard_creep))
+                      law=law_config(args.config),
+                      guard=GuardConfig(past_contact_m=args.guard_past_contact_m, creep=args.guard_creep))
     run_slave(cfg, zenoh_config(args, listens=True), can_config(args), Keys(args.machine), _stop_on_signals(),
               stats_path=args.stats)
     return 0
@@ -143,16 +142,17 @@ def cmd_master(args: argparse.Namespace) -> int:
 
     _logging(args, "master")
     law = law_config(args.config)
+    guard = mediated = False
     if args.control:
-        law = replace(law, mode="improved" if args.control in ("guarded", "mediated") else args.control)
+        mode, guard, mediated = CONTROLS[args.control]
+        law = replace(law, mode=mode)
     from master.latency_policy import LatencyPolicyConfig
 
     policy = LatencyPolicyConfig(warn_ms=args.rtt_warn_ms, guard_ms=args.rtt_guard_ms, degrade_ms=args.rtt_degrade_ms,
                                  stop_ms=args.rtt_stop_ms, degrade_scale=args.degrade_scale,
                                  trend_horizon_s=args.rtt_trend_s)
     cfg = MasterConfig(master_id=args.id, rate_hz=args.rate_hz, state_timeout_s=args.state_timeout_s, law=law,
-                       latency=policy, guard=args.control in ("guarded", "mediated"),
-                       mediated=args.control == "mediated")
+                       latency=policy, guard=guard, mediated=mediated)
     if args.operator == "lines":
         from master.operator import LineDevice
 

@@ -28,6 +28,7 @@ from common.glove import normalised_distance
 from common.impairment import Channel, Impairment, Schedule
 from common.latency import LinkMonitor
 from master.arm_model import ArmConfig, ArmModel, PassivityObserver, oscillation_energy
+from master.controls import CONTROLS
 from master.grasp_model import GraspModel
 from master.passivity import PassivityConfig, PassivityController
 from common.law_config import ControlLawConfig
@@ -39,9 +40,6 @@ from slave.safety import RUNNING, SafetyLatch
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
 from slave.sim.machine import MachineConfig, SimulatedMachine
 
-# control → (the law's mode, the slave's grasp guard, the master's local model and TDPA)
-CONTROLS = {"conventional": ("conventional", False, False), "improved": ("improved", False, False),
-            "guarded": ("improved", True, False), "mediated": ("improved", True, True)}
 PERIOD_S = 0.01
 CMD_TIMEOUT_S = 0.1
 STATE_TIMEOUT_S = 0.1
