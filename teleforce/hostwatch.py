@@ -16,7 +16,7 @@ import threading
 import time
 from dataclasses import dataclass
 
-from teleforce.launch import may_raise_priority
+from teleforce.launch import NICE, niced
 
 PERIOD_S = 0.002
 FREEZE_MS = 25.0  # a sleeper at nice −10 that wakes this late was not scheduled: the host froze
@@ -27,18 +27,12 @@ class Freeze:
     end_s: float  # time.monotonic() at waking
     gap_ms: float
 
-    @property
-    def start_s(self) -> float:
-        return self.end_s - self.gap_ms / 1e3
-
 
 class HostWatch:
     """Starts the sleeper; ``worst_since(t)`` is the longest freeze that ended after ``t``."""
 
     def __init__(self, freeze_ms: float = FREEZE_MS) -> None:
-        argv = [sys.executable, "-m", "teleforce.hostwatch", str(freeze_ms)]
-        if may_raise_priority(-10):
-            argv = ["nice", "-n", "-10", *argv]
+        argv = niced([sys.executable, "-m", "teleforce.hostwatch", str(freeze_ms)], NICE["slave"])
         self._proc = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
         self.freezes: list[Freeze] = []
         self._lock = threading.Lock()

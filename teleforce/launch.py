@@ -27,10 +27,13 @@ def may_raise_priority(nice: int) -> bool:
     return soft == resource.RLIM_INFINITY or 20 - soft <= os.nice(0) + nice
 
 
+def niced(argv: list[str], nice: int) -> list[str]:
+    """``argv`` run at ``nice`` (relative to this process) where permitted, else as it is."""
+    if nice == 0 or (nice < 0 and not may_raise_priority(nice)) or not shutil.which("nice"):
+        return argv
+    return ["nice", "-n", str(nice), *argv]
+
+
 def role_argv(role: str, *args: str) -> list[str]:
     """``teleforce ROLE ARGS`` as a command line, niced as the role asks where permitted."""
-    nice = NICE.get(role, 0)
-    if nice < 0 and not may_raise_priority(nice):
-        nice = 0
-    prefix = ["nice", "-n", str(nice)] if nice and shutil.which("nice") else []
-    return [*prefix, *CLI, role, *args]
+    return niced([*CLI, role, *args], NICE.get(role, 0))
