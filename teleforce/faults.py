@@ -144,10 +144,8 @@ class Rig:
         self.notes: list[str] = []
         self.bus = Bus(out / "can.jsonl")
         if fault.path == "router":
-            self.start("router", "router", ["router", "--listen", f"tcp/{self.addr['router']}:{SLAVE_PORT}"])
-            deadline = time.monotonic() + 15.0  # clients give up on a router that is not listening yet
-            while "listening" not in (out / "router.log").read_text() and time.monotonic() < deadline:
-                time.sleep(0.05)
+            self.procs["router"] = lab.start_router("router", ["--listen", f"tcp/{self.addr['router']}:{SLAVE_PORT}"],
+                                                    out / "router.log")
         self.start_slave()
         self.start("sim", "machine", ["sim", "--no-zenoh", *(["--plant", str(plant)] if plant else [])])
         self.start("canlog", "machine", ["canlog", "--out", str(out / "can.jsonl")])

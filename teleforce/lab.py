@@ -14,11 +14,12 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from teleforce.launch import role_argv
+from teleforce.launch import ENV, role_argv
 
 
 def can_create_namespaces() -> tuple[bool, str]:
@@ -120,11 +121,21 @@ class Lab:
         """``teleforce ARGS`` inside ``host``'s namespace at the role's priority, output to ``log``."""
         return self.spawn(host, role_argv(*args), log, stdin)
 
+    def start_router(self, host: str, args: list[str], log: Path, timeout_s: float = 15.0) -> subprocess.Popen:
+        """``teleforce router ARGS`` in ``host``, returned once it listens: a client that finds no router
+        listening gives up, so clients start after this."""
+        proc = self.start(host, ["router", *args], log)
+        deadline = time.monotonic() + timeout_s
+        while "listening" not in log.read_text():
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"the router on {host} is not listening after {timeout_s:g} s (log: {log})")
+            time.sleep(0.05)
+        return proc
+
     def spawn(self, host: str, argv: list[str], log: Path, stdin=None) -> subprocess.Popen:
         """Any program inside ``host``'s namespace, output to ``log``; killed when the lab closes."""
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         fh = open(log, "w")
         proc = subprocess.Popen(["ip", "netns", "exec", self.hosts[host], *argv], stdout=fh,
-                                stderr=subprocess.STDOUT, stdin=stdin, env=env, text=True)
+                                stderr=subprocess.STDOUT, stdin=stdin, env=ENV, text=True)
         self.procs.append(proc)
         return proc

@@ -108,15 +108,13 @@ def test_demo_scenario_through_two_routers_in_client_mode_with_mtls(tmp_path):
         b_wan, b_site = lab.on("router_b", "wan"), lab.on("router_b", "machine_site")
         pki = make_pki(tmp_path, f"master={lab.address['operator']}", f"slave={lab.address['machine']}",
                        f"router@site_a={a_op},{a_wan}", f"router@site_b={b_wan},{b_site}")
-        router = ["router", "--zenoh-config", str(ZENOH / "router-tls.json5"), "--access-control", str(ACL)]
-        lab.start("router_a", [*router, "--tls-dir", str(pki / "site_a"), "--listen", f"tls/{a_op}:7447",
-                               "--listen", f"tls/{a_wan}:7447", "--connect", f"tls/{b_wan}:7447"],
-                  tmp_path / "router_a.log")
-        lab.start("router_b", [*router, "--tls-dir", str(pki / "site_b"), "--listen", f"tls/{b_wan}:7447",
-                               "--listen", f"tls/{b_site}:7447", "--connect", f"tls/{a_wan}:7447"],
-                  tmp_path / "router_b.log")
-        # clients give up on a router that is not listening yet: start them once both are
-        wait_for(lambda: all("listening" in log(tmp_path, r) for r in ("router_a", "router_b")), 15, "the routers")
+        router = ["--zenoh-config", str(ZENOH / "router-tls.json5"), "--access-control", str(ACL)]
+        lab.start_router("router_a", [*router, "--tls-dir", str(pki / "site_a"), "--listen", f"tls/{a_op}:7447",
+                                      "--listen", f"tls/{a_wan}:7447", "--connect", f"tls/{b_wan}:7447"],
+                         tmp_path / "router_a.log")
+        lab.start_router("router_b", [*router, "--tls-dir", str(pki / "site_b"), "--listen", f"tls/{b_wan}:7447",
+                                      "--listen", f"tls/{b_site}:7447", "--connect", f"tls/{a_wan}:7447"],
+                         tmp_path / "router_b.log")
         client_slave = ["--zenoh-config", str(ZENOH / "client-slave-tls.json5"), "--tls-dir", str(pki / "slave"),
                         "--connect", f"tls/{b_site}:7447"]
         lab.start("machine", ["slave", *client_slave], tmp_path / "slave.log")

@@ -13,7 +13,7 @@ from datetime import datetime
 
 import pytest
 
-from conftest import engage, finish, say, wait_for  # noqa: F401
+from conftest import engage, finish, say  # noqa: F401
 from teleforce.lab import Lab, can_create_namespaces
 
 ok, why = can_create_namespaces()
@@ -110,10 +110,8 @@ def test_three_hosts_through_a_zenoh_router_in_client_mode(tmp_path):
 
     with Lab(subnet=80, router=True) as lab:
         a = lab.address
-        lab.start("router", ["router", "--listen", f"tcp/{a['router']}:{SLAVE_PORT}", "--listen",
-                             f"tcp/{a['router_machine_side']}:{SLAVE_PORT}"], tmp_path / "router.log")
-        # a client gives up on a router that is not listening yet
-        wait_for(lambda: "listening" in (tmp_path / "router.log").read_text(), 15, "the router")
+        lab.start_router("router", ["--listen", f"tcp/{a['router']}:{SLAVE_PORT}", "--listen",
+                                    f"tcp/{a['router_machine_side']}:{SLAVE_PORT}"], tmp_path / "router.log")
         lab.start("machine", ["slave", "--mode", "client", "--connect", f"tcp/{a['router_machine_side']}:{SLAVE_PORT}"],
                   tmp_path / "slave.log")
         lab.start("machine", ["sim", "--no-zenoh"], tmp_path / "sim.log")
