@@ -61,6 +61,11 @@ class GraspClassifier:
         self._zero_since_s: float | None = None
         self._conv: deque[tuple[float, float]] = deque()  # (t_s, T_r,conv) of the grasp's recent cycles
 
+    @property
+    def zero_since_s(self) -> float | None:
+        """When T last fell to 0 within the current grasp (None: T > 0, or no grasp)."""
+        return self._zero_since_s
+
     def update(self, t_s: float, gain: float, d_m: float, f_s_n: float,
                t_r_conv_unit: float) -> Classification:
         """Advance one cycle: ``gain`` is T, ``t_r_conv_unit`` is T_r,conv with k_tm = 1."""

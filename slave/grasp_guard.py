@@ -51,25 +51,21 @@ class GraspGuard:
         self.contact_seq: int | None = None  # the first state that showed the current contact
         self.d_star_m = float("nan")
         self.held = 0  # cycles the guard held a closing (a figure for reports)
-        self._free_since_s: float | None = None  # when T last became 0 within a contact
         self._d_free_m = float("nan")  # d in the last cycle with T = 0
 
     def observe(self, t_s: float, state_seq: int, ydot_s_mps: float, f_s_n: float, d_m: float) -> None:
         """This cycle's sensor data, and the seq of the state that will carry them."""
         f_pre = float(law.f_pre_n(ydot_s_mps, self._law.f_pre, self._law, f_s_n))
         gain = float(law.overall_gain(f_s_n, f_pre, self._law))
+        paused_since = self._classifier.zero_since_s  # T = 0 within the contact since (None: it is not)
         c = self._classifier.update(t_s, gain, d_m, f_s_n, 0.0)
         if c.object_class is ObjectClass.NONE:
             self.contact_seq = None
         elif self.contact_seq is None:
             self.contact_seq, self.d_star_m = state_seq, c.d_star_m
-        elif gain > 0.0 and self._free_since_s is not None and t_s - self._free_since_s >= self.cfg.new_contact_after_s:
+        elif gain > 0.0 and paused_since is not None and t_s - paused_since >= self.cfg.new_contact_after_s:
             self.contact_seq, self.d_star_m = state_seq, self._d_free_m
-        if gain > 0.0:
-            self._free_since_s = None
-        else:
-            if self._free_since_s is None:
-                self._free_since_s = t_s
+        if gain <= 0.0:
             self._d_free_m = d_m
 
     def holds(self, y_m: float, cmd_state_seq: int, d_m: float) -> bool:
