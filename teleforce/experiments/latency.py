@@ -158,7 +158,7 @@ def _plots(out: Path, results: list[dict], traces: dict, controls: list[str], tr
 def _report(out: Path, results: list[dict], plots: list[str], controls: list[str], jitter_ms: float,
             loss_pct: float, trials: int, rtt_budget_ms: float, wall_s: float,
             mode: str = "simulated time; the paper's scenario with the operator's hand–stick model",
-            notes: list[str] = ()) -> None:
+            notes: tuple[str, ...] = ()) -> None:
     delays = sorted({r["delay_ms"] for r in results})
     lines = ["# Latency sweep", "",
              f"{mode[0].upper() + mode[1:]}; added round-trip "
@@ -166,8 +166,8 @@ def _report(out: Path, results: list[dict], plots: list[str], controls: list[str
              f"(Gaussian, clipped at −2σ); loss {loss_pct:g} % per message; {trials} trial(s) per condition; "
              f"the slave's RTT stop budget {rtt_budget_ms:g} ms. Swept in {wall_s:.1f} s of wall time.", "",
              "| delay (ms) | control | RTT p50 (ms) | foam compression when felt (cm) | foam felt | foam k_tm | "
-             "oscillation power | "
-             "passivity min (J) | TDPA dissipated (J) | fail-safe trips | guard holds (cycles) | scenario completed |",
+             "oscillation power | passivity min (J) | TDPA dissipated (J) | fail-safe trips | guard holds (cycles) | "
+             "scenario completed |",
              "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for d in delays:
         for control in controls:

@@ -144,9 +144,9 @@ def run_live_sweep(out: Path, delays_ms: list[float], controls: list[str], trial
                         f"{r['host_freezes']} freeze(s)" for r in results)
     _report(out, results, plots, controls, jitter_ms, loss_pct, trials, rtt_budget_ms, time.monotonic() - started,
             mode="live: real processes on two namespace hosts, the Zenoh link through teleforce relay",
-            notes=[f"Freezes of the host itself of {STALL_MS:g} ms or more (`teleforce.hostwatch`; the slave's "
+            notes=(f"Freezes of the host itself of {STALL_MS:g} ms or more (`teleforce.hostwatch`; the slave's "
                    f"loop_stall and the valve drivers' timeout are 50 ms) beside the fail-safe trips, per run: "
-                   f"{freezes}."])
+                   f"{freezes}.",))
     return results
 
 
