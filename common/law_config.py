@@ -27,7 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from common.config import finite, require
+from common.config import bounded, check_bounds, finite, require
 
 Mode = Literal["conventional", "improved"]
 
@@ -65,7 +65,9 @@ class ControlLawConfig:
     t_g: float = 0.04  # target torque of the soft-object gain, Eq. 6
     d_t_m: float = 0.02  # closing beyond d* that marks a soft object
     f_st_n: float = 2000.0  # force rise beyond f_s* that marks a hard object
-    k_p: float = 1.0  # velocity-error gain K_p (non-dimensional)
+    # velocity-error gain K_p (non-dimensional); the paper gives none, so it is identified with the
+    # plant from the conventional run (paper-targets.toml; prior 1)
+    k_p: float = bounded(1.69, 0.0, 20.0)
     y_0m_m: float = 0.06  # standard joystick displacement
     y_0s_m: float = 0.3  # standard piston displacement
     ydot_0s_mps: float = 0.1  # standard piston velocity
@@ -80,6 +82,7 @@ class ControlLawConfig:
     noticeable_torque: Literal["step", "literal"] = "step"
 
     def __post_init__(self) -> None:
+        check_bounds(self)
         for name in ("f_e_max_n", "f_c_max_n", "tau_0r_nm", "t_s", "t_g", "d_t_m", "f_st_n", "k_p",
                      "y_0m_m", "y_0s_m", "ydot_0s_mps", "release_hold_s", "eq6_average_s", "k_f_nm_per_n", "rest_band_mps"):
             finite(getattr(self, name), name)

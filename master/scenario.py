@@ -10,7 +10,7 @@ the plant (``MachineConfig.objects``); ``PAPER_OBJECT_WIDTHS_M`` are the default
 
 One scenario parameter is the operator's, not the machine's: ``grasp_stick``, the stick level
 at which they close on an object until they feel it (C1–C3); the stepwise squeeze (C4) keeps
-its own steps. The paper says only that the grasp was slow; it is the same for both controls. Its default, 0.52,
+its own steps. The paper says only that the grasp was slow; it is the same for both controls. Its default, 0.294,
 is what the identification of the paper's machine from its conventional run found
 (``teleforce identify --targets``, docs/identification/; its prior was 0.3).
 """
@@ -23,7 +23,7 @@ from common.classifier import ObjectClass
 from common.config import bounded, check_bounds
 from master.operator_sim import FreeMotion, GraspUntilFelt, Gesture, Hold, MoveTo, StepwiseSqueeze
 
-PAPER_OBJECT_WIDTHS_M = {"concrete": 0.20, "tyre": 0.344, "foam": 0.16}
+PAPER_OBJECT_WIDTHS_M = {"concrete": 0.20, "tyre": 0.349, "foam": 0.16}
 GRASPS = {"C1": "concrete", "C2": "tyre", "C3": "foam", "C4": "foam_stepwise"}
 TIMELINE_COLUMNS = ("control", "object", "phase", "t_s", "Y_m", "y_s_m", "ydot_s_mps", "f_s_n", "f_pre_n",
                     "T", "T_r", "k_tm", "d_m", "D", "object_class")
@@ -32,7 +32,7 @@ OPEN_D_M = 0.70  # open enough to swap objects
 
 @dataclass(frozen=True, slots=True)
 class ScenarioConfig:
-    grasp_stick: float = bounded(0.52, 0.05, 1.0)  # Y_m while grasping (C1–C3): identified; prior 0.3
+    grasp_stick: float = bounded(0.294, 0.05, 1.0)  # Y_m while grasping (C1–C3): identified; prior 0.3
 
     def __post_init__(self) -> None:
         check_bounds(self)

@@ -3,7 +3,8 @@
 Position-velocity control: the joystick's Y_m is a piston velocity reference
 ẏ_s,ref = Y_m·ẏ_0s. The servo turns it into a spool command by feed-forward (the valve's nominal
 free speed per direction) plus PI feedback on the estimated velocity, with the spool's overlap
-compensated and the integrator clamped (no wind-up against an end stop or a hard object).
+compensated and the integrator clamped and held while the valve is saturated (no wind-up
+against an end stop, a hard object or a speed the machine cannot reach).
 A reference inside the neutral band gives exactly 0, a neutral valve: a centred joystick must
 lock the cylinder, never leave it creeping on an integrator's remainder.
 """
@@ -56,10 +57,15 @@ class VelocityServo:
             return 0.0
         ref = max(-1.0, min(1.0, y_m)) * cfg.ydot_0s_mps
         error = ref - ydot_s_mps
-        limit = cfg.integral_limit
-        self._integral = max(-limit, min(limit, self._integral + cfg.ki_per_m * error * dt_s))
         free = cfg.free_speed_expand_mps if ref > 0.0 else cfg.free_speed_contract_mps
-        u = ref / free + cfg.kp_per_mps * error + self._integral
+        u_p = ref / free + cfg.kp_per_mps * error
+        # Conditional integration: while the valve is already fully open in the error's direction
+        # (a reference the machine cannot reach) the integrator holds, so it has nothing to
+        # unwind when the operator slows down, and the piston does not run on past the command.
+        if not (abs(u_p + self._integral) >= 1.0 and error * (u_p + self._integral) > 0.0):
+            limit = cfg.integral_limit
+            self._integral = max(-limit, min(limit, self._integral + cfg.ki_per_m * error * dt_s))
+        u = u_p + self._integral
         if u * ref <= 0.0:
             return 0.0  # never drive against the commanded direction: stop instead
         u = math.copysign(cfg.spool_overlap + (1.0 - cfg.spool_overlap) * min(abs(u), 1.0), u)

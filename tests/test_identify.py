@@ -103,9 +103,9 @@ def test_identify_targets_reproduces_the_shipped_paper_plant(tmp_path):
         want = value_of(shipped, p["name"])
         sigma = p["sigma_rel"] if p["sigma_rel"] is not None else math.inf
         assert abs(math.log(p["value"] / want)) <= max(sigma, 1e-9), (p["name"], p["value"], want)
-    # Every reported figure but the tyre's force when felt lands within its tolerance (README).
+    # Every reported figure lands within its tolerance (README).
     outside = [r["label"] for r in report["residuals"] if not r["within"]]
-    assert outside == ["tyre, when felt: f_s'"], outside
+    assert outside == [], outside
 
 
 def test_round_trip_identifies_a_recorded_machine(tmp_path):

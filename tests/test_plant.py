@@ -22,9 +22,13 @@ def _steady(machine: SimulatedMachine, spool: float, seconds: float = 0.4) -> No
     machine.advance(seconds)
 
 
-@pytest.mark.parametrize("spool", [0.1, 0.3, 0.6, 1.0, -0.1, -0.3, -0.6, -1.0])
-def test_free_motion_force_stays_under_f_pre(spool):
-    m = SimulatedMachine()
+# The identified machine's glove sits on an open-centre circuit, whose pump pressure at a small
+# opening does not break the piston free (test below): it moves from about 0.3 closing, 0.5 opening.
+@pytest.mark.parametrize("plant,spool", [
+    *((None, u) for u in (0.4, 0.6, 1.0, -0.6, -1.0)),
+    *(("textbook", u) for u in (0.1, 0.3, 0.6, 1.0, -0.1, -0.3, -0.6, -1.0))])
+def test_free_motion_force_stays_under_f_pre(plant, spool):
+    m = SimulatedMachine(MachineConfig() if plant == "textbook" else None)
     m.states[GLOVE] = hy.CylinderState(y_m=0.12)
     _steady(m, spool)
     s = m.states[GLOVE]
@@ -32,6 +36,26 @@ def test_free_motion_force_stays_under_f_pre(spool):
     f_pre = float(law.f_pre_n(s.v_mps, LAW.f_pre, LAW, f_s))
     assert abs(s.v_mps) > 0.003 and math.copysign(1, s.v_mps) == math.copysign(1, spool)
     assert abs(f_s) < abs(f_pre) - 150.0  # a margin for sensor noise, as the paper's offset
+
+
+def test_open_centre_pushes_with_a_force_that_grows_with_the_opening():
+    """The glove against an end stop: its stall force rises with the spool on the open-centre
+    machine (P_0/(1 − u)², up to the relief), and is the relief's at any opening on the closed-centre one."""
+    def stall_n(plant, spool):
+        m = SimulatedMachine(plant)
+        m.states[GLOVE] = hy.CylinderState(y_m=m.cfg.glove.geometry.stroke_m)
+        _steady(m, spool, 0.3)
+        return m.driving_force_n(GLOVE)
+
+    open_centre = SimulatedMachine().cfg
+    assert open_centre.glove.pump_flow_m3ps > 0.0
+    forces = [stall_n(open_centre, u) for u in (0.2, 0.4, 0.6, 0.8)]
+    assert all(b > 1.3 * a for a, b in zip(forces, forces[1:])), forces
+    p0 = open_centre.glove.standby_pa
+    u = (0.4 - open_centre.glove.spool_overlap) / (1.0 - open_centre.glove.spool_overlap)
+    assert forces[1] == pytest.approx(open_centre.glove.geometry.a_c_m2 * p0 / (1.0 - u) ** 2, rel=0.05)
+    closed = [stall_n(MachineConfig(), u) for u in (0.2, 0.8)]
+    assert closed[0] == pytest.approx(closed[1], rel=0.02) and closed[0] > 10e3
 
 
 def test_free_motion_in_the_closed_loop_never_grasps():

@@ -8,6 +8,13 @@ Physics (a pure function of the state, stepped in simulated time):
   opening u > 0 the cap side connects to supply p_s and the rod side to tank p_t (u < 0 the other
   way round). Each land is a turbulent orifice, Q = K·|u|·√Δp (Merritt, *Hydraulic Control
   Systems*, 1967, ch. 3), so the flow depends on the spool opening and the pressure drop.
+* **Supply.** Either a constant pressure p_s (closed centre, ``pump_flow_m3ps`` = 0), or a mini
+  excavator's open-centre circuit: a fixed pump flow Q_p passes through the spool's centre to
+  tank, through an opening that closes as the spool opens (1 − |u|), so the pump pressure is
+  P = P_0·((Q_p − a·|ẏ|)/Q_p)²/(1 − |u|)² (P_0 the standby pressure at neutral), capped by the
+  relief p_s. At a small opening the pressure, and so the force the cylinder can push with, is
+  small: the piston slows under load until the opening grows, which is how an operator of such
+  a machine sees a load in its speed (the velocity term of paper Eq. 2).
 * **Oil.** Taken as incompressible: the piston velocity equals the flow over the area on each
   side. Eliminating the flows gives the pressures p_c = p_s − a_c²·ẏ|ẏ|/(K·u)²,
   p_r = p_t + a_r²·ẏ|ẏ|/(K·u)² (u > 0), and the valve's driving force
@@ -73,6 +80,11 @@ class CylinderParams:
     gravity_n: float = bounded(0.0, -1e5, 1e5)  # load force resisting extension at mid stroke (boom, arm)
     gravity_slope_n_per_m: float = bounded(0.0, -1e6, 1e6)  # its change per metre of stroke
     hold_back_pa: float = bounded(0.3e6, 0.0, 5e6)  # pressure left in the unloaded chamber when the valve locks
+    # Open centre: a fixed pump flow passes through the spool's centre to tank, so the pump
+    # pressure, and with it the force the cylinder can push with, grows with the opening.
+    # 0 gives the closed-centre valve on a constant pressure supply_pa.
+    pump_flow_m3ps: float = bounded(0.0, 0.0, 0.01)
+    standby_pa: float = bounded(0.5e6, 1e4, 5e6)  # pump pressure at neutral, all flow through the centre
     end_stop_n_per_m: float = bounded(5e7, 1e5, 1e10)
     end_stop_ns_per_m: float = bounded(2e5, 0.0, 1e8)
 
@@ -135,29 +147,55 @@ def step(p: CylinderParams, s: CylinderState, spool: float, load_n: float,
             p_r = (a_c * p_c - load_n) / a_r
         return CylinderState(s.y_m, 0.0, min(max(p_c, 0.0), p_max), min(max(p_r, 0.0), p_max))
 
-    f_u = a_c * p.supply_pa - a_r * p.tank_pa if u > 0.0 else a_c * p.tank_pa - a_r * p.supply_pa
     ku2 = (p.valve_k * u) ** 2
     r = (a_c**3 + a_r**3) / ku2
+    a_in = a_c if u > 0.0 else a_r  # the area the pump's flow enters
+    sign = 1.0 if u > 0.0 else -1.0
+    # Relief-limited (or closed-centre) branch: the pump side at supply_pa.
+    v = _solve(p, s, sign * (a_in * p.supply_pa) - sign * ((a_r if u > 0.0 else a_c) * p.tank_pa), r, 0.0,
+               load_n, load_n_per_m, load_ns_per_m, dt_s)
+    pump_pa = p.supply_pa
+    if p.pump_flow_m3ps > 0.0:
+        # Open-centre branch: the pump pressure is what the centre's remaining opening builds
+        # from the flow the cylinder does not take, P = P_0·((Q_p − a·|ẏ|)/Q_p)²/(1 − |u|)²,
+        # quadratic in ẏ, so the step stays a closed-form quadratic. The true pressure is the
+        # smaller of the two, and so is the velocity.
+        q = p.pump_flow_m3ps
+        a_oc = a_in * p.standby_pa / (q * (1.0 - min(abs(u), 0.999))) ** 2  # force per (m³/s)² of bypass flow
+        v_oc = _solve(p, s, sign * a_oc * q * q - sign * ((a_r if u > 0.0 else a_c) * p.tank_pa),
+                      r - a_oc * a_in * a_in, 2.0 * a_oc * q * a_in, load_n, load_n_per_m, load_ns_per_m, dt_s)
+        if v_oc is not None and (v is None or sign * v_oc < sign * v):
+            v = max(-q / a_in, min(q / a_in, v_oc))
+            pump_pa = min(p.supply_pa, a_oc / a_in * (q - a_in * abs(v)) ** 2 if sign * v > 0.0 else
+                          a_oc / a_in * q * q)
+    if v is None:
+        v = 0.0
+    y = s.y_m + v * dt_s
+    flow_term = v * abs(v) / ku2
+    if u > 0.0:
+        p_c = pump_pa - a_c * a_c * flow_term
+        p_r = p.tank_pa + a_r * a_r * flow_term
+    else:
+        p_c = p.tank_pa - a_c * a_c * flow_term
+        p_r = pump_pa + a_r * a_r * flow_term
+    return CylinderState(y, v, min(max(p_c, 0.0), p_max), min(max(p_r, 0.0), p_max))
+
+
+def _solve(p: CylinderParams, s: CylinderState, f_u: float, r: float, r1: float, load_n: float,
+           load_n_per_m: float, load_ns_per_m: float, dt_s: float) -> float | None:
+    """Velocity at the end of the step for a driving force f_u − r1·|ẏ| − r·ẏ|ẏ| (None: no root)."""
     push = p.mass_kg * s.v_mps + dt_s * (f_u - load_n)
     direction = 1.0 if push >= 0.0 else -1.0
     c2, c1, c0 = p.friction.expand_n if direction > 0.0 else p.friction.contract_n
     if abs(push) <= dt_s * c0:
-        v = 0.0  # stiction
-    else:
-        a2 = dt_s * (r + c2)
-        a1 = p.mass_kg + dt_s * (c1 + load_ns_per_m) + dt_s * dt_s * max(load_n_per_m, 0.0)
-        a0 = -(abs(push) - dt_s * c0)
-        w = (-a1 + math.sqrt(a1 * a1 - 4.0 * a2 * a0)) / (2.0 * a2)
-        v = direction * w
-    y = s.y_m + v * dt_s
-    flow_term = v * abs(v) / ku2
-    if u > 0.0:
-        p_c = p.supply_pa - a_c * a_c * flow_term
-        p_r = p.tank_pa + a_r * a_r * flow_term
-    else:
-        p_c = p.tank_pa - a_c * a_c * flow_term
-        p_r = p.supply_pa + a_r * a_r * flow_term
-    return CylinderState(y, v, min(max(p_c, 0.0), p_max), min(max(p_r, 0.0), p_max))
+        return 0.0  # stiction
+    a2 = dt_s * (r + c2)
+    a1 = p.mass_kg + dt_s * (c1 + r1 + load_ns_per_m) + dt_s * dt_s * max(load_n_per_m, 0.0)
+    a0 = -(abs(push) - dt_s * c0)
+    disc = a1 * a1 - 4.0 * a2 * a0
+    if disc < 0.0:
+        return None
+    return direction * (-2.0 * a0) / (a1 + math.sqrt(disc))  # the positive root, stable for any sign of a2
 
 
 def end_stop_load(p: CylinderParams, y_m: float) -> tuple[float, float, float]:

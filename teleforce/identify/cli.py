@@ -49,6 +49,9 @@ def _progress(line: str) -> None:
     print(f"\ridentify: {line}"[:160].ljust(160), end="", file=sys.stderr, flush=True)
 
 
+TARGET_STARTS = 64
+
+
 def _cmd_identify(args: argparse.Namespace) -> int:
     from teleforce.identify import run
 
@@ -58,10 +61,10 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         raise ConfigError("identify takes --targets or --from, not both")
     if args.targets is not None:
         report = run.from_targets(args.targets, args.out, args.plant, args.free, args.workers, args.max_iterations,
-                                  _progress)
+                                  _progress, TARGET_STARTS if args.starts is None else args.starts)
     else:
         report = run.from_recordings(args.recordings, args.out, args.plant, args.free, args.workers,
-                                     args.max_iterations, _progress)
+                                     args.max_iterations, _progress, args.starts or 0)
     print(file=sys.stderr)
     for p in report["parameters"]:
         sigma = "∞" if p["sigma_rel"] is None else f"{100 * p['sigma_rel']:.1f} %"
@@ -106,9 +109,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                             "for --from)")
     ident.add_argument("--free", type=_names, metavar="NAME,...",
                        help="parameters to fit, as paths into the plant (foam.e_pa, glove.valve_k, glove.friction "
-                            "scales the whole curve) or scenario.grasp_stick; the rest stay at the prior (default: "
+                            "scales the whole curve), scenario.grasp_stick or law.k_p; the rest stay at the prior (default: "
                             "the targets file's list, or for --from glove.valve_k,glove.friction)")
     ident.add_argument("--workers", type=int, metavar="N", help="parallel simulations (default: one per core)")
     ident.add_argument("--max-iterations", type=int, default=40, metavar="N",
                        help="most residual evaluations per pass of the optimiser (two passes; default 40)")
+    ident.add_argument("--starts", type=int, metavar="N",
+                       help="also try N spread start points (factors 1/5 to 5 of the priors) and descend from the "
+                            f"best: reported figures are a staircase with local minima (default {TARGET_STARTS} for "
+                            "--targets, 0 for --from)")
     ident.set_defaults(func=_cmd_identify)

@@ -4,7 +4,10 @@ The unknowns are log factors x = ln(value / prior), bounded by the parameters' p
 Every residual evaluation is a simulation, so the Jacobian is taken by forward differences in
 x, evaluated in parallel worker processes. A simulated event such as "T_r reached 0.17" moves
 in 10 ms steps, so the residuals are a fine staircase: a first pass with 10 % steps finds the
-valley across it, a second with 3 % steps refines from there (``DIFF_STEPS``).
+valley across it, a second with 3 % steps refines from there (``DIFF_STEPS``). A staircase also
+holds local minima, so the descent starts from the best of the prior and ``starts`` points of a
+scrambled Sobol sequence (scipy.stats.qmc, seeded: the same fit every run) spread over factors
+1/``START_FACTOR`` to ``START_FACTOR`` of the priors, within the bounds.
 
 Uncertainty: the covariance of x is s²·(JᵀJ)⁻¹ at the solution, with s² the residual variance
 per degree of freedom when residuals are noise (a recording) or 1 when they are in units of
@@ -24,11 +27,13 @@ from typing import Callable, Protocol
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.stats import qmc
 
 from teleforce.identify.params import Free
 
 DIFF_STEPS = (0.1, 0.03)  # coarse first (over the staircase), then fine from where it ended
 DETERMINED_REL = 0.05
+START_FACTOR = 5.0
 _objective = None  # the worker process's objective (set by the pool's initializer)
 
 
@@ -67,9 +72,19 @@ class FitResult:
         return [f.prior * math.exp(x) for f, x in zip(self.free, self.x)]
 
 
+def start_points(lo: np.ndarray, hi: np.ndarray, starts: int) -> np.ndarray:
+    """``starts`` seeded Sobol points in log factor space around the priors, inside the bounds."""
+    if starts <= 0:
+        return np.empty((0, len(lo)))
+    width = math.log(START_FACTOR)
+    a, b = np.maximum(lo, -width), np.minimum(hi, width)
+    unit = qmc.Sobol(d=len(lo), scramble=True, seed=0).random(starts)
+    return a + unit * (b - a)
+
+
 def fit(objective: Objective, free: list[Free], noise_residuals: bool, workers: int | None = None,
-        max_iterations: int = 30, progress: Callable[[str], None] = lambda s: None) -> FitResult:
-    """Least squares over ``free`` from the priors (x = 0)."""
+        max_iterations: int = 30, progress: Callable[[str], None] = lambda s: None, starts: int = 0) -> FitResult:
+    """Least squares over ``free`` from the priors (x = 0), or from the best of ``starts`` points."""
     n = len(free)
     lo = np.array([f.log_bounds[0] for f in free])
     hi = np.array([f.log_bounds[1] for f in free])
@@ -108,6 +123,15 @@ def fit(objective: Objective, free: list[Free], noise_residuals: bool, workers: 
             return cache[key]
 
         x = x0
+        candidates = start_points(lo, hi, starts)
+        if len(candidates):
+            costs = [float(np.dot(r, r)) for r in pool.map(_eval, list(candidates))]
+            evaluations += len(candidates)
+            best = int(np.argmin(costs))
+            progress(f"{evaluations} simulations, best of {len(candidates)} starts: cost {0.5 * costs[best]:.4g} "
+                     f"(prior {0.5 * float(r0 @ r0):.4g})")
+            if costs[best] < float(r0 @ r0):
+                x = candidates[best]
         for step in DIFF_STEPS:
             result = least_squares(fun_cached, x, jac=lambda x, step=step: jac(x, fun_cached(x), step),
                                    bounds=(lo, hi), method="trf", x_scale=1.0, max_nfev=max_iterations)
@@ -135,7 +159,8 @@ def _uncertainty(j: np.ndarray, s2: float, x: np.ndarray, lo: np.ndarray, hi: np
     for i in range(n):
         reason = ""
         if col_norm[i] < 1e-9:
-            reason = "the data do not depend on it"
+            reason = (f"no residual moved at a {100 * DIFF_STEPS[-1]:.0f} % step of it (the data do not depend on it "
+                      "there, or only in steps coarser than that)")
         elif x[i] - lo[i] < 1e-3 or hi[i] - x[i] < 1e-3:
             reason = "ended on a physical bound"
         elif not sigma[i] <= DETERMINED_REL:

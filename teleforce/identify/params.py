@@ -3,7 +3,8 @@
 A path names a number of ``MachineConfig`` (``foam.e_pa``, ``glove.valve_k``,
 ``fork_stiffness_n_per_m``), one element of a tuple (``glove.friction.expand_n.2``), a whole
 group of numbers (``glove.friction``: every coefficient of the friction curve scaled by one
-factor), or the scenario's operator parameter (``scenario.grasp_stick``). The fit works on the
+factor), the scenario's operator parameter (``scenario.grasp_stick``), or a gain of the
+conventional law the publication does not give (``law.k_p``). The fit works on the
 factor x = value / prior in log space, so every parameter is searched in relative steps and
 stays positive; its bounds are the field's physical bounds (``common.config.bounded``), for a
 group the factor range ``GROUP_FACTOR``, and the plant's own validation still applies.
@@ -16,6 +17,7 @@ import math
 from dataclasses import dataclass
 
 from common.config import ConfigError, bounds_of
+from common.law_config import ControlLawConfig
 from master.scenario import ScenarioConfig
 from slave.sim.machine import MachineConfig
 
@@ -39,14 +41,17 @@ class Free:
 
 @dataclass(frozen=True, slots=True)
 class Model:
-    """What the fit varies: the plant and the scenario."""
+    """What the fit varies: the plant, the scenario, and the law's unpublished gains."""
 
     plant: MachineConfig
     scenario: ScenarioConfig
+    law: ControlLawConfig = ControlLawConfig()
 
     def root(self, path: str):
         head, _, rest = path.partition(".")
-        return ("scenario", self.scenario, rest) if head == "scenario" else ("plant", self.plant, path)
+        if head in ("scenario", "law"):
+            return head, getattr(self, head), rest
+        return "plant", self.plant, path
 
 
 def _walk(obj, parts: list[str], path: str):
@@ -129,18 +134,15 @@ def _set(obj, parts: list[str], new_value_of):
 
 def apply(model: Model, free: list[Free], factors: list[float]) -> Model:
     """The model with each free parameter at prior × factor (a group: every number × factor)."""
-    plant, scenario = model.plant, model.scenario
+    parts = {"plant": model.plant, "scenario": model.scenario, "law": model.law}
     for f, x in zip(free, factors):
-        which, _, rest = Model(plant, scenario).root(f.path)
+        which, _, rest = model.root(f.path)
         if f.group:
             update = lambda v, x=float(x): _scale(v, x)  # noqa: E731
         else:
             update = lambda v, x=float(x), f=f: min(max(f.prior * x, f.lo), f.hi)  # noqa: E731
-        if which == "scenario":
-            scenario = _set(scenario, rest.split("."), update)
-        else:
-            plant = _set(plant, rest.split("."), update)
-    return Model(plant, scenario)
+        parts[which] = _set(parts[which], rest.split("."), update)
+    return Model(**parts)
 
 
 def value_of(model: Model, path: str) -> float:

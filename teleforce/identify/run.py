@@ -29,15 +29,15 @@ def _free(model: Model, names) -> list:
 
 
 def from_targets(path: Path, out: Path, prior_path: Path | None, free_names, workers: int | None,
-                 max_iterations: int, progress: Callable[[str], None]) -> dict:
+                 max_iterations: int, progress: Callable[[str], None], starts: int = 0) -> dict:
     targets = load_targets(path)
-    prior = Model(load_plant(prior_path or PAPER_PRIOR), targets.scenario)
+    prior = Model(load_plant(prior_path or PAPER_PRIOR), targets.scenario, targets.law)
     free = _free(prior, free_names or targets.free)
     result = fit(TargetsObjective(targets, prior, tuple(free)), free, noise_residuals=False, workers=workers,
-                 max_iterations=max_iterations, progress=progress)
+                 max_iterations=max_iterations, progress=progress, starts=starts)
     fitted = apply(prior, free, list(result.factors))
-    summary, free_t = run_scenario(targets, fitted.plant, fitted.scenario)
-    prior_summary, prior_free_t = run_scenario(targets, prior.plant, prior.scenario)
+    summary, free_t = run_scenario(targets, fitted.plant, fitted.scenario, fitted.law)
+    prior_summary, prior_free_t = run_scenario(targets, prior.plant, prior.scenario, prior.law)
     rows = []
     for t, r in zip(targets.target, result.residuals):
         sim = simulated(t, summary, free_t)
@@ -50,7 +50,7 @@ def from_targets(path: Path, out: Path, prior_path: Path | None, free_names, wor
 
 
 def from_recordings(paths: list[Path], out: Path, prior_path: Path | None, free_names, workers: int | None,
-                    max_iterations: int, progress: Callable[[str], None]) -> dict:
+                    max_iterations: int, progress: Callable[[str], None], starts: int = 0) -> dict:
     recordings = tuple(rec.load_recording(p) for p in paths)
     for r in recordings:
         if not r.segments():
@@ -59,7 +59,7 @@ def from_recordings(paths: list[Path], out: Path, prior_path: Path | None, free_
     free = _free(prior, free_names or RECORDING_FREE)
     objective = rec.RecordingObjective(recordings, prior, tuple(free))
     result = fit(objective, free, noise_residuals=True, workers=workers, max_iterations=max_iterations,
-                 progress=progress)
+                 progress=progress, starts=starts)
     fitted = apply(prior, free, list(result.factors))
     rows, first = [], {}  # first: the first recording's replays, for the figure
     for r in recordings:

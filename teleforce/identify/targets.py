@@ -10,6 +10,9 @@ metric of one grasp in ``teleforce experiment paper``'s summary, with its tolera
     [scenario]                      # the operator's part, not the machine's
     grasp_stick = 0.3
 
+    [law]                           # priors of the law's gains the publication does not give
+    k_p = 1.0
+
     [[target]]
     label = "concrete, completely grasped: d* - d'"
     grasp = "concrete"              # concrete, tyre, foam, foam_stepwise, or free_motion
@@ -29,6 +32,7 @@ from pathlib import Path
 from typing import Literal
 
 from common.config import ConfigError, bounded, check_bounds, from_mapping, load_toml, require
+from common.law_config import ControlLawConfig
 from master.scenario import GRASPS, ScenarioConfig
 
 MISSED = 10.0
@@ -72,6 +76,7 @@ class TargetSet:
     seed: int = 0
     free: tuple[str, ...] = ()
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    law: ControlLawConfig = field(default_factory=ControlLawConfig)
 
     def __post_init__(self) -> None:
         require(len(self.target) > 0, "a targets file needs at least one [[target]]")
@@ -100,12 +105,11 @@ def residuals(targets: TargetSet, summary: dict, free_motion_max_t: float) -> li
     return out
 
 
-def run_scenario(targets: TargetSet, plant, scenario: ScenarioConfig) -> tuple[dict, float]:
+def run_scenario(targets: TargetSet, plant, scenario: ScenarioConfig, law: ControlLawConfig) -> tuple[dict, float]:
     """The scenario in simulated time under the targets' control: (summary, free motion's max T)."""
-    from common.law_config import ControlLawConfig
     from teleforce.experiments.paper import run_control
 
-    rows, summary = run_control(targets.control, ControlLawConfig(), targets.seed, plant=plant, scenario=scenario)
+    rows, summary = run_control(targets.control, law, targets.seed, plant=plant, scenario=scenario)
     free_t = max((r["T"] for r in rows if r["phase"] == "A"), default=0.0)
     return summary, free_t
 
@@ -125,7 +129,7 @@ class TargetsObjective:
 
         try:
             m = apply(self.model, list(self.free), [math.exp(v) for v in x])
-        except ConfigError:
-            return [MISSED] * len(self.targets.target)  # a combination the plant refuses
-        summary, free_t = run_scenario(self.targets, m.plant, m.scenario)
+            summary, free_t = run_scenario(self.targets, m.plant, m.scenario, m.law)
+        except ValueError:  # a combination the plant refuses, or an object wider than the glove opens
+            return [MISSED] * len(self.targets.target)
         return residuals(self.targets, summary, free_t)
