@@ -6,7 +6,7 @@ import pytest
 from common import control_law as law
 from common.law_config import ControlLawConfig
 
-CFG = ControlLawConfig()
+CFG = ControlLawConfig(k_p=1.0)  # K_p = 1 keeps the arithmetic below readable (the default is identified)
 
 
 def approx(x):
@@ -71,7 +71,7 @@ class TestReaction:
         assert float(law.reaction_conventional(0.5, -0.2, -0.1, -3400.0, 1, CFG)) == approx(-0.3)
 
     def test_conventional_torque_reading(self):
-        cfg = ControlLawConfig(force_term="torque")
+        cfg = ControlLawConfig(force_term="torque", k_p=1.0)
         # k_f·f_s/τ_0r = −3400/11700 with the default k_f = τ_0r / f_e_max
         assert float(law.reaction_conventional(0.5, -0.2, -0.1, -3400.0, 1, cfg)) == approx(
             0.5 * (-0.1 - 3400.0 / 11700.0))
@@ -87,7 +87,7 @@ class TestReaction:
         assert float(law.reaction_improved(0.0, 0.9, 0.1, 3000.0, 5, CFG)) == 0.0
 
     def test_improved_literal_reading_scales_ts_by_t(self):
-        cfg = ControlLawConfig(noticeable_torque="literal")
+        cfg = ControlLawConfig(noticeable_torque="literal", k_p=1.0)
         assert float(law.reaction_improved(0.2, 0.4, 0.1, 5850.0, 3, cfg)) == approx(0.2 * (0.3 + 1.5 + 0.17))
 
     def test_saturation(self):
