@@ -56,6 +56,8 @@ FAULTS = (
     Fault("loss_20pct", "20 % segment loss on the link (from its onset)", 200.0, path="relay", relay=("--loss", "20")),
     Fault("delay_spike", "round trip +400 ms (stop budget 250 ms)", 150.0, path="relay",
           relay=("--delay-ms", "400")),
+    Fault("enable_released", "the operator lets go of the enabling device", 50.0),
+    Fault("estop", "the operator presses the e-stop (held 0.3 s)", 50.0),
     Fault("sensor_silence", "stroke and pressure modules silent (0.3 s)", 75.0),
     Fault("valve_driver_loss", "valve drivers lose power (0.3 s)", 75.0),
     Fault("malformed_payloads", "1 s of malformed commands at 1 kHz", None),
@@ -72,6 +74,7 @@ class Result:
     unaffected: list[bool] = field(default_factory=list)
     crashes: int = 0
     notes: list[str] = field(default_factory=list)
+    station_ms: list[float] = field(default_factory=list)  # the station dropping enable on stale state
 
     @property
     def passed(self) -> bool:
@@ -90,7 +93,10 @@ class Result:
                 "max_ms": round(max(times), 2) if times else None,
                 "latched_until_reenable": all(self.latched) if self.latched else None,
                 "unaffected": all(self.unaffected) if self.unaffected else None,
-                "crashes": self.crashes, "passed": self.passed, "notes": self.notes}
+                "crashes": self.crashes, "passed": self.passed, "notes": self.notes,
+                **({"station_stale_ms": {"times_ms": [round(t, 2) for t in self.station_ms],
+                                         "median_ms": round(statistics.median(self.station_ms), 2),
+                                         "max_ms": round(max(self.station_ms), 2)}} if self.station_ms else {})}
 
 
 class Bus:
@@ -227,6 +233,16 @@ class Rig:
                     reasons.append(rest.split(" (cmd seq")[0])
         return "; ".join(dict.fromkeys(reasons))
 
+    def station_reacted_ms(self, since: float) -> float | None:
+        """When the master logged dropping enable on stale state after ``since``, in ms after it."""
+        for line in (self.out / "master.log").read_text(errors="replace").splitlines():
+            stamp, _, rest = line.partition(" master INFO alarm: enable dropped: state stale")
+            if rest:
+                t = datetime.datetime.strptime(stamp[:23], "%Y-%m-%d %H:%M:%S,%f").timestamp()
+                if t >= since:
+                    return (t - since) * 1e3
+        return None
+
     def crashes(self, expected_dead: set[str]) -> int:
         dead = sum(1 for name, p in self.procs.items() if p.poll() is not None and name not in expected_dead)
         tracebacks = sum(1 for log in self.out.glob("*.log") if "Traceback" in log.read_text(errors="replace"))
@@ -261,6 +277,10 @@ def run_fault(fault: Fault, trials: int, out: Path, subnet: int, plant: Path | N
             else:
                 result.notes.append(f"trial {trial}: never neutral")
             time.sleep(0.3)
+            if fault.name in ("slave_kill", "slave_freeze"):  # the station saw no state for 0.3 s
+                station = rig.station_reacted_ms(t0)
+                if station is not None:
+                    result.station_ms.append(station)
             restore()
             time.sleep(0.3)
             result.latched.append(rig.latched())
@@ -313,6 +333,12 @@ def _inject(rig: Rig, fault: Fault, lab: Lab) -> Callable[[], None]:
     if name in ("loss_20pct", "delay_spike"):
         _signal(rig.procs["relay"], signal.SIGUSR1)
         return lambda: _signal(rig.procs["relay"], signal.SIGUSR1)
+    if name == "enable_released":
+        rig.say("enable 0")
+        return lambda: None  # the latch check presses it again, stick still out
+    if name == "estop":
+        rig.say("estop 1")
+        return lambda: rig.say("estop 0")
     if name in ("sensor_silence", "valve_driver_loss"):
         sig = signal.SIGUSR1 if name == "sensor_silence" else signal.SIGUSR2
         _signal(rig.procs["sim"], sig)

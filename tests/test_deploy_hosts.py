@@ -125,7 +125,7 @@ def test_demo_scenario_through_two_routers_in_client_mode_with_mtls(tmp_path):
         check_scenario(summary, tmp_path)
 
 
-def test_mtls_and_access_control_keep_other_peers_from_moving_the_machine(tmp_path, capsys):
+def test_mtls_and_access_control_keep_other_peers_from_moving_the_machine(tmp_path, capsys, record_property):
     with Lab(subnet=84, segments={"site": ("operator", "machine", "rogue")}) as lab:
         op, machine, rogue = (lab.address[h] for h in ("operator", "machine", "rogue"))
         pki = make_pki(tmp_path, f"master={op}", f"slave={machine},127.0.0.1", f"display={rogue}")
@@ -160,6 +160,9 @@ def test_mtls_and_access_control_keep_other_peers_from_moving_the_machine(tmp_pa
         report = json.loads(log(tmp_path, "display").splitlines()[-1])
         assert report["peers"] >= 1 and report["sent"] > 500  # it was connected, and it tried
         assert bus.all_neutral(since=t0), "a display-certificate peer moved a valve"
+        record_property("commands_put", report["sent"])
+        record_property("valve_frames", len(bus.frames(since=t0)))
+        record_property("moved", 0)
         with capsys.disabled():
             print(f"\n  display-certificate peer: {report['sent']} enabled commands put, "
                   f"{len(bus.frames(since=t0))} valve frames on the CAN bus meanwhile, all neutral")

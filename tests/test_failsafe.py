@@ -117,14 +117,20 @@ def rig(processes):
         r.close()
 
 
-def report(capsys, what, figures_ms, bound_ms):
+def report(capsys, record_property, what, figures_ms, bound_ms):
+    """Print the figures, and record them for `teleforce safety-report` (JUnit XML properties)."""
+    record_property("what", what)
+    record_property("median_ms", round(statistics.median(figures_ms), 2))
+    record_property("max_ms", round(max(figures_ms), 2))
+    record_property("bound_ms", bound_ms)
+    record_property("trials", len(figures_ms))
     with capsys.disabled():
         print(f"\n  {what}: median {statistics.median(figures_ms):.1f} ms, max {max(figures_ms):.1f} ms "
               f"over {len(figures_ms)} trials (bound {bound_ms:.0f} ms): "
               + ", ".join(f"{f:.1f}" for f in figures_ms))
 
 
-def test_master_sigkill_neutral_within_50_ms(rig, capsys):
+def test_master_sigkill_neutral_within_50_ms(rig, capsys, record_property):
     figures = []
     for _ in range(TRIALS):
         rig.start_master()
@@ -136,11 +142,11 @@ def test_master_sigkill_neutral_within_50_ms(rig, capsys):
         figures.append((rig.bus.first("VALVE_CMD", t0, neutral) - t0) * 1e3)
         # the reason: the state saying so may come over Zenoh a moment after the frame on the CAN bus
         wait_for(lambda: {"owner_lost", "cmd_timeout"} & set(rig.safety()[1]), 2, "the reason owner_lost or cmd_timeout")
-    report(capsys, "master SIGKILL → all spools neutral", figures, 50)
+    report(capsys, record_property, "master SIGKILL → all spools neutral", figures, 50)
     assert max(figures) <= 50.0
 
 
-def test_master_sigstop_neutral_then_latched_until_centre(rig, capsys):
+def test_master_sigstop_neutral_then_latched_until_centre(rig, capsys, record_property):
     figures = []
     rig.start_master()
     for _ in range(TRIALS):
@@ -157,13 +163,13 @@ def test_master_sigstop_neutral_then_latched_until_centre(rig, capsys):
         rig.say("enable 1")  # re-enabled, but with the stick off-centre
         assert rig.stays_neutral(0.5)
         assert rig.safety()[0] == "stopped"
-    report(capsys, "master SIGSTOP → all spools neutral", figures, 150)
+    report(capsys, record_property, "master SIGSTOP → all spools neutral", figures, 150)
     assert max(figures) <= 100.0 + 50.0
     rig.engage()  # centre, re-enable: it moves again
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGSTOP])
-def test_slave_dies_or_freezes_and_the_valve_drivers_go_neutral(rig, capsys, sig):
+def test_slave_dies_or_freezes_and_the_valve_drivers_go_neutral(rig, capsys, record_property, sig):
     figures = []
     rig.start_master()
     for trial in range(TRIALS):
@@ -182,11 +188,11 @@ def test_slave_dies_or_freezes_and_the_valve_drivers_go_neutral(rig, capsys, sig
             assert rig.safety()[0] == "stopped"  # it woke up to stale commands: latched
         rig.p.stop("slave")
         rig.start_slave()
-    report(capsys, f"slave {signal.Signals(sig).name} → valve drivers neutral", figures, 70)
+    report(capsys, record_property, f"slave {signal.Signals(sig).name} → valve drivers neutral", figures, 70)
     assert max(figures) <= 50.0 + 20.0
 
 
-def test_estop_neutral_within_a_period_and_latched(rig, capsys):
+def test_estop_neutral_within_a_period_and_latched(rig, capsys, record_property):
     figures = []
     rig.start_master()
     for _ in range(TRIALS):
@@ -203,11 +209,11 @@ def test_estop_neutral_within_a_period_and_latched(rig, capsys):
         rig.say("enable 1")  # re-enabled with the stick still at 0.5
         assert rig.stays_neutral(0.3)
         rig.say("stick 0", "estop 0")
-    report(capsys, "e-stop → all spools neutral", figures, 25)
+    report(capsys, record_property, "e-stop → all spools neutral", figures, 25)
     assert max(figures) <= 5.0 + 20.0
 
 
-def test_sensor_silence_neutral_with_reason(rig, capsys):
+def test_sensor_silence_neutral_with_reason(rig, capsys, record_property):
     figures = []
     rig.start_master()
     sim = rig.p.procs["sim"][0]
@@ -220,5 +226,5 @@ def test_sensor_silence_neutral_with_reason(rig, capsys):
         wait_for(lambda: "sensor_timeout" in rig.safety()[1], 2, "the reason sensor_timeout")
         sim.send_signal(signal.SIGCONT)
         assert rig.stays_neutral(0.3)  # sensors back: still latched
-    report(capsys, "sensor frames stopped → all spools neutral", figures, 75)
+    report(capsys, record_property, "sensor frames stopped → all spools neutral", figures, 75)
     assert max(figures) <= 50.0 + 5.0 + 20.0

@@ -18,9 +18,11 @@ def add_plant_flag(p: argparse.ArgumentParser, what: str = "the simulated machin
 
 def add_scenario_flag(p: argparse.ArgumentParser) -> None:
     """``--grasp-stick Y``: the scenario's one operator parameter (``master.scenario.ScenarioConfig``)."""
+    from master.scenario import ScenarioConfig
+
     p.add_argument("--grasp-stick", type=float, metavar="Y",
-                   help="the operator's stick level while closing on an object until felt, C1-C3 (default 0.52, "
-                        "found by the paper machine's identification)")
+                   help="the operator's stick level while closing on an object until felt, C1-C3 (default "
+                        f"{ScenarioConfig().grasp_stick}, found by the paper machine's identification)")
 
 
 def scenario_config(args: argparse.Namespace):
