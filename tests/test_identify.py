@@ -70,6 +70,27 @@ def test_unknown_free_parameters_are_refused():
         resolve(model, "foam.across")
 
 
+def test_the_laws_unpublished_gain_can_be_freed_and_stays_out_of_the_plant():
+    model = Model(default_plant(), ScenarioConfig())
+    free = resolve(model, "law.k_p")
+    assert (free.prior, free.lo, free.hi) == (model.law.k_p, 0.0, 20.0)
+    fitted = apply(model, [free], [2.0])
+    assert fitted.law.k_p == pytest.approx(2.0 * model.law.k_p) and fitted.plant == model.plant
+    assert apply(model, [free], [1e3]).law.k_p == 20.0  # held to its bounds
+
+
+def test_start_points_are_seeded_and_inside_the_bounds():
+    import numpy as np
+
+    from teleforce.identify.fit import START_FACTOR, start_points
+
+    lo, hi = np.array([-np.inf, np.log(0.5), -0.1]), np.array([np.log(100.0), np.log(2.0), 0.1])
+    a, b = start_points(lo, hi, 16), start_points(lo, hi, 16)
+    assert a.shape == (16, 3) and (a == b).all()
+    assert (a >= np.maximum(lo, -np.log(START_FACTOR))).all() and (a <= np.minimum(hi, np.log(START_FACTOR))).all()
+    assert start_points(lo, hi, 0).shape == (0, 3)
+
+
 def test_a_recording_without_the_needed_channels_is_refused(tmp_path):
     from mcap.writer import Writer
 

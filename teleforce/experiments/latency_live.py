@@ -81,6 +81,7 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
             "foam_compression_felt_m": default_plant().foam.width_m - d_then if d_then is not None else float("nan"),
             "foam_felt_t_s": foam["t_s"] if foam else float("nan"),
             "foam_k_tm": grasps["foam"]["k_tm"] if foam else float("nan"),
+            "foam_peak_compression_m": float("nan"),  # the object's own compression is the simulator's, unseen here
             "peak_torque": max(t_r, default=0.0), "oscillation_energy": oscillation_energy(y, dt),
             "passivity_min_j": float("nan"),  # no hand model in the loop live: the stick is the script's
             "tdpa_dissipated_j": float("nan"),

@@ -115,6 +115,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     trips = 0
     placed: str | None = None
     y_trace, tr_trace, t_trace, phase_trace = [], [], [], []
+    foam_peak_m = 0.0  # the foam's deepest compression in its grasp (C3), felt or not
     t = 0.0
     while not op.done and t < MAX_SIM_S:
         step = steps[min(op.index, len(steps) - 1)]
@@ -205,6 +206,8 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             tr_trace.append(torque)
             phase_trace.append(step.gesture.phase)
         machine.advance(PERIOD_S)
+        if step.gesture.phase == "C3":
+            foam_peak_m = max(foam_peak_m, machine.object_compression_m())
         t += PERIOD_S
 
     grasps = record.summary()
@@ -217,6 +220,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         "foam_compression_felt_m": foam["object_compression_m"] if foam else float("nan"),
         "foam_felt_t_s": foam["t_s"] if foam else float("nan"),
         "foam_k_tm": grasps["foam"]["k_tm"] if foam else float("nan"),
+        "foam_peak_compression_m": foam_peak_m,
         "peak_torque": float(max((abs(x) for x in tr_trace), default=0.0)) if keep_trace else float("nan"),
         "oscillation_energy": oscillation_energy(np.array(y_trace), PERIOD_S),
         "passivity_min_j": passivity.min_j,

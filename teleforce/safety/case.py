@@ -13,7 +13,8 @@ Figures are keys into the evidence a report gathers:
   stale state when the slave dies or freezes;
 - ``test:<test id>``: the figures a test records (``record_property``) when it passes;
 - ``paper:foam``: the foam's compression when felt, improved against conventional control;
-- ``latency:guard``: the same over a 300 ms round trip, improved against guarded control.
+- ``latency:guard``: the foam's deepest compression in its grasp over a 300 ms round trip (felt
+  or not: what was crushed), improved against guarded control.
 
 Standards are cited from public summaries: the clause texts themselves were not available to
 check, so each reference names the principle and, where summaries give it, the clause.
@@ -211,7 +212,7 @@ FUNCTIONS = (
         "A contact beginning while closing: the glove closes at most 1 cm past it until a command that saw "
         "the contact arrives; the guard only ever slows or stops a commanded motion.",
         "ISO 12100: inherently safe design, limiting the consequence of delay (principle)",
-        "—", "applied spool between neutral and the commanded one, always",
+        "—", "applied spool between neutral and the commanded one, always; the foam crushed less than without it",
         ("slave/grasp_guard.py::GraspGuard.holds", "slave/core.py::SlaveCore.step"),
         ("tests/test_grasp_guard.py::test_the_slave_with_the_guard_applies_a_spool_between_neutral_and_the_commanded_one",
          "tests/test_grasp_guard.py::test_the_guard_holds_a_closing_the_master_has_not_seen"),

@@ -12,7 +12,6 @@ what is missing. ``--docs FILE`` also replaces the table between the markers in 
 from __future__ import annotations
 
 import json
-import math
 import platform
 import statistics
 import subprocess
@@ -80,7 +79,8 @@ def read_junit(path: Path) -> dict[str, TestOutcome]:
 
 def run_tests(junit: Path, log: Path) -> dict[str, TestOutcome]:
     with log.open("w") as fh:
-        subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", f"--junitxml={junit}",
+        subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-o", "junit_family=xunit1",
+                        f"--junitxml={junit}",
                         *test_ids()], stdout=fh, stderr=subprocess.STDOUT)
     return read_junit(junit) if junit.exists() else {t: TestOutcome("missing", {}) for t in test_ids()}
 
@@ -143,19 +143,17 @@ def paper_figure(seed: int = 0) -> Figure:
 
 
 def latency_figure(trials: int) -> Figure:
+    """The foam's deepest compression in its grasp over a 300 ms round trip, felt or not: what was crushed."""
     from common.law_config import ControlLawConfig
     from teleforce.experiments.latency_sim import Condition, run_condition
 
-    means, felt = {}, {}
+    peak = {}
     for control in ("improved", "guarded"):
-        comps = [run_condition(Condition(control, 300.0, trial=k, rtt_budget_ms=2000.0), ControlLawConfig())
-                 ["foam_compression_felt_m"] for k in range(trials)]
-        ok = [c for c in comps if not math.isnan(c)]
-        felt[control] = len(ok)
-        means[control] = statistics.mean(ok) * 100.0 if ok else math.nan
-    text = (f"300 ms round trip, simulated: foam compressed {means['improved']:.1f} cm when felt, improved "
-            f"({felt['improved']}/{trials} felt), {means['guarded']:.1f} cm guarded ({felt['guarded']}/{trials})")
-    return Figure(text, felt["guarded"] > 0 and means["guarded"] < means["improved"])
+        peak[control] = statistics.mean(
+            run_condition(Condition(control, 300.0, trial=k, rtt_budget_ms=2000.0), ControlLawConfig())
+            ["foam_peak_compression_m"] for k in range(trials)) * 100.0
+    return Figure(f"300 ms round trip, simulated, {trials} trials: the foam's deepest compression in its grasp "
+                  f"{peak['improved']:.1f} cm improved, {peak['guarded']:.1f} cm guarded", peak["guarded"] < peak["improved"])
 
 
 def status(f: SafetyFunction, outcomes: dict[str, TestOutcome], figures: dict[str, Figure]) -> tuple[bool, str]:
