@@ -100,7 +100,8 @@ def test_malformed_and_replayed_commands_are_counted_and_ignored(system):
     client, listener, _ = system
     drive(client, 0.0, 0.3)  # enable at centre: the slave's latch lets go
     drive(client, 0.3, 0.5)
-    assert client.last_state()["safety"] == "running"
+    state = client.last_state()
+    assert state["safety"] == "running", f"stopped before the bad input: {state['faults']}"
     raw = client.session.declare_publisher("teleforce/ex5/cmd")
     t0 = time.time()
     for _ in range(10):

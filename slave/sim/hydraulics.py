@@ -149,25 +149,24 @@ def step(p: CylinderParams, s: CylinderState, spool: float, load_n: float,
 
     ku2 = (p.valve_k * u) ** 2
     r = (a_c**3 + a_r**3) / ku2
-    a_in = a_c if u > 0.0 else a_r  # the area the pump's flow enters
+    a_in, a_out = (a_c, a_r) if u > 0.0 else (a_r, a_c)  # the sides the pump's flow enters and leaves
     sign = 1.0 if u > 0.0 else -1.0
-    # Relief-limited (or closed-centre) branch: the pump side at supply_pa.
-    v = _solve(p, s, sign * (a_in * p.supply_pa) - sign * ((a_r if u > 0.0 else a_c) * p.tank_pa), r, 0.0,
-               load_n, load_n_per_m, load_ns_per_m, dt_s)
+    tank_n = a_out * p.tank_pa
+    # The pump side at the relief pressure: the closed-centre valve, or an open centre shut enough.
+    v = _solve(p, s, sign * (a_in * p.supply_pa - tank_n), r, 0.0, load_n, load_n_per_m, load_ns_per_m, dt_s)
     pump_pa = p.supply_pa
     if p.pump_flow_m3ps > 0.0:
-        # Open-centre branch: the pump pressure is what the centre's remaining opening builds
-        # from the flow the cylinder does not take, P = P_0·((Q_p − a·|ẏ|)/Q_p)²/(1 − |u|)²,
+        # Open centre: the pump pressure is what the centre's remaining opening builds from the
+        # flow the cylinder does not take, P = k·(Q_p − a·|ẏ|)² with k = P_0/(Q_p·(1 − |u|))²,
         # quadratic in ẏ, so the step stays a closed-form quadratic. The true pressure is the
         # smaller of the two, and so is the velocity.
         q = p.pump_flow_m3ps
-        a_oc = a_in * p.standby_pa / (q * (1.0 - min(abs(u), 0.999))) ** 2  # force per (m³/s)² of bypass flow
-        v_oc = _solve(p, s, sign * a_oc * q * q - sign * ((a_r if u > 0.0 else a_c) * p.tank_pa),
-                      r - a_oc * a_in * a_in, 2.0 * a_oc * q * a_in, load_n, load_n_per_m, load_ns_per_m, dt_s)
+        k = p.standby_pa / (q * (1.0 - min(abs(u), 0.999))) ** 2
+        v_oc = _solve(p, s, sign * (a_in * k * q * q - tank_n), r - k * a_in**3, 2.0 * k * q * a_in**2,
+                      load_n, load_n_per_m, load_ns_per_m, dt_s)
         if v_oc is not None and (v is None or sign * v_oc < sign * v):
             v = max(-q / a_in, min(q / a_in, v_oc))
-            pump_pa = min(p.supply_pa, a_oc / a_in * (q - a_in * abs(v)) ** 2 if sign * v > 0.0 else
-                          a_oc / a_in * q * q)
+            pump_pa = min(p.supply_pa, k * (q - a_in * max(sign * v, 0.0)) ** 2)
     if v is None:
         v = 0.0
     y = s.y_m + v * dt_s
