@@ -12,9 +12,9 @@ from common.law_config import ControlLawConfig
 from master.controls import CONTROL_HELP, CONTROLS
 from teleforce.configs import COMMAND_TABLES, apply_command_options, law_config, merge_file_lists
 from teleforce.identify.cli import add_parsers as add_identify_parsers
-from teleforce.safety.cli import add_parsers as add_safety_parsers
 from teleforce.identify.cli import add_plant_flag, add_scenario_flag, scenario_config
 from teleforce.roles import add_role_parsers
+from teleforce.safety.cli import add_parsers as add_safety_parsers
 
 DESCRIPTION = """\
 teleforce: force-feedback teleoperation for hydraulic construction robots.

@@ -92,6 +92,7 @@ class Result:
                 "median_ms": round(statistics.median(times), 2) if times else None,
                 "max_ms": round(max(times), 2) if times else None,
                 "latched_until_reenable": all(self.latched) if self.latched else None,
+                "latched_trials": sum(self.latched),
                 "unaffected": all(self.unaffected) if self.unaffected else None,
                 "crashes": self.crashes, "passed": self.passed, "notes": self.notes,
                 **({"station_stale_ms": {"times_ms": [round(t, 2) for t in self.station_ms],
@@ -222,25 +223,24 @@ class Rig:
         frames = self.bus.cmds(since)
         return len(frames) > 50 and not any(any(s) for s in frames)
 
-    def trips_since(self, since: float) -> str:
-        """The slave's stop reasons logged since ``since`` (wall clock), joined."""
-        reasons = []
-        for line in (self.out / "slave.log").read_text(errors="replace").splitlines():
-            stamp, _, rest = line.partition(" slave INFO stopped: ")
+    def _logged(self, log: str, marker: str, since: float):
+        """(wall-clock time, rest of the line) of each line of ``log`` holding ``marker``, from ``since`` on."""
+        for line in (self.out / log).read_text(errors="replace").splitlines():
+            stamp, _, rest = line.partition(marker)
             if rest:
                 t = datetime.datetime.strptime(stamp[:23], "%Y-%m-%d %H:%M:%S,%f").timestamp()
                 if t >= since:
-                    reasons.append(rest.split(" (cmd seq")[0])
+                    yield t, rest
+
+    def trips_since(self, since: float) -> str:
+        """The slave's stop reasons logged since ``since`` (wall clock), joined."""
+        reasons = [rest.split(" (cmd seq")[0] for _, rest in self._logged("slave.log", " slave INFO stopped: ", since)]
         return "; ".join(dict.fromkeys(reasons))
 
     def station_reacted_ms(self, since: float) -> float | None:
         """When the master logged dropping enable on stale state after ``since``, in ms after it."""
-        for line in (self.out / "master.log").read_text(errors="replace").splitlines():
-            stamp, _, rest = line.partition(" master INFO alarm: enable dropped: state stale")
-            if rest:
-                t = datetime.datetime.strptime(stamp[:23], "%Y-%m-%d %H:%M:%S,%f").timestamp()
-                if t >= since:
-                    return (t - since) * 1e3
+        for t, _ in self._logged("master.log", " master INFO alarm: enable dropped: state stale", since):
+            return (t - since) * 1e3
         return None
 
     def crashes(self, expected_dead: set[str]) -> int:

@@ -8,6 +8,7 @@ import sys
 import pytest
 
 from slave.sim.plant import TEXTBOOK_PLANT, default_plant
+from machines import on_both_machines
 from teleforce.experiments.paper import COLUMNS
 
 # The first wave's machine and operator: the textbook plant, closing at Y_m = 0.3.
@@ -78,11 +79,8 @@ def test_improved_feels_the_foam_with_far_less_compression(run):
     assert impr["f_s_n"] < 0.5 * conv["f_s_n"]
 
 
-@pytest.mark.parametrize("which", [
-    pytest.param("run", marks=pytest.mark.xfail(strict=True, reason=(
-        "on the identified machine the tyre gets k_tm 4 and the foam 3: at 2 cm of closing the fitted tyre "
-        "and foam push alike, which the conventional figures (all taken later in the grasp) leave open; README"))),
-    "textbook_run"])
+@on_both_machines("run", "textbook_run", "the tyre gets k_tm 4 and the foam 3: at 2 cm of closing the fitted "
+                  "tyre and foam push alike, which the conventional figures (all taken later in the grasp) leave open")
 def test_gain_larger_for_foam_than_tyre_and_one_for_concrete(which, request):
     s = request.getfixturevalue(which)[2]["improved"]
     assert s["concrete"]["k_tm"] == 1 and s["concrete"]["class"] == "hard"
@@ -106,11 +104,8 @@ def _holds(rows, control):
     return [sorted(h)[len(h) // 2] for h in holds if len(h) > 20]
 
 
-@pytest.mark.parametrize("which", [
-    pytest.param("run", marks=pytest.mark.xfail(strict=True, reason=(
-        "on the identified machine the reaction rises in two steps (0.18, then 1.0: k_tm 6 saturates it), "
-        "not three; README"))),
-    "textbook_run"])
+@on_both_machines("run", "textbook_run", "the reaction rises at each of six steps, but the first by 0.028 "
+                  "(0.18 to 0.21), not more than 0.03")
 def test_reaction_rises_in_steps_during_the_stepwise_squeeze(which, request):
     rows = request.getfixturevalue(which)[4]
     improved = _holds(rows, "improved")

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from common.impairment import Channel, Impairment, Schedule, Stage, load_schedule
+from machines import on_both_machines
 from master.arm_model import ArmConfig, ArmModel, PassivityObserver, oscillation_energy
 from slave.sim.plant import TEXTBOOK_PLANT
 
@@ -90,11 +91,8 @@ def test_measured_rtt_follows_the_added_delay(sweep):
         assert float(r["rtt_p50_ms"]) == pytest.approx(float(r["delay_ms"]), abs=1.0)
 
 
-@pytest.mark.parametrize("which", [
-    pytest.param("sweep", marks=pytest.mark.xfail(strict=True, reason=(
-        "on the identified machine the improved control's foam compression at 200 ms is 30 % of the "
-        "conventional one, not under 25 %; README"))),
-    "textbook_sweep"])
+@on_both_machines("sweep", "textbook_sweep", "the improved control's foam compression at 200 ms is 33 % of the "
+                  "conventional one, not under 25 %")
 def test_improved_feels_the_foam_earlier_at_every_delay_and_later_with_more_delay(which, request):
     rows = request.getfixturevalue(which)[1]
     comp = {(r["control"], float(r["delay_ms"])): float(r["foam_compression_felt_m"]) for r in rows}

@@ -13,27 +13,25 @@ from teleforce.safety.case import FUNCTIONS, HAZARDS
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _defined(path: Path, qualname: str) -> bool:
-    """Whether ``Class.method`` or ``function`` is defined in the file (found in its syntax tree)."""
-    scope: list[ast.stmt] = ast.parse(path.read_text()).body
-    for part in qualname.split("."):
+def _definition(path: Path, names: list[str]) -> ast.AST | None:
+    """The class or function ``names`` (outermost first) defined in the file, found in its syntax tree."""
+    node, scope = None, ast.parse(path.read_text()).body
+    for part in names:
         node = next((n for n in scope if isinstance(n, (ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef))
                      and n.name == part), None)
         if node is None:
-            return False
+            return None
         scope = node.body
-    return True
+    return node
+
+
+def _defined(path: Path, qualname: str) -> bool:
+    return _definition(path, qualname.split(".")) is not None
 
 
 def _test_def(test_id: str) -> ast.FunctionDef | None:
     path, *parts = test_id.split("::")
-    scope = ast.parse((ROOT / path).read_text()).body
-    node = None
-    for part in parts:
-        node = next((n for n in scope if isinstance(n, (ast.ClassDef, ast.FunctionDef)) and n.name == part), None)
-        if node is None:
-            return None
-        scope = node.body
+    node = _definition(ROOT / path, parts)
     return node if isinstance(node, ast.FunctionDef) else None
 
 
@@ -116,10 +114,10 @@ def test_a_function_is_implemented_only_with_passing_tests_and_measured_figures(
 def test_campaign_figures_carry_bounds_latching_and_the_station(tmp_path):
     body = {"faults": {
         "slave_kill": {"bound_ms": 70.0, "times_ms": [50.0, 55.0], "median_ms": 52.5, "max_ms": 55.0,
-                       "latched_until_reenable": True, "passed": True, "notes": [],
+                       "latched_until_reenable": True, "latched_trials": 2, "passed": True, "notes": [],
                        "station_stale_ms": {"times_ms": [101.0, 103.0]}},
         "link_cut": {"bound_ms": 150.0, "times_ms": [104.0], "median_ms": 104.0, "max_ms": 104.0,
-                     "latched_until_reenable": False, "passed": False, "notes": []},
+                     "latched_until_reenable": False, "latched_trials": 0, "passed": False, "notes": []},
         "second_master": {"bound_ms": None, "trials": 3, "passed": True, "notes": []}}}
     figs = report.campaign_figures(body)
     assert figs["campaign:slave_kill"].ok and not figs["campaign:link_cut"].ok

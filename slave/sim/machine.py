@@ -86,6 +86,10 @@ class MachineConfig:
         return {"concrete": self.concrete, "tyre": self.tyre, "foam": self.foam}
 
 
+class ObjectDoesNotFit(ValueError):
+    """An object put between forks that are not open wide enough for it."""
+
+
 class SimulatedMachine:
     """The plant. ``command`` spools, ``advance`` time, ``sense`` what the sensors report."""
 
@@ -113,7 +117,7 @@ class SimulatedMachine:
     def place_object(self, obj: GraspObject | None) -> None:
         """Put an object between the forks (or take it away); the glove must be open enough."""
         if obj is not None and obj.width_m > self.finger_distance_m:
-            raise ValueError(f"cannot place the {obj.name} ({obj.width_m} m): the glove is open only "
+            raise ObjectDoesNotFit(f"cannot place the {obj.name} ({obj.width_m} m): the glove is open only "
                              f"{self.finger_distance_m:.3f} m")
         self.object = obj
         self._object_compression_m = 0.0

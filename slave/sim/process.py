@@ -24,7 +24,7 @@ from common.rate import Rate
 from common.transport import ZenohConfig, open_session
 from slave.can_bus import CanConfig, CanPort
 from slave.can_codec import CanCodec
-from slave.sim.machine import MachineConfig, SimulatedMachine
+from slave.sim.machine import MachineConfig, ObjectDoesNotFit, SimulatedMachine
 from slave.sim.valve_driver import ValveDriver
 
 log = logging.getLogger("teleforce.sim")
@@ -105,5 +105,5 @@ def _place(machine: SimulatedMachine, objects: dict, payload: bytes) -> None:
     try:
         machine.place_object(objects[name] if name else None)
         log.info("object between the forks: %s", name or "none")
-    except ValueError as exc:
+    except ObjectDoesNotFit as exc:
         log.warning("%s", exc)

@@ -38,7 +38,7 @@ from master.scenario import GraspRecord, paper_scenario
 from slave.grasp_guard import GraspGuard, GuardConfig
 from slave.safety import RUNNING, SafetyLatch
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
-from slave.sim.machine import MachineConfig, SimulatedMachine
+from slave.sim.machine import MachineConfig, ObjectDoesNotFit, SimulatedMachine
 
 PERIOD_S = 0.01
 CMD_TIMEOUT_S = 0.1
@@ -123,7 +123,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             try:
                 machine.place_object(objects[step.object] if step.object else None)
                 placed = step.object
-            except ValueError:
+            except ObjectDoesNotFit:
                 pass  # the glove is not open enough yet: the next cycle tries again
         # ---- machine side: the slave's cycle --------------------------------------------
         stroke, p_c, p_r = machine.sense()

@@ -125,9 +125,11 @@ def fit(objective: Objective, free: list[Free], noise_residuals: bool, workers: 
         x = x0
         candidates = start_points(lo, hi, starts)
         if len(candidates):
-            costs = [float(np.dot(r, r)) for r in pool.map(_eval, list(candidates))]
+            rs = [np.asarray(r, dtype=float) for r in pool.map(_eval, list(candidates))]
+            costs = [float(r @ r) for r in rs]
             evaluations += len(candidates)
             best = int(np.argmin(costs))
+            cache[candidates[best].tobytes()] = rs[best]  # the descent starts there: not simulated again
             progress(f"{evaluations} simulations, best of {len(candidates)} starts: cost {0.5 * costs[best]:.4g} "
                      f"(prior {0.5 * float(r0 @ r0):.4g})")
             if costs[best] < float(r0 @ r0):

@@ -34,6 +34,7 @@ from typing import Literal
 from common.config import ConfigError, bounded, check_bounds, from_mapping, load_toml, require
 from common.law_config import ControlLawConfig
 from master.scenario import GRASPS, ScenarioConfig
+from slave.sim.machine import ObjectDoesNotFit
 
 MISSED = 10.0
 GRASP_NAMES = (*GRASPS.values(), "free_motion")
@@ -130,6 +131,6 @@ class TargetsObjective:
         try:
             m = apply(self.model, list(self.free), [math.exp(v) for v in x])
             summary, free_t = run_scenario(self.targets, m.plant, m.scenario, m.law)
-        except ValueError:  # a combination the plant refuses, or an object wider than the glove opens
+        except (ConfigError, ObjectDoesNotFit):  # a combination the plant refuses, or an object the glove cannot take
             return [MISSED] * len(self.targets.target)
         return residuals(self.targets, summary, free_t)

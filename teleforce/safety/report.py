@@ -99,8 +99,8 @@ def campaign_figures(body: dict) -> dict[str, Figure]:
         figs[f"campaign:{name}"] = Figure(
             f"{name}: neutral in median {r['median_ms']} ms, max {r['max_ms']} ms over {n} trials "
             f"(bound {r['bound_ms']:.0f} ms)" + ("" if r["passed"] else " FAILED"), r["passed"])
-        latched += n if r["latched_until_reenable"] else 0
-        total += n
+        latched += r["latched_trials"]
+        total += len(r["times_ms"])
         station += r.get("station_stale_ms", {}).get("times_ms", [])
     figs["campaign:latched"] = Figure(f"stopped until re-enabled at centre in {latched}/{total} timed trials",
                                       total > 0 and latched == total)
@@ -156,12 +156,13 @@ def latency_figure(trials: int) -> Figure:
                   f"{peak['improved']:.1f} cm improved, {peak['guarded']:.1f} cm guarded", peak["guarded"] < peak["improved"])
 
 
+def _outcome(outcomes: dict[str, TestOutcome], test_id: str) -> str:
+    return outcomes[test_id].outcome if test_id in outcomes else "missing"
+
+
 def status(f: SafetyFunction, outcomes: dict[str, TestOutcome], figures: dict[str, Figure]) -> tuple[bool, str]:
-    missing = []
-    for t in f.tests:
-        o = outcomes.get(t, TestOutcome("missing", {}))
-        if o.outcome != "passed":
-            missing.append(f"test {t.split('::')[-1]} {o.outcome}")
+    missing = [f"test {t.split('::')[-1]} {_outcome(outcomes, t)}" for t in f.tests
+               if _outcome(outcomes, t) != "passed"]
     for key in f.figures:
         fig = figures.get(key)
         if fig is None:
@@ -180,15 +181,14 @@ def render(outcomes: dict[str, TestOutcome], figures: dict[str, Figure], host: s
         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for f in FUNCTIONS:
         ok, why = status(f, outcomes, figures)
-        tests = "<br>".join(f"`{t.split('::', 1)[1]}` ({outcomes.get(t, TestOutcome('missing', {})).outcome})"
-                            for t in f.tests)
+        tests = "<br>".join(f"`{t.split('::', 1)[1]}` ({_outcome(outcomes, t)})" for t in f.tests)
         figs = "<br>".join(figures[k].text if k in figures else f"{k}: not measured" for k in f.figures)
         impl = "<br>".join(f"`{i}`" for i in f.implemented_in)
         verdict = "implemented" if ok else f"**not shown**: {why}"
         lines.append(f"| {f.id} | {f.name} | {', '.join(f.hazards)} | {f.requirement} | {f.standard} | {f.stop_category} | "
                      f"{f.bound} | {impl} | {tests} | {figs} | `{f.reproduce}` | {verdict} |")
         rows.append({"id": f.id, "name": f.name, "hazards": list(f.hazards), "implemented": ok, "missing": why,
-                     "tests": {t: outcomes.get(t, TestOutcome("missing", {})).outcome for t in f.tests},
+                     "tests": {t: _outcome(outcomes, t) for t in f.tests},
                      "figures": {k: (figures[k].text if k in figures else None) for k in f.figures}})
     return "\n".join(lines) + "\n", rows
 
