@@ -1,6 +1,6 @@
 """Wire messages: versioned msgpack maps, validated on decode (see docs/protocol.md).
 
-Every message is a msgpack map with string keys and ``"v": 3``. Decoding checks the version, the
+Every message is a msgpack map with string keys and ``"v": 4``. Decoding checks the version, the
 exact key set, every type (an int is not a bool), list lengths, that numbers are finite and within
 range; anything else raises ``DecodeError`` with a short reason, which the receiving loop counts
 and logs and then ignores. A bad payload never crashes a loop and never moves a valve.
@@ -14,7 +14,7 @@ from typing import Any, ClassVar
 
 import msgpack
 
-VERSION = 3
+VERSION = 4
 N_AXES = 4
 MAX_ID_LEN = 64
 MAX_PAYLOAD = 4096
@@ -169,13 +169,15 @@ class State(Message):
     faults: tuple[str, ...]  # why, when stopped
     owner: str = ""  # the master that owns the machine ("": none)
     cmd_master: str = ""  # the master whose command is echoed ("": none yet)
+    guard_holding: bool = False  # the grasp guard holds the glove on a contact the master has not seen
 
     SPEC: ClassVar = {"seq": _int(0, U63), "slave": _str(), "stamp_ns": _int(0, U63),
                       "cmd_seq": _int(-1, U63), "cmd_stamp_ns": _int(0, U63), "cmd_rx_ns": _int(0, U63),
                       "hold_ns": _int(0, U63), "y_s_m": _floats(-10.0, 10.0), "ydot_s_mps": _floats(-100.0, 100.0),
                       "p_c_pa": _floats(0.0, 1e9), "p_r_pa": _floats(0.0, 1e9), "f_s_n": _floats(-1e7, 1e7),
                       "d_m": _float(-10.0, 10.0), "spool": _floats(-1.0, 1.0), "safety": _str(),
-                      "faults": _strs(), "owner": _str(), "cmd_master": _str()}
+                      "faults": _strs(), "owner": _str(), "cmd_master": _str(),
+                      "guard_holding": _bool}
 
 
 @dataclass(frozen=True, slots=True)

@@ -26,7 +26,8 @@ from common.messages import Command, DecodeError, RejectCounter, State
 from common.law_config import ControlLawConfig
 from master.operator import LinkStatus, OperatorInput
 from master.reaction import AxisReaction, ReactionSample
-from master.grasp_model import GraspModel, Prediction
+from master.grasp_model import Prediction
+from master.mediated import MediatedReaction
 from master.latency_policy import LatencyPolicy, LatencyPolicyConfig
 from master.passivity import PassivityConfig, PassivityController
 from master.safety import OperatorLatch
@@ -66,7 +67,7 @@ class MasterCore:
         self.alarm = "no state"
         self.latch = OperatorLatch()
         self.policy = LatencyPolicy(cfg.latency)
-        self.model = GraspModel(cfg.law) if cfg.mediated else None
+        self.mediated = MediatedReaction(cfg.law) if cfg.mediated else None
         self.tdpa = PassivityController(PassivityConfig(tau_0r_nm=cfg.law.tau_0r_nm)) if cfg.mediated else None
         self.prediction: Prediction | None = None
         self._y_glove: float | None = None  # the stick's last position, for its velocity at the torque port
@@ -86,23 +87,24 @@ class MasterCore:
         self.link.on_state(now_ns * 1e-9, state.cmd_stamp_ns * 1e-9, state.cmd_rx_ns * 1e-9,
                            state.stamp_ns * 1e-9, echo)
         self.state, self.state_rx_ns = state, now_ns
-        if self.model is not None:
-            self.model.on_state(now_ns * 1e-9, state.stamp_ns * 1e-9, state.cmd_seq if echo else -1, state.d_m,
-                                state.f_s_n[GLOVE], state.ydot_s_mps[GLOVE])
+        if self.mediated is not None:
+            y_now = self._y_glove if self._y_glove is not None else 0.0
+            self.mediated.on_state(now_ns * 1e-9, state.stamp_ns * 1e-9, state.cmd_seq if echo else -1, state.d_m,
+                                   state.f_s_n[GLOVE], state.ydot_s_mps[GLOVE], state.guard_holding, y_now)
         return state
 
     def react(self, now_ns: int, y_m_glove: float) -> ReactionSample:
         """The reaction law on the newest state (call once per new state), or, mediated, on the
         grasp the local model predicts (call every cycle)."""
         s = self.state
-        if self.model is None:
+        if self.mediated is None:
             self.sample = self.reaction.step(self.state_rx_ns * 1e-9, y_m_glove, s.ydot_s_mps[GLOVE],
                                              s.f_s_n[GLOVE], s.d_m)
             t_glove = self.sample.t_r
         else:
             dt = 1.0 / self.cfg.rate_hz
-            p = self.prediction = self.model.predict(now_ns * 1e-9, dt)
-            self.sample = self.reaction.step(now_ns * 1e-9, y_m_glove, self.model.measured_ydot_mps, p.f_s_n, p.d_m)
+            self.sample = self.mediated.step(now_ns * 1e-9, dt, y_m_glove)
+            self.prediction = self.mediated.prediction
             previous = y_m_glove if self._y_glove is None else self._y_glove
             v_mps = (y_m_glove - previous) * self.cfg.law.y_0m_m / dt
             self._y_glove = y_m_glove
@@ -145,8 +147,8 @@ class MasterCore:
         y_m = op.y_m if scale == 1.0 else tuple(y * scale for y in op.y_m)
         self.seq += 1
         self.sent += 1
-        if self.model is not None:
-            self.model.on_command(self.seq, y_m[GLOVE], 1.0 / self.cfg.rate_hz)
+        if self.mediated is not None:
+            self.mediated.on_command(self.seq, y_m[GLOVE], 1.0 / self.cfg.rate_hz)
         return Command(seq=self.seq, master=self.cfg.master_id, stamp_ns=now_ns, y_m=y_m,
                        enable=switches.enable, estop=switches.estop, rtt_ms=round(self.link.last_rtt_ms, 4),
                        state_seq=self.state.seq if self.state is not None else -1,

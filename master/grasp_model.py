@@ -97,6 +97,7 @@ class GraspModel:
         self._stiff_ref: tuple[float, float] | None = None  # (d, e)
         self._added = 0.0  # the force the model adds to the measurement, rendered (rate-bounded)
         self._in_contact = 0  # consecutive states in contact
+        self._onset: tuple[float, float] | None = None  # (d, e) of the first state of the latest contact
 
     def on_command(self, seq: int, y_m: float, dt_s: float) -> None:
         self._cmds.append((seq, y_m, dt_s))
@@ -116,7 +117,7 @@ class GraspModel:
         self._pending_s = self._pending_y_s = 0.0
 
     def on_state(self, rx_s: float, stamp_s: float, cmd_seq: int, d_m: float, f_s_n: float,
-                 ydot_s_mps: float) -> None:
+                 ydot_s_mps: float, guard_holding: bool = False) -> None:
         """A measured state: re-anchor, and learn the closing rate, the object and its stiffness."""
         while self._cmds and self._cmds[0][0] <= cmd_seq:
             seq, y, _ = self._drop()
@@ -130,11 +131,15 @@ class GraspModel:
         contact = float(law.overall_gain(f_s_n, f_pre, self.law)) > 0.0 and f_s_n > 0.0
         self._in_contact = self._in_contact + 1 if contact else 0
         if contact:
+            self._onset = self._onset or (d_m, excess)
             if self.object is not None or self._in_contact >= self.cfg.confirm_states:
                 self._squeezed(d_m, excess)  # (before that, rendered as measured)
+        elif guard_holding and self.object is None:
+            self._squeezed(*(self._onset or (d_m, 1.0)))  # the slave's guard stopped the glove on it: an object
         elif self.object is not None and self._left(d_m, ydot_s_mps):
             self.object, self._stiff_ref, self.stiffness_n_per_m = None, None, 0.0
         elif self.object is None and y_applied is not None:
+            self._onset = None
             self._learn_rate(stamp_s, d_m, y_applied)
         self._meas = (stamp_s, d_m, f_s_n, ydot_s_mps, f_pre)
         self._meas_rx_s = rx_s
@@ -194,6 +199,11 @@ class GraspModel:
         if self._added:  # the model's force stays within what the cylinder can drive
             f_render = float(np.clip(f_render, self.law.f_c_max_n, self.law.f_e_max_n))
         return Prediction(d_hat, f_render, self._added, f, d, now_s - self._meas_rx_s, k, obj is not None)
+
+    @property
+    def applied_y_m(self) -> float | None:
+        """The command the newest state showed applied (None: not one sent from here)."""
+        return self._applied[1] if self._applied[0] >= 0 else None
 
     @property
     def measured_ydot_mps(self) -> float:

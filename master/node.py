@@ -65,7 +65,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                     object_pub.put(SimObject(wanted).encode())
                     published_object, last_object_put = wanted, now
             cmd_pub.put(core.command(time.monotonic_ns(), op).encode())  # stamped as it leaves
-            mediated = core.model is not None and core.state is not None
+            mediated = core.mediated is not None and core.state is not None
             if mediated:
                 sample = core.react(now_ns, op.y_m[GLOVE])  # every cycle: the local model moves with the stick
             if new_state is not None:
@@ -81,7 +81,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                     t_s = now - t0
                     rows.append(timeline_row(cfg.control, step.object, step.gesture.phase, t_s, op.y_m[GLOVE],
                                              s.y_s_m[GLOVE], s.ydot_s_mps[GLOVE], s.f_s_n[GLOVE], s.d_m, _D(s.d_m),
-                                             sample))
+                                             sample, step.gesture.label))
                     grasps.add(step.gesture.phase, t_s, core.t_r[GLOVE], sample.k_tm, sample.object_class,
                                sample.d_star_m, sample.f_s_star_n, s.d_m, _D(s.d_m), s.f_s_n[GLOVE])
             device.feedback(now, core.torques(now_ns), core.status())

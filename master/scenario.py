@@ -24,8 +24,9 @@ from common.config import bounded, check_bounds
 from master.operator_sim import FreeMotion, GraspUntilFelt, Gesture, Hold, MoveTo, StepwiseSqueeze
 
 PAPER_OBJECT_WIDTHS_M = {"concrete": 0.20, "tyre": 0.349, "foam": 0.16}
+DECIDED = (ObjectClass.SOFT.value, ObjectClass.HARD.value)
 GRASPS = {"C1": "concrete", "C2": "tyre", "C3": "foam", "C4": "foam_stepwise"}
-TIMELINE_COLUMNS = ("control", "object", "phase", "t_s", "Y_m", "y_s_m", "ydot_s_mps", "f_s_n", "f_pre_n",
+TIMELINE_COLUMNS = ("control", "object", "phase", "gesture", "t_s", "Y_m", "y_s_m", "ydot_s_mps", "f_s_n", "f_pre_n",
                     "T", "T_r", "k_tm", "d_m", "D", "object_class")
 OPEN_D_M = 0.70  # open enough to swap objects
 
@@ -106,7 +107,8 @@ class GraspRecord:
         if grasp in self._settled:
             return
         if object_class is not ObjectClass.NONE:
-            self.classes[grasp] = (k_tm, object_class.value)
+            if not (grasp in self.felt and self.classes.get(grasp, (1, ""))[1] in DECIDED):
+                self.classes[grasp] = (k_tm, object_class.value)  # a felt grasp keeps the class it reached
             self._update_peak(grasp, d_star_m - d_m, f_s_n - f_s_star_n, D)
         elif grasp in self.felt:
             if self.classes.get(grasp, (1, ""))[1] == ObjectClass.UNDETERMINED.value:
@@ -144,10 +146,47 @@ class GraspRecord:
         return out
 
 
+def stepwise_holds(samples, min_cycles: int = 20) -> list[float]:
+    """The reaction the operator holds at each step of the stepwise squeeze (C4): the median T_r
+    over each stretch of the stick at centre on the object. ``samples``: (phase, Y_m, in a grasp,
+    T_r) per cycle; stretches shorter than ``min_cycles`` are not holds."""
+    holds, current = [], []
+    for phase, y_m, grasping, t_r in samples:
+        if phase == "C4" and abs(y_m) < 1e-3 and grasping:
+            current.append(t_r)
+        elif current:
+            holds.append(current)
+            current = []
+    if current:
+        holds.append(current)
+    return [sorted(h)[len(h) // 2] for h in holds if len(h) > min_cycles]
+
+
+def stepwise_peaks(samples, period_s: float) -> list[float]:
+    """The largest |T_r| in each step (a squeeze and its hold, ``period_s`` long) of the stepwise
+    squeeze; ``samples``: (t_s, T_r) over C4, the first at its start."""
+    peaks: dict[int, float] = {}
+    t0 = None
+    for t_s, t_r in samples:
+        t0 = t_s if t0 is None else t0
+        k = int((t_s - t0) // period_s)
+        peaks[k] = max(peaks.get(k, 0.0), abs(t_r))
+    return [peaks[k] for k in sorted(peaks)]
+
+
+def stepwise_figures(peaks: list[float], felt_at: float) -> dict:
+    """The stepwise squeeze in three figures: its steps, those felt (peak T_r ≥ ``felt_at``), and
+    those whose reaction rose over the step before (or reached the motor's limit)."""
+    return {"stepwise_steps": len(peaks), "stepwise_felt": sum(p >= felt_at for p in peaks),
+            "stepwise_rises": sum(b > a or b >= 0.999 for a, b in zip(peaks, peaks[1:]))}
+
+
 def timeline_row(control: str, obj: str | None, phase: str, t_s: float, y_m: float, y_s_m: float,
-                 ydot_s_mps: float, f_s_n: float, d_m: float, D: float, sample) -> dict:
-    """One row of timeline.csv from a cycle's inputs and its ``ReactionSample``."""
-    return {"control": control, "object": obj or "none", "phase": phase, "t_s": round(t_s, 4), "Y_m": y_m,
+                 ydot_s_mps: float, f_s_n: float, d_m: float, D: float, sample, gesture: str = "") -> dict:
+    """One row of timeline.csv from a cycle's inputs and its ``ReactionSample`` (``gesture``: the
+    operator's, by label)."""
+    return {"control": control, "object": obj or "none", "phase": phase, "gesture": gesture, "t_s": round(t_s, 4),
+            "Y_m": y_m,
             "y_s_m": y_s_m, "ydot_s_mps": ydot_s_mps, "f_s_n": f_s_n, "f_pre_n": sample.f_pre_n,
             "T": sample.gain, "T_r": sample.t_r, "k_tm": sample.k_tm, "d_m": d_m, "D": D,
             "object_class": sample.object_class.value}

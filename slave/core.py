@@ -12,7 +12,8 @@ valve drivers reporting they went neutral on their own, or the loop itself stall
 the drivers' timeout. The swing may ramp to neutral over ``swing_ramp_s`` (at most 0.2 s)
 instead of stopping at once; every other axis stops at once. A command that asks for the grasp
 guard (``Command.guard``) has the glove's closing held at neutral while a contact the master has
-not yet seen is past the guard's allowance (``slave.grasp_guard``).
+not yet seen is past the guard's allowance (``slave.grasp_guard``), and the state says so
+(``State.guard_holding``).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from common.latency import SequenceTracker, Window
 from common.messages import Command, DecodeError, EStop, RejectCounter, State
 from slave.can_codec import CanCodec, FrameError
 from slave.geometry import CylinderGeometry, GloveGeometry, default_cylinders
-from slave.grasp_guard import GraspGuard, GuardConfig
+from slave.grasp_guard import GraspGuard, GuardConfig, guarded_spool
 from slave.ownership import Notice, Ownership
 from slave.safety import RUNNING, SafetyLatch, Transition
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
@@ -237,11 +238,14 @@ class SlaveCore:
         ydot = tuple(est.ydot_mps for est in self.estimators)
         d_m = self._observe_grasp(now_ns, ydot[GLOVE])
         if self.latch.state == RUNNING:
-            spools = [servo.update(y, v, period_s) for servo, y, v in zip(self.servos, cmd.y_m, ydot)]
-            self.commanded_spools = tuple(spools)
-            if cmd.guard and d_m is not None and self.guard.holds(cmd.y_m[GLOVE], cmd.state_seq, d_m):
-                spools[GLOVE] *= self.cfg.guard.creep  # hold the closing: neutral, or slowed to a creep
-                self.servos[GLOVE].reset()  # and the servo restarts from rest
+            guarded = cmd.guard and d_m is not None
+            spools = [0.0 if guarded and axis == GLOVE else servo.update(y, v, period_s)
+                      for axis, (servo, y, v) in enumerate(zip(self.servos, cmd.y_m, ydot))]
+            commanded = list(spools)
+            if guarded:  # the glove's closing slowed or held while the master has not seen a contact
+                spools[GLOVE], commanded[GLOVE] = guarded_spool(self.guard, self.servos[GLOVE], cmd.y_m[GLOVE],
+                                                                cmd.state_seq, d_m, ydot[GLOVE], period_s)
+            self.commanded_spools = tuple(commanded)
             self.spools = tuple(spools)
             return self.spools, transition
         self.commanded_spools = NEUTRAL
@@ -283,7 +287,7 @@ class SlaveCore:
             y_s_m=tuple(stroke), ydot_s_mps=ydot, p_c_pa=tuple(p_c), p_r_pa=tuple(p_r), f_s_n=f_s,
             d_m=self.cfg.glove.finger_distance_m(stroke[GLOVE]), spool=self.spools,
             safety=self.latch.state, faults=self.faults, owner=self.owner or "",
-            cmd_master=cmd.master if cmd else "")
+            cmd_master=cmd.master if cmd else "", guard_holding=self.guard.holding)
 
     def stats(self) -> dict:
         return {"commands": self.commands.summary(), "commands_applied": self.applied,

@@ -2,23 +2,31 @@
 
 Over a delayed link the operator keeps closing for a whole round trip after a contact begins,
 because the state that shows it, and the torque it brings, are still on their way. The slave has
-the pressures without delay, so it runs Fig. 5's classifier (``common.classifier``) on its own
-sensor data. When a contact begins (T > 0), it remembers the seq of the first state that shows it
-and lets the glove close at most ``past_contact_m`` beyond d* (the finger distance just before
-the contact) until a command arrives that the master issued after it had received that state
+the pressures without delay, so it runs Fig. 5's contact test (T > 0 by Eq. 3–4, d* the finger
+distance in the last cycle with T = 0) on its own sensor data. When a contact begins it remembers
+the seq of the first state that shows it and lets the glove close at most ``past_contact_m``
+beyond d* until a command arrives that the master issued after it had received that state
 (``Command.state_seq``): from then on the operator has felt it, and their squeeze goes through as
-commanded, so a stepwise squeeze still works. The contact ends when the classifier releases it.
-A contact that returns after T stayed 0 for ``new_contact_after_s`` (the classifier still holding
-the grasp) is a new one: the master must see it too, and d* is where the glove was just before
-it. (A brief reaction in free motion, the guard's hold then stopping the glove short of the
-object, must not let the real contact's squeeze through unseen.)
+commanded, so a stepwise squeeze still works.
 
-The guard only ever slows or stops a closing the operator commanded: where it holds, the glove's
-valve goes neutral instead of the servo's spool, or, with ``creep`` > 0, to that share of it (the
-glove keeps closing slowly, so the contact's force stays that of a closing glove); the servo's
-integrator restarts from rest, so nothing winds up against the hold. Every applied spool lies
-between neutral and the commanded one; opening passes unchanged; it never moves a valve by
-itself, and the safety state machine is untouched.
+The contact lasts while the glove is on the object, whatever the force: a soft object held still
+pushes back less than f_pre (T = 0), and that must neither end the hold nor make the squeeze that
+follows a new contact, which would stop it again. It ends when the glove reopens ``reopen_m``
+past d* (the object let go), or closes ``pass_through_m`` past the deepest point of the contact
+with T = 0 (there was no object there: a brief reaction on the approach, whose hold stopped the
+glove short of the real one); the next reaction is a new contact the master must see.
+
+A held glove restarts smoothly (``guarded_spool``): while held, the valve is neutral and the
+servo is not stepped, so its integrator keeps what the closing needed; once the guard lets the
+closing through, the reference it passes rises at most ``release_rate_per_s`` (Y_m per second)
+to the operator's command. Restarting the servo from rest leaves an open-centre valve too little
+pressure to squeeze on; restarting at the full command jolts the cylinder, and the jolt's force
+rise reads as a hard object in Fig. 5.
+
+The guard only ever slows or stops a closing the operator commanded: it passes a reference
+between 0 and the commanded Y_m (the slave's spool then lies between neutral and the commanded
+one); opening and neutral pass unchanged; it never moves a valve by itself, and the safety state
+machine is untouched.
 """
 
 from __future__ import annotations
@@ -26,53 +34,91 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from common import control_law as law
-from common.classifier import GraspClassifier, ObjectClass
 from common.config import bounded, check_bounds
 from common.law_config import ControlLawConfig
+from slave.servo import VelocityServo
 
 
 @dataclass(frozen=True, slots=True)
 class GuardConfig:
-    past_contact_m: float = bounded(0.01, 0.0, 0.2)  # closing allowed beyond d* before the operator has seen it
-    new_contact_after_s: float = bounded(0.1, 0.0, 10.0)  # T = 0 this long, then T > 0: a new contact
-    creep: float = bounded(0.0, 0.0, 0.9)  # share of the commanded spool let through where it holds (0: stop)
+    past_contact_m: float = bounded(0.004, 0.0, 0.2)  # closing allowed beyond d* before the operator has seen it
+    reopen_m: float = bounded(0.005, 0.0, 0.2)  # the glove this far open of d*: the object let go
+    pass_through_m: float = bounded(0.01, 0.0, 0.2)  # closing this far past the deepest point with T = 0: no object
+    release_rate_per_s: float = bounded(2.0, 0.01, 1000.0)  # the closing's rise once let through (Y_m per s)
+    creep: float = bounded(0.0, 0.0, 0.9)  # share of the commanded Y_m let through where it holds (0: stop)
 
     def __post_init__(self) -> None:
         check_bounds(self)
 
 
 class GraspGuard:
-    """One per glove axis; ``observe`` every slave cycle, then ask whether it ``holds`` the command."""
+    """One per glove axis; ``observe`` every slave cycle, then ``limit`` the glove's command."""
 
     def __init__(self, cfg: GuardConfig, law_cfg: ControlLawConfig) -> None:
         self.cfg = cfg
         self._law = law_cfg
-        self._classifier = GraspClassifier(law_cfg)
         self.contact_seq: int | None = None  # the first state that showed the current contact
+        self.seen = False  # a command issued after the master received that state has arrived
         self.d_star_m = float("nan")
         self.held = 0  # cycles the guard held a closing (a figure for reports)
+        self._deepest_m = float("nan")  # the smallest d with T > 0 in the contact
         self._d_free_m = float("nan")  # d in the last cycle with T = 0
+        self._ramp: float | None = None  # the closing reference while it rises after a hold
+        self.holding = False  # this cycle's ``limit`` held the closing
 
     def observe(self, t_s: float, state_seq: int, ydot_s_mps: float, f_s_n: float, d_m: float) -> None:
         """This cycle's sensor data, and the seq of the state that will carry them."""
+        self.holding = False  # until this cycle's ``limit`` says otherwise
         f_pre = float(law.f_pre_n(ydot_s_mps, self._law.f_pre, self._law, f_s_n))
-        gain = float(law.overall_gain(f_s_n, f_pre, self._law))
-        paused_since = self._classifier.zero_since_s  # T = 0 within the contact since (None: it is not)
-        c = self._classifier.update(t_s, gain, d_m, f_s_n, 0.0)
-        if c.object_class is ObjectClass.NONE:
+        touching = float(law.overall_gain(f_s_n, f_pre, self._law)) > 0.0
+        if self.contact_seq is not None and self._ended(d_m, touching):
             self.contact_seq = None
-        elif self.contact_seq is None:
-            self.contact_seq, self.d_star_m = state_seq, c.d_star_m
-        elif gain > 0.0 and paused_since is not None and t_s - paused_since >= self.cfg.new_contact_after_s:
-            self.contact_seq, self.d_star_m = state_seq, self._d_free_m
-        if gain <= 0.0:
+        if touching:
+            if self.contact_seq is None:
+                d_star = self._d_free_m if self._d_free_m == self._d_free_m else d_m  # NaN: from the first sample
+                self.contact_seq, self.seen, self.d_star_m, self._deepest_m = state_seq, False, d_star, d_m
+            self._deepest_m = min(self._deepest_m, d_m)
+        else:
             self._d_free_m = d_m
 
-    def holds(self, y_m: float, cmd_state_seq: int, d_m: float) -> bool:
-        """Whether the operator's glove command ``y_m`` (closing: y_m > 0) is held at neutral."""
-        if y_m <= 0.0 or self.contact_seq is None or cmd_state_seq >= self.contact_seq:
-            return False
-        if d_m > self.d_star_m - self.cfg.past_contact_m:
-            return False
-        self.held += 1
-        return True
+    def _ended(self, d_m: float, touching: bool) -> bool:
+        if d_m > self.d_star_m + self.cfg.reopen_m:
+            return True
+        return not touching and d_m < self._deepest_m - self.cfg.pass_through_m
+
+    def limit(self, y_m: float, cmd_state_seq: int, d_m: float, dt_s: float) -> float:
+        """The glove command the servo may follow this cycle: ``y_m`` (closing: y_m > 0), or less."""
+        if self.contact_seq is not None and cmd_state_seq >= self.contact_seq:
+            self.seen = True
+        self.holding = False
+        if y_m <= 0.0:
+            self._ramp = None
+            return y_m
+        if self.contact_seq is not None and not self.seen and d_m <= self.d_star_m - self.cfg.past_contact_m:
+            self.held += 1
+            self.holding = True
+            self._ramp = y_m * self.cfg.creep
+            return self._ramp
+        if self._ramp is None:
+            return y_m
+        self._ramp = min(y_m, self._ramp + self.cfg.release_rate_per_s * dt_s)
+        y, self._ramp = self._ramp, (None if self._ramp >= y_m else self._ramp)
+        return y
+
+
+def guarded_spool(guard: GraspGuard, servo: VelocityServo, y_m: float, cmd_state_seq: int, d_m: float,
+                  ydot_s_mps: float, dt_s: float) -> tuple[float, float]:
+    """The glove's spool under the guard, and the one the servo asks for the operator's ``y_m``.
+
+    The servo follows the guard's reference; where the guard holds the closing (its reference
+    inside the servo's neutral band) the valve is neutral and the servo is not stepped. The spool
+    never exceeds the commanded one: it lies between neutral and it.
+    """
+    commanded = servo.peek(y_m, ydot_s_mps, dt_s)
+    y_ref = guard.limit(y_m, cmd_state_seq, d_m, dt_s)
+    if y_ref == y_m:
+        return servo.update(y_m, ydot_s_mps, dt_s), commanded
+    if y_ref < servo.cfg.neutral_band:
+        return 0.0, commanded
+    spool = servo.update(y_ref, ydot_s_mps, dt_s)
+    return max(0.0, min(spool, commanded)), commanded

@@ -51,25 +51,32 @@ class VelocityServo:
 
     def update(self, y_m: float, ydot_s_mps: float, dt_s: float) -> float:
         """Spool command in [−1, 1] for joystick command Y_m and estimated piston velocity."""
+        spool, self._integral = self._step(y_m, ydot_s_mps, dt_s)
+        return spool
+
+    def peek(self, y_m: float, ydot_s_mps: float, dt_s: float) -> float:
+        """The spool ``update`` would return, leaving the servo as it is."""
+        return self._step(y_m, ydot_s_mps, dt_s)[0]
+
+    def _step(self, y_m: float, ydot_s_mps: float, dt_s: float) -> tuple[float, float]:
         cfg = self.cfg
         if not math.isfinite(y_m) or not math.isfinite(ydot_s_mps) or abs(y_m) < cfg.neutral_band:
-            self._integral = 0.0
-            return 0.0
+            return 0.0, 0.0
         ref = max(-1.0, min(1.0, y_m)) * cfg.ydot_0s_mps
         error = ref - ydot_s_mps
         free = cfg.free_speed_expand_mps if ref > 0.0 else cfg.free_speed_contract_mps
         u_p = ref / free + cfg.kp_per_mps * error
+        integral = self._integral
         # Conditional integration: while the valve is already fully open in the error's direction
         # (a reference the machine cannot reach) the integrator holds, so it has nothing to
         # unwind when the operator slows down, and the piston does not run on past the command.
-        if not (abs(u_p + self._integral) >= 1.0 and error * (u_p + self._integral) > 0.0):
+        if not (abs(u_p + integral) >= 1.0 and error * (u_p + integral) > 0.0):
             limit = cfg.integral_limit
-            self._integral = max(-limit, min(limit, self._integral + cfg.ki_per_m * error * dt_s))
-        u = u_p + self._integral
+            integral = max(-limit, min(limit, integral + cfg.ki_per_m * error * dt_s))
+        u = u_p + integral
         if u * ref <= 0.0:
-            return 0.0  # never drive against the commanded direction: stop instead
-        u = math.copysign(cfg.spool_overlap + (1.0 - cfg.spool_overlap) * min(abs(u), 1.0), u)
-        return u
+            return 0.0, integral  # never drive against the commanded direction: stop instead
+        return math.copysign(cfg.spool_overlap + (1.0 - cfg.spool_overlap) * min(abs(u), 1.0), u), integral
 
 
 @dataclass(frozen=True, slots=True)

@@ -9,6 +9,7 @@ import pytest
 
 from slave.sim.plant import TEXTBOOK_PLANT, default_plant
 from machines import on_both_machines
+from master.scenario import stepwise_holds
 from teleforce.experiments.paper import COLUMNS
 
 # The first wave's machine and operator: the textbook plant, closing at Y_m = 0.3.
@@ -89,19 +90,8 @@ def test_gain_larger_for_foam_than_tyre_and_one_for_concrete(which, request):
 
 
 def _holds(rows, control):
-    """Median T_r over each stretch of the stick at centre during the stepwise squeeze."""
-    holds, current = [], []
-    for r in rows:
-        if r["control"] != control or r["phase"] != "C4":
-            continue
-        if abs(float(r["Y_m"])) < 1e-3 and r["object_class"] != "none":
-            current.append(float(r["T_r"]))
-        elif current:
-            holds.append(current)
-            current = []
-    if current:
-        holds.append(current)
-    return [sorted(h)[len(h) // 2] for h in holds if len(h) > 20]
+    return stepwise_holds((r["phase"], float(r["Y_m"]), r["object_class"] != "none", float(r["T_r"]))
+                          for r in rows if r["control"] == control)
 
 
 @on_both_machines("run", "textbook_run", "the reaction rises at each of six steps, but the first by 0.028 "

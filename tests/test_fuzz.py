@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
 from common.config import dump_toml, to_mapping
-from common.messages import Command, State
+from common.messages import VERSION, Command, State
 from common.law_config import ControlLawConfig
 from fuzz.targets import _crc8, can_frame, law_config, message, plant_file
 from slave.sim.plant import PAPER_PLANT
@@ -43,7 +43,7 @@ VALID_STATE = State(seq=1, slave="s", stamp_ns=9, cmd_seq=7, cmd_stamp_ns=5, cmd
 @st.composite
 def mutated(draw, body):
     """A valid body with some fields replaced, removed or added, and the version sometimes off."""
-    out = {"v": draw(st.sampled_from([3, 3, 3, 2, 4, True, 3.0])), **body}
+    out = {"v": draw(st.sampled_from([VERSION, VERSION, VERSION, VERSION - 1, VERSION + 1, True, float(VERSION)])), **body}
     for key in draw(st.lists(st.sampled_from(sorted(body)), max_size=3)):
         out[key] = draw(ANY)
     for key in draw(st.lists(st.sampled_from(sorted(body)), max_size=1)):

@@ -26,29 +26,69 @@ cycle = st.tuples(
 
 @settings(max_examples=300, deadline=None)
 @given(st.lists(cycle, min_size=1, max_size=200))
-def test_the_guard_never_moves_a_valve_by_itself(cycles):
+def test_the_guard_only_ever_passes_less_of_a_closing(cycles):
     guard = GraspGuard(GuardConfig(), LAW)
     for k, (ydot, f_s, d, y_m, seen) in enumerate(cycles):
         guard.observe(0.01 * k, k, ydot, f_s, d)
-        held = guard.holds(y_m, seen, d)
+        y = guard.limit(y_m, seen, d, 0.01)
         if y_m <= 0.0:
-            assert not held  # opening and neutral pass unchanged
-        if guard.contact_seq is None or seen >= guard.contact_seq:
-            assert not held  # no contact, or the master has seen it: the squeeze goes through
+            assert y == y_m  # opening and neutral pass unchanged
+        else:
+            assert 0.0 <= y <= y_m  # a closing: as commanded, slowed, or held
+        if guard.holding:
+            assert guard.contact_seq is not None and seen < guard.contact_seq  # only a contact the master has not seen
+
+
+def _contact(guard, forces, d=0.30, step_m=0.002):
+    for k, f_s in enumerate(forces):
+        guard.observe(0.01 * k, k, 0.03, f_s, d)
+        d -= step_m
+    return d
 
 
 def test_the_guard_holds_a_closing_the_master_has_not_seen():
     guard = GraspGuard(GuardConfig(past_contact_m=0.01), LAW)
-    d = 0.30
-    for k in range(20):  # free closing, then a contact: the force jumps past f_pre
-        f_s = 1000.0 if k < 10 else 6000.0
-        guard.observe(0.01 * k, k, 0.03, f_s, d)
-        d -= 0.002
+    d = _contact(guard, [1000.0] * 10 + [6000.0] * 10)  # free closing, then the force jumps past f_pre
     assert guard.contact_seq == 10
-    assert guard.holds(0.5, 5, d)  # the master's command saw state 5: not yet the contact
-    assert not guard.holds(0.5, 10, d)  # it saw the contact: through
-    assert not guard.holds(-0.5, 5, d)  # opening is never held
-    assert not guard.holds(0.5, 5, guard.d_star_m - 0.005)  # within the allowance past d*
+    assert guard.limit(0.5, 5, guard.d_star_m - 0.005, 0.01) == 0.5  # within the allowance past d*
+    assert guard.limit(-0.5, 5, d, 0.01) == -0.5  # opening is never held
+    assert guard.limit(0.5, 5, d, 0.01) == 0.0 and guard.holding  # the command saw state 5: held
+    y = [guard.limit(0.5, 10, d, 0.01) for _ in range(30)]  # it saw the contact: through, rising smoothly
+    assert not guard.holding and 0.0 < y[0] < 0.05 and y[-1] == 0.5
+    assert all(b - a <= GuardConfig().release_rate_per_s * 0.01 + 1e-12 for a, b in zip(y, y[1:]))
+
+
+def test_a_held_soft_object_stays_one_contact():
+    """Held still, a soft object pushes back less than f_pre (T = 0): neither the hold nor the
+    squeeze after it may start a new contact, which would stop the squeeze again."""
+    guard = GraspGuard(GuardConfig(), LAW)
+    d = _contact(guard, [1000.0] * 5 + [6000.0] * 3)
+    first = guard.contact_seq
+    for k in range(8, 60):  # held: the force relaxes, d stays
+        guard.observe(0.01 * k, k, 0.0, 300.0, d)
+    for k in range(60, 80):  # the master saw it; the squeeze resumes and the force rises again
+        guard.observe(0.01 * k, k, 0.03, 6000.0, d)
+        d -= 0.002
+    assert guard.contact_seq == first
+    assert guard.limit(0.5, first, d, 0.01) > 0.0
+
+
+def test_a_reaction_on_the_approach_does_not_let_the_real_contact_through_unseen():
+    """A brief reaction on the approach, the glove then closing on with no force past the deepest
+    point of it, then the real contact: its squeeze waits for a command that saw the real one."""
+    guard = GraspGuard(GuardConfig(), LAW)
+    forces = [1000.0] * 5 + [6000.0] * 2 + [1000.0] * 15 + [6000.0] * 10  # 3 cm of free closing between
+    d = _contact(guard, forces)
+    assert guard.contact_seq == 22, guard.contact_seq
+    assert guard.limit(0.5, 10, d, 0.01) == 0.0  # saw the first reaction only: held
+    assert guard.limit(0.5, 22, d, 0.01) > 0.0  # saw the real contact: through
+
+
+def test_reopening_ends_the_contact():
+    guard = GraspGuard(GuardConfig(), LAW)
+    _contact(guard, [1000.0] * 5 + [6000.0] * 3)
+    guard.observe(1.0, 100, -0.03, -500.0, guard.d_star_m + 0.01)
+    assert guard.contact_seq is None
 
 
 def test_guarded_control_feels_the_foam_sooner_over_a_delayed_link(tmp_path):
@@ -114,14 +154,13 @@ def test_the_slave_with_the_guard_applies_a_spool_between_neutral_and_the_comman
         applied, _ = core.step(now + MS, 0.005)
         commanded = core.commanded_spools
         assert applied[1:] == commanded[1:]  # the other axes are never touched
-        # the glove: what the servo asked, or less of it the same way (neutral, or the guard's creep)
+        # the glove: what the servo asked for the operator's command, or less of it the same way
         assert applied[0] * commanded[0] >= 0.0 and abs(applied[0]) <= abs(commanded[0])
-        if creep == 0.0:
-            assert applied[0] in (0.0, commanded[0])
         if applied[0] != commanded[0]:
-            assert y > 0.0  # only a closing is ever held
+            assert y > 0.0  # only a closing is ever slowed or held
+        if core.state(now + 2 * MS).guard_holding and creep == 0.0:
+            assert applied[0] == 0.0  # held: neutral
         running += core.latch.state == "running"
-        core.state(now + 2 * MS)
     assert running > 0  # the property was checked on a moving machine
 
 
@@ -138,23 +177,13 @@ def test_the_slave_holds_a_closing_on_an_unseen_contact_until_a_command_saw_it()
         held.append(spools[0] == 0.0 and core.commanded_spools[0] > 0.0)
         core.state(now + 2 * MS)
     assert not any(held[:18]) and any(held)  # free closing passes; the unseen contact is held
-    seen = core.guard.contact_seq
-    _frames(core, 61 * 5 * MS, stroke, 8e6, 0.3e6)
-    core.on_command(61 * 5 * MS, _cmd(61, 0.5, seen, others=(0.0, 0.0, 0.0)).encode())  # a command that saw it
-    spools, _ = core.step(61 * 5 * MS + MS, 0.005)
-    assert spools[0] == core.commanded_spools[0] > 0.0
-
-
-def test_a_contact_back_after_a_pause_is_a_new_one_the_master_must_see():
-    """A brief reaction on the approach, the guard's hold stopping the glove short of the object
-    (T = 0, the classifier still holding the grasp), then the real contact: its squeeze waits for
-    a command issued after the master saw the real one, not the first."""
-    guard = GraspGuard(GuardConfig(past_contact_m=0.01), LAW)  # a new contact after 0.1 s at T = 0
-    d = 0.30
-    forces = [1000.0] * 5 + [6000.0] * 2 + [1000.0] * 15 + [6000.0] * 10  # T = 0 for 0.15 s: < the release hold
-    for k, f_s in enumerate(forces):
-        guard.observe(0.01 * k, k, 0.03, f_s, d)
-        d -= 0.002
-    assert guard.contact_seq == 22, guard.contact_seq  # the second onset; since, the glove closed 2 cm
-    assert guard.holds(0.5, 10, d)  # saw the first reaction only: held
-    assert not guard.holds(0.5, 22, d)  # saw the real contact: through
+    assert core.state(60 * 5 * MS).guard_holding  # and the state says so
+    seen, glove = core.guard.contact_seq, []
+    for k in range(61, 121):  # commands that saw it: the closing goes through, rising over 0.25 s
+        _frames(core, k * 5 * MS, stroke, 8e6, 0.3e6)
+        core.on_command(k * 5 * MS, _cmd(k, 0.5, seen, others=(0.0, 0.0, 0.0)).encode())
+        spools, _ = core.step(k * 5 * MS + MS, 0.005)
+        glove.append((spools[0], core.commanded_spools[0]))
+    assert not core.state(121 * 5 * MS).guard_holding
+    assert all(0.0 <= a <= c for a, c in glove) and any(0.0 < a < c for a, c in glove)  # rising, under the command
+    assert glove[-1][0] == glove[-1][1] > 0.0  # then as commanded

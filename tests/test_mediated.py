@@ -123,3 +123,39 @@ def test_a_passive_port_is_left_alone():
         # a spring-like torque resisting the motion: absorbs on the way out, returns at most as much
         assert tdpa.step(0.5 * math.copysign(1.0, v) if v else 0.0, v, DT) == (0.5 * math.copysign(1.0, v) if v else 0.0)
     assert tdpa.dissipated_j == 0.0 and tdpa.active_cycles == 0
+
+
+def test_a_contact_the_guard_holds_is_an_object_even_when_its_states_are_lost():
+    """The states that showed the contact were lost; the slave's guard holds the glove (T = 0 now,
+    the object held still): the master takes the object on and the noticeable torque is felt."""
+    model = GraspModel(LAW)
+    d = free_closing(model)
+    model.on_state(0.6, 0.6, 50, d, 300.0, 0.0, guard_holding=True)
+    p = model.predict(0.6, DT)
+    assert p.contact and p.f_s_n > 300.0
+
+
+def test_mediated_control_classifies_on_the_measured_states_and_keeps_the_class_with_the_object():
+    from common.classifier import ObjectClass
+    from master.mediated import MediatedReaction
+
+    glove = MediatedReaction(LAW)
+    d, seq, samples = 0.40, 0, []
+    for k in range(120):  # free closing, then a soft object: the force rises 10 N per 0.6 mm of closing
+        glove.on_command(k, 0.3, DT)
+        if k >= 5:
+            seq = k - 5
+            d -= 0.0006
+            glove.on_state(k * DT, seq * DT, seq, d, 1500.0 + 10.0 * max(0, seq - 20), 0.03, False, 0.3)
+        s = glove.step(k * DT, DT, 0.3)
+        if s is not None:
+            samples.append(s)
+    soft = [s for s in samples if s.object_class is ObjectClass.SOFT]
+    assert soft and soft[-1].k_tm > 1
+    assert any(s.object_class is ObjectClass.UNDETERMINED for s in samples[:-len(soft)])  # felt before classified
+    k_tm = soft[-1].k_tm
+    for k in range(120, 160):  # held still: the force relaxes below f_pre, the measured grasp ends
+        glove.on_command(k, 0.0, DT)
+        glove.on_state(k * DT, (k - 5) * DT, k - 5, d, 300.0, 0.0, False, 0.0)
+        s = glove.step(k * DT, DT, 0.0)
+    assert s.object_class is ObjectClass.SOFT and s.k_tm == k_tm  # the object keeps its class

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from common.messages import Command, DecodeError, Event, LatencyReport, RejectCounter, SimObject, State
+from common.messages import VERSION, Command, DecodeError, Event, LatencyReport, RejectCounter, SimObject, State
 
 
 def command(**kw):
@@ -33,7 +33,7 @@ def test_round_trips():
 
 def test_payload_is_a_plain_versioned_map():
     body = msgpack.unpackb(command().encode())
-    assert body["v"] == 3 and body["y_m"] == [0.5, -0.25, 0.0, 1.0] and body["master"] == "m1"
+    assert body["v"] == VERSION and body["y_m"] == [0.5, -0.25, 0.0, 1.0] and body["master"] == "m1"
 
 
 def _raw(**changes):
@@ -47,7 +47,7 @@ def _raw(**changes):
     (msgpack.packb([1, 2]), "not a map"),
     (_raw(v=1), "bad version"),
     (_raw(extra=1), "bad keys"),
-    (msgpack.packb({"v": 3, "seq": 1}), "bad keys"),
+    (msgpack.packb({"v": VERSION, "seq": 1}), "bad keys"),
     (_raw(v=2), "bad version"),  # version 2 had no state_seq or guard
     (_raw(state_seq=-2), "bad state_seq"),
     (_raw(guard=1), "bad guard"),
@@ -71,7 +71,7 @@ def test_bad_payloads_are_rejected_with_a_reason(payload, reason):
 
 def test_reject_counter():
     counter = RejectCounter()
-    for payload in (b"\xc1", b"\xc1", _raw(v=4)):
+    for payload in (b"\xc1", b"\xc1", _raw(v=VERSION + 1)):
         try:
             Command.decode(payload)
         except DecodeError as exc:

@@ -20,7 +20,7 @@ from teleforce.experiments.latency_sim import Condition, run_condition
 
 RESULT_COLUMNS = ("delay_ms", "jitter_ms", "loss_pct", "control", "trial", "rtt_p50_ms", "rtt_p99_ms",
                   "foam_compression_felt_m", "foam_felt_t_s", "foam_k_tm", "foam_peak_compression_m", "peak_torque",
-                  "oscillation_energy",
+                  "stepwise_steps", "stepwise_felt", "stepwise_rises", "oscillation_energy",
                   "passivity_min_j", "failsafe_trips", "guard_holds", "tdpa_dissipated_j", "host_freezes", "completed",
                   "sim_time_s")
 TRACE_DELAYS = 3  # T_r traces at this many delays (lowest, middle, highest)
@@ -167,10 +167,10 @@ def _report(out: Path, results: list[dict], plots: list[str], controls: list[str
              f"(Gaussian, clipped at −2σ); loss {loss_pct:g} % per message; {trials} trial(s) per condition; "
              f"the slave's RTT stop budget {rtt_budget_ms:g} ms. Swept in {wall_s:.1f} s of wall time.", "",
              "| delay (ms) | control | RTT p50 (ms) | foam compression when felt (cm) | foam felt | foam k_tm | "
-             "foam's deepest compression (cm) | "
+             "foam's deepest compression (cm) | stepwise squeeze: steps felt, rising | "
              "oscillation power | passivity min (J) | TDPA dissipated (J) | fail-safe trips | guard holds (cycles) | "
              "scenario completed |",
-             "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "|---:|---|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---|"]
     for d in delays:
         for control in controls:
             rs = [r for r in results if r["delay_ms"] == d and r["control"] == control]
@@ -179,13 +179,16 @@ def _report(out: Path, results: list[dict], plots: list[str], controls: list[str
                          f"{_mean(rs, 'foam_compression_felt_m') * 100:.1f} | "
                          f"{sum(not math.isnan(r['foam_compression_felt_m']) for r in rs)}/{len(rs)} | "
                          f"{_mean(rs, 'foam_k_tm'):.1f} | {_mean(rs, 'foam_peak_compression_m') * 100:.1f} | "
+                         f"{_mean(rs, 'stepwise_felt'):.1f} of {_mean(rs, 'stepwise_steps'):.1f}, "
+                         f"{_mean(rs, 'stepwise_rises'):.1f} | "
                          f"{_mean(rs, 'oscillation_energy'):.2e} | "
                          f"{_mean(rs, 'passivity_min_j'):.2f} | {_mean(rs, 'tdpa_dissipated_j'):.3f} | "
                          f"{sum(r['failsafe_trips'] for r in rs)} | "
                          f"{sum(int(r.get('guard_holds') or 0) for r in rs)} | {done}/{len(rs)} |")
-    lines += ["", "Means over the trials in which the foam was felt (foam felt: how many). A trial without it: above the RTT budget "
-              "the slave's fail-safe keeps the machine stopped; with mediated, a contact that the guard's "
-              "hold relaxed below f_pre before Fig. 5 classified it (the record drops such contacts).", ""]
+    lines += ["", "Means over the trials in which the foam was felt (foam felt: how many; a trial without it: "
+              "above the RTT budget the slave's fail-safe keeps the machine stopped). The stepwise squeeze: per "
+              "trial, its steps (a squeeze and the hold after it), those whose reaction was felt (peak T_r ≥ "
+              "T_s), and those whose peak rose over the step before (or reached the motor's limit).", ""]
     for note in notes:
         lines += [note, ""]
     for p in plots:

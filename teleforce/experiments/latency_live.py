@@ -22,8 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from master.arm_model import oscillation_energy
+from master.operator_sim import OperatorConfig
+from master.scenario import stepwise_figures, stepwise_peaks
 from common.law_config import ControlLawConfig
 from slave.sim.plant import default_plant
+from teleforce.experiments.latency_sim import STEP_PERIOD_S, STEPS, STEPWISE_LABEL
 from teleforce.experiments.latency import _report, plot_against_delay, progress, write_results
 from teleforce.hostwatch import HostWatch
 from teleforce.lab import Lab, can_create_namespaces
@@ -65,7 +68,8 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
     recorded = json.loads((out / "master.json").read_text())
     grasps = recorded[control]
     foam = grasps["foam"]["felt_at"]
-    d_then = _machine_d_at(out / "machine.mcap", recorded["t0_monotonic_s"] + foam["t_s"]) if foam else None
+    states = _machine_states(out / "machine.mcap")
+    d_then = _machine_d_at(states, recorded["t0_monotonic_s"] + foam["t_s"]) if foam else None
     rtt = stats["rtt_lifetime_ms"]
     trips = _trips((out / "slave.log").read_text())
     with (out / "timeline.csv").open() as fh:
@@ -74,6 +78,8 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
     grasping = [r for r in rows if r["phase"].startswith("C")]
     y = np.array([float(r["Y_m"]) for r in grasping])
     dt = float(np.mean(np.diff([float(r["t_s"]) for r in grasping]))) if len(grasping) > 1 else 0.005
+    peaks = stepwise_peaks(((float(r["t_s"]), float(r["T_r"])) for r in rows
+                           if r["gesture"] == STEPWISE_LABEL), STEP_PERIOD_S)[:STEPS]
     return {"delay_ms": delay_ms, "jitter_ms": jitter_ms, "loss_pct": loss_pct, "control": control, "trial": 0,
             "rtt_p50_ms": rtt.get("p50", float("nan")), "rtt_p99_ms": rtt.get("p99", float("nan")),
             # the closing the machine's stroke showed when the master felt the foam: the width (the lab's
@@ -83,9 +89,10 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
             "foam_k_tm": grasps["foam"]["k_tm"] if foam else float("nan"),
             "foam_peak_compression_m": float("nan"),  # the object's own compression is the simulator's, unseen here
             "peak_torque": max(t_r, default=0.0), "oscillation_energy": oscillation_energy(y, dt),
+            **stepwise_figures(peaks, OperatorConfig().perception_threshold),
             "passivity_min_j": float("nan"),  # no hand model in the loop live: the stick is the script's
             "tdpa_dissipated_j": float("nan"),
-            "failsafe_trips": trips, "completed": grasps["foam_stepwise"]["felt_at"] is not None,
+            "failsafe_trips": trips, "guard_holds": sum(bool(s.get("guard_holding")) for s in states), "completed": grasps["foam_stepwise"]["felt_at"] is not None,
             "sim_time_s": float("nan")}
 
 
@@ -103,12 +110,15 @@ def _trips(slave_log: str) -> int:
     return trips - 1 if "enable_released" in last else trips
 
 
-def _machine_d_at(path: Path, t_s: float) -> float | None:
-    """The finger distance in the machine's state nearest to monotonic time ``t_s`` (None: no state)."""
+def _machine_states(path: Path) -> list[dict]:
     from common.keys import Keys
     from teleforce.record import read
 
-    states = read(path).get(Keys().state, [])
+    return read(path).get(Keys().state, [])
+
+
+def _machine_d_at(states: list[dict], t_s: float) -> float | None:
+    """The finger distance in the machine's state nearest to monotonic time ``t_s`` (None: no state)."""
     if not states:
         return None
     nearest = min(states, key=lambda s: abs(s["stamp_ns"] * 1e-9 - t_s))

@@ -10,10 +10,10 @@ trial give the same result every run.
 
 Controls: ``conventional`` and ``improved`` are the paper's; ``guarded`` is improved with the
 slave's grasp guard (``slave.grasp_guard``): each command says which state the master had last
-received, and a contact the operator has not seen yet stops the closing 1 cm past d*;
-``mediated`` is guarded with the master's local grasp model (``master.grasp_model``: T_r from the
-grasp as the operator's own commands make it now) and a passivity controller on the stick
-(``master.passivity``).
+received, and a contact the operator has not seen yet stops the closing 4 mm past d*;
+``mediated`` is guarded with the master's local grasp model (``master.mediated``: T_r from the
+grasp as the operator's own commands make it now, the object's class from the measured states)
+and a passivity controller on the stick (``master.passivity``).
 """
 
 from __future__ import annotations
@@ -29,13 +29,14 @@ from common.impairment import Channel, Impairment, Schedule
 from common.latency import LinkMonitor
 from master.arm_model import ArmConfig, ArmModel, PassivityObserver, oscillation_energy
 from master.controls import CONTROLS
-from master.grasp_model import GraspModel
+from master.mediated import MediatedReaction
 from master.passivity import PassivityConfig, PassivityController
 from common.law_config import ControlLawConfig
 from master.operator_sim import ScriptedOperator
 from master.reaction import AxisReaction
-from master.scenario import GraspRecord, paper_scenario
-from slave.grasp_guard import GraspGuard, GuardConfig
+from master.operator_sim import StepwiseSqueeze
+from master.scenario import GraspRecord, paper_scenario, stepwise_figures, stepwise_peaks
+from slave.grasp_guard import GraspGuard, GuardConfig, guarded_spool
 from slave.safety import RUNNING, SafetyLatch
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
 from slave.sim.machine import MachineConfig, ObjectDoesNotFit, SimulatedMachine
@@ -44,6 +45,9 @@ PERIOD_S = 0.01
 CMD_TIMEOUT_S = 0.1
 STATE_TIMEOUT_S = 0.1
 MAX_SIM_S = 150.0
+_STEPWISE = StepwiseSqueeze("C4")
+STEP_PERIOD_S, STEPWISE_LABEL = _STEPWISE.squeeze_s + _STEPWISE.hold_s, _STEPWISE.label
+STEPS = _STEPWISE.max_steps  # the squeezes; the hold after the last is not a step
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +81,7 @@ class _State:
     f_s_n: float
     d_m: float
     running: bool
+    guard_holding: bool = False
 
 
 def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None = None,
@@ -98,7 +103,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     link = LinkMonitor()
     arm_model = ArmModel(arm or ArmConfig(), PERIOD_S)
     passivity = PassivityObserver()
-    model = GraspModel(law) if mediated else None
+    mmt = MediatedReaction(law) if mediated else None  # the master's local model and Fig. 5 on measured states
     tdpa = PassivityController(PassivityConfig(arm_model.cfg.tau_0r_nm, arm_model.cfg.lever_m)) if mediated else None
     steps = paper_scenario({n: o.width_m for n, o in objects.items()}, scenario)
     op = ScriptedOperator([s.gesture for s in steps])
@@ -116,6 +121,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     placed: str | None = None
     y_trace, tr_trace, t_trace, phase_trace = [], [], [], []
     foam_peak_m = 0.0  # the foam's deepest compression in its grasp (C3), felt or not
+    stepwise: list[tuple[float, float]] = []  # (t, T_r) in C4
     t = 0.0
     while not op.done and t < MAX_SIM_S:
         step = steps[min(op.index, len(steps) - 1)]
@@ -147,14 +153,16 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         running = latch.state == RUNNING
         if guard is not None:
             guard.observe(t, seq, ydot, f_s, d)
-        spool = servo.update(cmd.y_m, ydot, PERIOD_S) if running else 0.0
-        if running and guard is not None and guard.holds(cmd.y_m, cmd.state_seq, d):
-            spool *= guard.cfg.creep
-            servo.reset()
         if not running:
+            spool = 0.0
             servo.reset()
+        elif guard is not None:
+            spool, _ = guarded_spool(guard, servo, cmd.y_m, cmd.state_seq, d, ydot, PERIOD_S)
+        else:
+            spool = servo.update(cmd.y_m, ydot, PERIOD_S)
         machine.command([spool] + [0.0] * (len(AXES) - 1))
-        s = _State(seq, t, cmd.seq if cmd else -1, cmd.stamp_s if cmd else 0.0, cmd_rx_s, ydot, f_s, d, running)
+        s = _State(seq, t, cmd.seq if cmd else -1, cmd.stamp_s if cmd else 0.0, cmd_rx_s, ydot, f_s, d, running,
+                   guard is not None and guard.holding)
         arrival = down.decide(t, 400)
         if arrival is not None:
             heapq.heappush(down_q, (arrival, seq, s))
@@ -166,13 +174,13 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
                 state, state_rx_s, new_state = st, arrival, st
                 link.on_state(arrival, st.cmd_stamp_s, st.cmd_rx_s, st.stamp_s, st.cmd_seq >= 0)
         y_m = cmd_y = arm_model.x_m / arm_model.cfg.y_0m_m
-        if model is not None:
+        if mmt is not None:
             if new_state is not None:
-                model.on_state(state_rx_s, new_state.stamp_s, new_state.cmd_seq, new_state.d_m, new_state.f_s_n,
-                               new_state.ydot_s_mps)
-            pred = model.predict(t, PERIOD_S)
-            if pred is not None:
-                sample = reaction.step(t, cmd_y, model.measured_ydot_mps, pred.f_s_n, pred.d_m)
+                mmt.on_state(state_rx_s, new_state.stamp_s, new_state.cmd_seq, new_state.d_m, new_state.f_s_n,
+                                  new_state.ydot_s_mps, new_state.guard_holding, cmd_y)
+            sample = mmt.step(t, PERIOD_S, cmd_y)
+            if sample is not None:
+                pred = mmt.prediction
                 t_r = tdpa.step(sample.t_r, arm_model.v_mps, PERIOD_S)
                 record.add(step.gesture.phase, t, t_r, sample.k_tm, sample.object_class, sample.d_star_m,
                            sample.f_s_star_n, pred.d_m, normalised_distance(pred.d_m), pred.f_s_n,
@@ -197,10 +205,12 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         arrival = up.decide(t, 100)
         if arrival is not None:
             heapq.heappush(up_q, (arrival, seq, c))
-        if model is not None:
-            model.on_command(seq, y_m, PERIOD_S)
+        if mmt is not None:
+            mmt.on_command(seq, y_m, PERIOD_S)
         if step.gesture.phase.startswith("C"):
             y_trace.append(y_m)
+        if isinstance(step.gesture, StepwiseSqueeze):
+            stepwise.append((t, torque))
         if keep_trace:
             t_trace.append(t)
             tr_trace.append(torque)
@@ -211,6 +221,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         t += PERIOD_S
 
     grasps = record.summary()
+    peaks = stepwise_peaks(stepwise, STEP_PERIOD_S)[:STEPS]
     foam = grasps["foam"]["felt_at"]
     rtt = link.rtt_lifetime.summary()
     result = {
@@ -221,6 +232,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         "foam_felt_t_s": foam["t_s"] if foam else float("nan"),
         "foam_k_tm": grasps["foam"]["k_tm"] if foam else float("nan"),
         "foam_peak_compression_m": foam_peak_m,
+        **stepwise_figures(peaks, op.cfg.perception_threshold),
         "peak_torque": float(max((abs(x) for x in tr_trace), default=0.0)) if keep_trace else float("nan"),
         "oscillation_energy": oscillation_energy(np.array(y_trace), PERIOD_S),
         "passivity_min_j": passivity.min_j,

@@ -48,7 +48,7 @@ def run_control(control: str, law: ControlLawConfig, seed: int = 0, operator: Op
         c = loop.step(y_m, sensed)
         r = c.reaction
         rows.append(timeline_row(control, step.object, phase, c.t_s, c.y_m, c.y_s_m, c.ydot_s_mps, c.f_s_n,
-                                 c.d_m, c.D, r))
+                                 c.d_m, c.D, r, step.gesture.label))
         record.add(phase, c.t_s, r.t_r, r.k_tm, r.object_class, r.d_star_m, r.f_s_star_n, c.d_m, c.D, c.f_s_n,
                    true_compression_m)
     summary = record.summary()

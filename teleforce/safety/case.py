@@ -209,11 +209,11 @@ FUNCTIONS = (
         ("paper:foam",), "teleforce experiment paper --out out/paper"),
     SafetyFunction(
         "SF16", "over a delayed link the slave holds a closing the operator has not seen", ("H9", "H10"),
-        "A contact beginning while closing: the glove closes at most 1 cm past it until a command that saw "
+        "A contact beginning while closing: the glove closes at most 4 mm past it until a command that saw "
         "the contact arrives; the guard only ever slows or stops a commanded motion.",
         "ISO 12100: inherently safe design, limiting the consequence of delay (principle)",
         "—", "applied spool between neutral and the commanded one, always; the foam crushed less than without it",
-        ("slave/grasp_guard.py::GraspGuard.holds", "slave/core.py::SlaveCore.step"),
+        ("slave/grasp_guard.py::GraspGuard.limit", "slave/grasp_guard.py::guarded_spool", "slave/core.py::SlaveCore.step"),
         ("tests/test_grasp_guard.py::test_the_slave_with_the_guard_applies_a_spool_between_neutral_and_the_commanded_one",
          "tests/test_grasp_guard.py::test_the_guard_holds_a_closing_the_master_has_not_seen"),
         ("latency:guard",),

@@ -7,7 +7,7 @@ import math
 import msgpack
 
 from common.config import ConfigError, dump_toml, from_mapping, loads_toml, to_mapping
-from common.messages import Command, DecodeError, State
+from common.messages import VERSION, Command, DecodeError, State
 from common.law_config import ControlLawConfig
 from slave.can_codec import CanCodec, FrameError
 
@@ -33,7 +33,7 @@ def _str(v, n=64):
 
 def command_is_valid(body) -> bool:
     keys = {"v", "seq", "master", "stamp_ns", "y_m", "enable", "estop", "rtt_ms", "release", "state_seq", "guard"}
-    return (type(body) is dict and set(body) == keys and body["v"] == 3 and type(body["v"]) is int
+    return (type(body) is dict and set(body) == keys and body["v"] == VERSION and type(body["v"]) is int
             and _int(body["seq"], 0, U63) and _str(body["master"]) and _int(body["stamp_ns"], 0, U63)
             and _nums(body["y_m"], -1.0, 1.0) and all(type(body[k]) is bool for k in ("enable", "estop", "release", "guard"))
             and _num(body["rtt_ms"], -1.0, 1e7) and _int(body["state_seq"], -1, U63))
@@ -41,15 +41,15 @@ def command_is_valid(body) -> bool:
 
 def state_is_valid(body) -> bool:
     keys = {"v", "seq", "slave", "stamp_ns", "cmd_seq", "cmd_stamp_ns", "cmd_rx_ns", "hold_ns", "y_s_m",
-            "ydot_s_mps", "p_c_pa", "p_r_pa", "f_s_n", "d_m", "spool", "safety", "faults", "owner", "cmd_master"}
-    return (type(body) is dict and set(body) == keys and body["v"] == 3 and type(body["v"]) is int
+            "ydot_s_mps", "p_c_pa", "p_r_pa", "f_s_n", "d_m", "spool", "safety", "faults", "owner", "cmd_master", "guard_holding"}
+    return (type(body) is dict and set(body) == keys and body["v"] == VERSION and type(body["v"]) is int
             and _int(body["seq"], 0, U63) and _str(body["slave"]) and _int(body["stamp_ns"], 0, U63)
             and _int(body["cmd_seq"], -1, U63) and all(_int(body[k], 0, U63) for k in ("cmd_stamp_ns", "cmd_rx_ns", "hold_ns"))
             and _nums(body["y_s_m"], -10, 10) and _nums(body["ydot_s_mps"], -100, 100)
             and _nums(body["p_c_pa"], 0, 1e9) and _nums(body["p_r_pa"], 0, 1e9) and _nums(body["f_s_n"], -1e7, 1e7)
             and _num(body["d_m"], -10, 10) and _nums(body["spool"], -1, 1) and _str(body["safety"])
             and type(body["faults"]) is list and len(body["faults"]) <= 16 and all(_str(f) for f in body["faults"])
-            and _str(body["owner"]) and _str(body["cmd_master"]))
+            and _str(body["owner"]) and _str(body["cmd_master"]) and type(body["guard_holding"]) is bool)
 
 
 def message(data: bytes) -> None:

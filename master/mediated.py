@@ -1,0 +1,68 @@
+"""Mediated control's glove reaction: the feel from the local model, the object's class from the measurement.
+
+Two halves, each on the data it can trust:
+
+- **T_r** comes from the grasp the master's local model predicts now (``master.grasp_model``):
+  Eq. 2–5 on d̂ and f̂_s every cycle, so the noticeable torque arrives when the operator's own
+  command makes the contact, not a round trip later.
+- **Fig. 5's classification and Eq. 6's k_tm** come from the measured states, each with the
+  command its echo shows applied: Y_m − Ẏ_s and f_s then belong to the same instant, as they
+  do at the slave. The prediction cannot classify: while the slave's guard holds the glove, the
+  object has not been squeezed, its stiffness is unknown, and a k_tm from the predicted force
+  would be a guess.
+
+While the model holds an object, the class it reached stays with it: a new measured grasp of the
+same object (the force relaxing below f_pre while the glove is held, then the squeeze resuming)
+does not undo it; until the measurement classifies the contact, it is undetermined, k_tm = 1.
+"""
+
+from __future__ import annotations
+
+from common.classifier import Classification, ObjectClass
+from common.law_config import ControlLawConfig
+from master.grasp_model import GraspModel, ModelConfig, Prediction
+from master.reaction import AxisReaction, ReactionSample
+
+DECIDED = (ObjectClass.SOFT, ObjectClass.HARD)
+
+
+class MediatedReaction:
+    """The glove's reaction law under mediated control; ``on_command``, ``on_state``, then ``step``."""
+
+    def __init__(self, law_cfg: ControlLawConfig, model_cfg: ModelConfig | None = None) -> None:
+        self.model = GraspModel(law_cfg, model_cfg)
+        self._measured = AxisReaction(law_cfg)  # Fig. 5 on the measured states
+        self._render = AxisReaction(law_cfg)
+        self._latest: Classification | None = None  # the measured states' newest result
+        self._kept: Classification | None = None  # the class the model's object reached
+        self.prediction: Prediction | None = None
+
+    def on_command(self, seq: int, y_m: float, dt_s: float) -> None:
+        self.model.on_command(seq, y_m, dt_s)
+
+    def on_state(self, rx_s: float, stamp_s: float, cmd_seq: int, d_m: float, f_s_n: float, ydot_s_mps: float,
+                 guard_holding: bool, y_m_now: float) -> None:
+        """A new measured state (``cmd_seq`` −1 when its echo is not of this master's commands)."""
+        self.model.on_state(rx_s, stamp_s, cmd_seq, d_m, f_s_n, ydot_s_mps, guard_holding)
+        y_applied = self.model.applied_y_m
+        s = self._measured.step(rx_s, y_m_now if y_applied is None else y_applied, ydot_s_mps, f_s_n, d_m)
+        self._latest = Classification(s.k_tm, s.object_class, s.d_star_m, s.f_s_star_n)
+
+    def step(self, now_s: float, dt_s: float, y_m: float) -> ReactionSample | None:
+        """This cycle's reaction from the prediction (None before the first state)."""
+        p = self.prediction = self.model.predict(now_s, dt_s)
+        if p is None:
+            return None
+        return self._render.step(now_s, y_m, self.model.measured_ydot_mps, p.f_s_n, p.d_m, self._classification(p))
+
+    def _classification(self, p: Prediction) -> Classification | None:
+        latest = self._latest
+        if not p.contact:
+            self._kept = None
+            return latest
+        if self._kept is not None and self._kept.object_class in DECIDED:
+            return self._kept
+        if latest is not None and latest.object_class is not ObjectClass.NONE:
+            self._kept = latest
+            return latest
+        return Classification(1, ObjectClass.UNDETERMINED, self.model.object.contact_m, float("nan"))
