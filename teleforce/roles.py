@@ -124,7 +124,8 @@ def cmd_slave(args: argparse.Namespace) -> int:
                       rtt_stop_budget_ms=args.rtt_budget_ms, swing_ramp_s=args.swing_ramp_s,
                       owner_timeout_s=args.owner_timeout_s, takeover_by=tuple(args.takeover_by or ()),
                       law=law_config(args.config),
-                      guard=GuardConfig(past_contact_m=args.guard_past_contact_m, creep=args.guard_creep))
+                      guard=GuardConfig(past_contact_m=args.guard_past_contact_m, creep=args.guard_creep,
+                                        release_rate_per_s=args.guard_release_rate))
     run_slave(cfg, zenoh_config(args, listens=True), can_config(args), Keys(args.machine), _stop_on_signals(),
               stats_path=args.stats)
     return 0
@@ -186,6 +187,8 @@ def cmd_master(args: argparse.Namespace) -> int:
 
 
 def add_role_parsers(sub) -> None:
+    from slave.grasp_guard import GuardConfig  # the guard's defaults for the slave's flags
+
     sim = sub.add_parser(
         "sim", help="the simulated machine: valve drivers and sensor modules on the CAN bus",
         description="The simulated machine as its own process: it reads VALVE_CMD frames (going neutral on "
@@ -224,14 +227,18 @@ def add_role_parsers(sub) -> None:
     slave.add_argument("--takeover-by", action="append", metavar="MASTER_ID",
                        help="a master that may take the machine from its owner (repeatable; default none: "
                             "another station waits until the owner releases or is lost)")
-    slave.add_argument("--guard-past-contact-m", type=float, default=0.01, metavar="M",
-                       help="grasp guard, for masters that ask for it (control guarded): how far past d* the glove may "
-                            "close on a contact the master has not seen yet (default 0.01 m); the config's [law] "
-                            "table gives its classifier")
-    slave.add_argument("--guard-creep", type=float, default=0.0, metavar="SHARE",
-                       help="grasp guard: share of the commanded spool let through where it holds, in [0, 0.9] "
-                            "(default 0: the closing stops; more keeps the force of a closing glove for Fig. 5, and "
-                            "lets the glove on into the object)")
+    guard = GuardConfig()
+    slave.add_argument("--guard-past-contact-m", type=float, default=guard.past_contact_m, metavar="M",
+                       help="grasp guard, for masters that ask for it (controls guarded and mediated): how far past "
+                            f"d* the glove may close on a contact the master has not seen yet (default "
+                            f"{guard.past_contact_m:g} m); the config's [law] table gives its contact test")
+    slave.add_argument("--guard-release-rate", type=float, default=guard.release_rate_per_s, metavar="PER_S",
+                       help="grasp guard: once the master has seen the contact, the held closing rises to the "
+                            f"operator's command at this rate, Y_m per second (default {guard.release_rate_per_s:g}: "
+                            "no jolt against the object)")
+    slave.add_argument("--guard-creep", type=float, default=guard.creep, metavar="SHARE",
+                       help="grasp guard: share of the commanded closing let through where it holds, in [0, 0.9] "
+                            "(default 0: the closing stops; more lets the glove on into the object)")
     slave.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
     add_zenoh_flags(slave, listens=True)
     add_can_flags(slave)
