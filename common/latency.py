@@ -7,6 +7,7 @@ reordering and duplicates by sequence number; state age; inter-arrival jitter; l
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
@@ -46,16 +47,40 @@ class Window:
 
 
 class Lifetime:
-    """Every value since the start (bounded), for end-of-run percentiles."""
+    """Every value since the start, in bounded memory: counts on log-spaced bins (0.5 % wide, from
+    1 µs to 10⁶ s in the values' unit), so a shift's percentiles cost the same 33 kB as a minute's.
+    p50/p95/p99 are the geometric centre of their bin (within 0.25 %); n, min and max are exact."""
 
-    def __init__(self, max_samples: int = 1_000_000) -> None:
-        self._v: deque[float] = deque(maxlen=max_samples)
+    LOW = 1e-3
+    RATIO = 1.005
+    BINS = int(math.log(1e9 / LOW) / math.log(RATIO)) + 2
+
+    def __init__(self) -> None:
+        self._counts = np.zeros(self.BINS, dtype=np.int64)  # bin 0: at or below LOW
+        self.n = 0
+        self._min = math.inf
+        self._max = -math.inf
 
     def add(self, value: float) -> None:
-        self._v.append(value)
+        i = 0 if value <= self.LOW else min(self.BINS - 1, 1 + int(math.log(value / self.LOW) / _LOG_RATIO))
+        self._counts[i] += 1
+        self.n += 1
+        self._min, self._max = min(self._min, value), max(self._max, value)
 
     def summary(self) -> dict:
-        return percentiles(self._v)
+        if not self.n:
+            return {"n": 0}
+        cum = np.cumsum(self._counts)
+        out = {"n": self.n}
+        for name, q in (("p50", 0.50), ("p95", 0.95), ("p99", 0.99)):
+            i = int(np.searchsorted(cum, q * self.n, side="left"))
+            centre = self.LOW * self.RATIO ** (i - 0.5) if i > 0 else self._min
+            out[name] = round(float(min(max(centre, self._min), self._max)), 4)
+        out["max"] = round(float(self._max), 4)
+        return out
+
+
+_LOG_RATIO = math.log(Lifetime.RATIO)
 
 
 class Histogram:

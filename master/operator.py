@@ -7,8 +7,9 @@ text lines (a terminal operator, and what the fail-safe tests drive).
 
 from __future__ import annotations
 
+import random
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Callable, Protocol
 
 from common.axes import AXES, GLOVE
 from master.operator_sim import OperatorConfig, ScriptedOperator
@@ -62,9 +63,16 @@ class ScriptedDevice:
     # reads as a hard object although nothing is touched.
     RESUME_RAMP_S = 0.3
 
-    def __init__(self, steps: list[Step], cfg: OperatorConfig | None = None) -> None:
+    def __init__(self, steps: list[Step], cfg: OperatorConfig | None = None,
+                 repeat: Callable[[], list[Step]] | None = None, pause_s: tuple[float, float] = (1.0, 10.0),
+                 seed: int = 0) -> None:
+        """``repeat``: a fresh scenario each time one ends, after a pause drawn from ``pause_s``
+        (the soak's operator works the shift through); None: the scenario runs once."""
         self.steps = steps
+        self.cfg = cfg
         self.op = ScriptedOperator([s.gesture for s in steps], cfg)
+        self.runs = 1
+        self._repeat, self._pause_s, self._rng = repeat, pause_s, random.Random(seed)
         self._t_r = 0.0
         self._t0: float | None = None
         self._status: LinkStatus | None = None
@@ -77,7 +85,7 @@ class ScriptedDevice:
 
     @property
     def done(self) -> bool:
-        return self.op.done
+        return self.op.done and self._repeat is None
 
     @property
     def wanted_object(self) -> str | None:
@@ -104,6 +112,8 @@ class ScriptedDevice:
             return OperatorInput(zero, enable=True, estop=False)
         if self._resumed_at is None:
             self._resumed_at = now_s
+        if self.op.done and self._repeat is not None:
+            self._again(now_s)
         y = self.op.command(now_s - self._t0, self._t_r, d_m)
         y *= min(1.0, (now_s - self._resumed_at) / self.RESUME_RAMP_S)
         y_m = [0.0] * len(AXES)
@@ -113,6 +123,17 @@ class ScriptedDevice:
     def feedback(self, now_s: float, t_r: tuple[float, ...], status: LinkStatus) -> None:
         self._t_r = t_r[GLOVE]
         self._status = status
+
+    def _again(self, now_s: float) -> None:
+        """The next run of the scenario, after a pause with the stick at centre and the glove open."""
+        from master.operator_sim import Hold
+
+        steps = self._repeat()
+        pause = Step(None, Hold("A", self._rng.uniform(*self._pause_s), label="pause"))
+        self.steps = [pause, *steps]
+        self.op = ScriptedOperator([s.gesture for s in self.steps], self.cfg)
+        self._t0 = now_s
+        self.runs += 1
 
 
 class LineDevice:

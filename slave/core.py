@@ -295,4 +295,5 @@ class SlaveCore:
                 "cmd_interval_ms": self.cmd_interval_ms.summary(self.cmd_rx_ns * 1e-9),
                 "master_rtt_ms": self.cmd.rtt_ms if self.cmd else -1.0, "owner": self.owner or "",
                 "refused": self.ownership.refused,
-                "safety": self.latch.state, "faults": list(self.faults), "guard_held_cycles": self.guard.held}
+                "safety": self.latch.state, "faults": list(self.faults), "guard_held_cycles": self.guard.held,
+                "states_published": self.seq}

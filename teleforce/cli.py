@@ -15,6 +15,7 @@ from teleforce.identify.cli import add_parsers as add_identify_parsers
 from teleforce.identify.cli import add_plant_flag, add_scenario_flag, scenario_config
 from teleforce.roles import add_role_parsers
 from teleforce.safety.cli import add_parsers as add_safety_parsers
+from teleforce.soak.cli import add_parsers as add_soak_parsers
 
 DESCRIPTION = """\
 teleforce: force-feedback teleoperation for hydraulic construction robots.
@@ -394,6 +395,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_role_parsers(sub)
     add_identify_parsers(sub)
     add_safety_parsers(sub)
+    add_soak_parsers(sub)
     return parser
 
 

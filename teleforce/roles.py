@@ -175,7 +175,10 @@ def cmd_master(args: argparse.Namespace) -> int:
         from slave.sim.plant import plant_or_default
 
         widths = {name: obj.width_m for name, obj in plant_or_default(args.plant).objects().items()}
-        device = ScriptedDevice(paper_scenario(widths))
+        from functools import partial
+
+        scenario = partial(paper_scenario, widths)  # a fresh one per run
+        device = ScriptedDevice(scenario(), repeat=scenario if args.repeat else None, seed=args.seed)
     stop = _stop_on_signals()
     if args.duration_s is not None:
         threading.Timer(args.duration_s, stop.set).start()
@@ -281,6 +284,10 @@ def add_role_parsers(sub) -> None:
     master.add_argument("--exit-when-done", action="store_true",
                         help="exit when the operator is done (the scenario ends, or stdin closes / 'quit')")
     master.add_argument("--duration-s", type=float, metavar="S", help="stop after S seconds")
+    master.add_argument("--repeat", action="store_true",
+                        help="the scripted operator plays the scenario over and over, a pause of 1 to 10 s between "
+                             "runs, until --duration-s or a signal (teleforce soak)")
+    master.add_argument("--seed", type=int, default=0, help="the scripted operator's pauses (default 0)")
     master.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
     add_zenoh_flags(master, listens=False, host_config=False)
     master.set_defaults(func=cmd_master)

@@ -71,7 +71,10 @@ def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop:
                 for frame_id, data, _ in port.drain():
                     if frame_id == codec.VALVE_CMD and not unpowered:
                         driver.on_frame(now, data)
+                was = driver.state
                 machine.command([0.0] * len(driver.spools) if unpowered else list(driver.tick(now)))
+                if was == "active" and driver.state != was:  # (the soak reads when, on the shared monotonic clock)
+                    log.info("valve drivers neutral (%s) at monotonic %.4f s", driver.state, now)
                 machine.advance(min(max(now - last, machine.cfg.step_s), 0.05))
                 last = now
                 if not faults.sensors_silent:

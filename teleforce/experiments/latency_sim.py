@@ -122,6 +122,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     y_trace, tr_trace, t_trace, phase_trace = [], [], [], []
     foam_peak_m = 0.0  # the foam's deepest compression in its grasp (C3), felt or not
     stepwise: list[tuple[float, float]] = []  # (t, T_r) in C4
+    rtts_ms: list[float] = []  # every round trip the master measured (the report's histograms)
     t = 0.0
     while not op.done and t < MAX_SIM_S:
         step = steps[min(op.index, len(steps) - 1)]
@@ -173,6 +174,8 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             if state is None or st.seq > state.seq:
                 state, state_rx_s, new_state = st, arrival, st
                 link.on_state(arrival, st.cmd_stamp_s, st.cmd_rx_s, st.stamp_s, st.cmd_seq >= 0)
+                if st.cmd_seq >= 0:
+                    rtts_ms.append(link.last_rtt_ms)
         y_m = cmd_y = arm_model.x_m / arm_model.cfg.y_0m_m
         if mmt is not None:
             if new_state is not None:
@@ -244,7 +247,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     }
     if keep_trace:
         result["trace"] = {"t_s": t_trace, "T_r": tr_trace, "phase": phase_trace,
-                           "rtt_ms": list(link.rtt_lifetime._v)}
+                           "rtt_ms": rtts_ms}
     return result
 
 

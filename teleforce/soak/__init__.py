@@ -1,0 +1,1 @@
+"""The soak: the whole system for hours, under faults (``teleforce soak``)."""

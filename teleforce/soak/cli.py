@@ -1,0 +1,82 @@
+"""``teleforce soak``: a whole shift's run, continuously, with faults if asked."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser(
+        "soak", help="run the whole system continuously (a shift), with random faults if asked",
+        description="The simulated machine, slave, master, recorder and display run as their own processes on "
+                    "loopback, never restarted, while the master's simulated operator plays the paper's scenario "
+                    "over and over (a pause of 1 to 10 s between runs). Every 5 s each process's resident "
+                    "memory, open file descriptors and CPU time are read from /proc. With --chaos, faults that "
+                    "leave the processes alive (master or slave frozen 0.3 s, sensors or valve drivers silent "
+                    "0.3 s) are injected at random times, about one a minute; the operator re-enables at centre "
+                    "after each stop. Writes DIR/soak.json (at its top: unrecovered_trips, unlatched_trips, "
+                    "missing_states) and DIR/soak.md with plots; exits 1 when a bound is missed: a trip "
+                    "unrecovered or unlatched, a state missing from the recording, memory growing more than "
+                    "2 MB/h after warm-up, open file descriptors not flat, the RTT p99 of a window above 1.5x "
+                    "the first window's.")
+    p.add_argument("--duration", required=True, metavar="D", help="how long: seconds, or 90s, 3m, 2h")
+    p.add_argument("--out", type=Path, default=Path("out/soak"), metavar="DIR", help="output directory")
+    p.add_argument("--chaos", action="store_true", help="inject faults at random times")
+    p.add_argument("--chaos-every-s", type=float, default=60.0, metavar="S",
+                   help="mean time between faults (default 60 s, at least 10 s apart)")
+    p.add_argument("--seed", type=int, default=0, help="fault times and kinds, the operator's pauses (default 0)")
+    p.add_argument("--warmup-s", type=float, default=None, metavar="S",
+                   help="memory growth is measured after this (default a tenth of the run, at most 10 min)")
+    p.add_argument("--window-s", type=float, default=600.0, metavar="S",
+                   help="RTT percentiles per window of this length (default 600; at most a third of the run)")
+    p.add_argument("--port", type=int, default=7457, help="the slave's Zenoh port on 127.0.0.1 (default 7457)")
+    p.add_argument("--can-port", type=int, default=43131, help="the CAN bus's udp_multicast port (default 43131)")
+    p.add_argument("--http-port", type=int, default=8091, help="the display's port (default 8091)")
+    p.set_defaults(func=_cmd)
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    from common.keys import Keys
+    from teleforce.soak.report import checks_failed, summarise
+    from teleforce.soak.run import SoakConfig, parse_duration, run_soak
+
+    try:
+        duration_s = parse_duration(args.duration)
+    except ValueError as exc:
+        print(f"teleforce soak: {exc}", file=sys.stderr)
+        return 2
+    if args.chaos_every_s < 10.0:
+        print("teleforce soak: --chaos-every-s must be at least 10", file=sys.stderr)
+        return 2
+    warmup = args.warmup_s if args.warmup_s is not None else min(600.0, duration_s / 10.0)
+    cfg = SoakConfig(duration_s, args.chaos, args.seed, chaos_every_s=args.chaos_every_s, warmup_s=warmup,
+                     window_s=args.window_s, port=args.port, can_port=args.can_port, http_port=args.http_port)
+    raw = run_soak(args.out, cfg, progress=_progress)
+    sys.stderr.write("\n")
+    summary = summarise(raw, args.out, Keys(cfg.machine).state)
+    bad = checks_failed(summary)
+    print(f"soak {summary['duration_s']:.0f} s: {len(summary['trips'])} trip(s), unrecovered "
+          f"{summary['unrecovered_trips']}, unlatched {summary['unlatched_trips']}, missing states "
+          f"{summary['missing_states']}; wrote {args.out}/soak.json and soak.md")
+    for line in bad:
+        print(f"  bound missed: {line}")
+    return 1 if bad else 0
+
+
+_last = [0.0]
+
+
+def _progress(now_s: float, total_s: float, watch, injections) -> None:
+    if now_s - _last[0] < 1.0:
+        return
+    _last[0] = now_s
+    with watch.lock:
+        rtt = watch.rtt[-1] if watch.rtt else None
+        stops = sum(1 for _, kind, _ in watch.events if kind == "stopped")
+        seen = watch.states_seen
+    rtt_text = f"RTT p50 {rtt[1]:.2f} p99 {rtt[2]:.2f} ms" if rtt else "RTT -"
+    sys.stderr.write(f"\rsoak {now_s:7.0f} / {total_s:.0f} s | {rtt_text} | states {seen} | "
+                     f"faults {len(injections)} | stop events {stops}   ")
+    sys.stderr.flush()

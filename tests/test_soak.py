@@ -1,0 +1,60 @@
+"""``teleforce soak``: its pure parts, and a three-minute soak under faults with the real processes."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from teleforce.soak.probes import Sample, growth_per_hour
+from teleforce.soak.report import checks_failed, rtt_windows, trips
+from teleforce.soak.run import Injection, parse_duration
+
+
+def test_durations_read_as_seconds_minutes_hours():
+    assert parse_duration("90s") == 90.0 and parse_duration("3m") == 180.0 and parse_duration("2h") == 7200.0
+    assert parse_duration("45") == 45.0
+    for bad in ("", "2x", "-3m", "0s", "h"):
+        with pytest.raises(ValueError, match="bad duration"):
+            parse_duration(bad)
+
+
+def test_growth_is_the_slope_after_warm_up():
+    samples = [Sample(t, 50_000_000 + (0 if t < 60 else 1000 * t), 12, 0.0) for t in range(0, 600, 5)]
+    assert growth_per_hour(samples, 60.0) == pytest.approx(3.6e6, rel=1e-6)  # 1 kB/s after warm-up
+    assert growth_per_hour(samples[:2], 60.0) == 0.0
+
+
+def test_a_trip_is_matched_to_its_fault_and_judged_latched_and_recovered():
+    injections = [Injection("slave_freeze", 10.0, 10.3), Injection("sensor_silence", 40.0, 40.3)]
+    events = [(1.0, "running", ""), (10.05, "stopped", "loop_stall"), (10.5, "stopped", "awaiting re-enable"),
+              (11.2, "running", ""), (40.05, "stopped", "sensor_timeout"), (40.2, "running", ""),
+              (70.0, "stopped", "cmd_timeout")]
+    t = trips(events, injections, end_s=200.0)
+    assert [x["injected"] for x in t] == ["slave_freeze", "sensor_silence", None]
+    assert t[0]["to_neutral_ms"] == pytest.approx(50.0) and t[0]["latched"] and t[0]["recovered"]
+    assert not t[1]["latched"]  # it ran again while the sensors were still silent
+    assert not t[2]["recovered"] and not t[2]["at_end"]
+    summary = {"unrecovered_trips": 1, "unlatched_trips": 1, "missing_states": 0, "processes": {},
+               "rtt_p99_worst_over_first": 1.2}
+    assert checks_failed(summary) == ["unrecovered_trips 1", "unlatched_trips 1"]
+
+
+def test_rtt_windows():
+    w = rtt_windows([(1.0, 0.5, 1.0), (2.0, 0.6, 2.0), (11.0, 0.5, 1.5)], 10.0)
+    assert [(x["from_s"], x["p99_ms"]) for x in w] == [(0.0, 2.0), (10.0, 1.5)]
+
+
+def test_a_three_minute_soak_under_faults_meets_every_bound(tmp_path):
+    out = tmp_path / "soak"
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "soak", "--duration", "3m", "--chaos",
+                           "--chaos-every-s", "20", "--out", str(out)], capture_output=True, text=True, timeout=400)
+    summary = json.loads((out / "soak.json").read_text())
+    assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
+    assert summary["unrecovered_trips"] == summary["unlatched_trips"] == summary["missing_states"] == 0
+    assert len(summary["injections"]) >= 4 and len(summary["trips"]) >= 4  # the faults were there, and tripped
+    assert all(x["to_neutral_ms"] is not None and x["to_neutral_ms"] < 150.0 for x in summary["trips"]
+               if x["injected"])
+    assert summary["recording"]["states_published"] > 150 * 200  # the slave ran all along, at 200 Hz
+    assert set(summary["processes"]) == {"record", "slave", "sim", "display", "master"}
+    assert (out / "soak.md").read_text().count("|") > 20 and (out / "soak.png").read_bytes()[:4] == b"\x89PNG"
