@@ -67,9 +67,15 @@ class GraspClassifier:
         return self._zero_since_s
 
     def update(self, t_s: float, gain: float, d_m: float, f_s_n: float,
-               t_r_conv_unit: float) -> Classification:
-        """Advance one cycle: ``gain`` is T, ``t_r_conv_unit`` is T_r,conv with k_tm = 1."""
+               t_r_conv_unit: float, held: bool = False) -> Classification:
+        """Advance one cycle: ``gain`` is T, ``t_r_conv_unit`` is T_r,conv with k_tm = 1. ``held``:
+        the glove is known to be held on the object (mediated control: the slave's guard or the
+        operator holds it still, and a soft object's force falls below f_pre), so T = 0 does not
+        end the grasp."""
         if gain <= 0.0:
+            if self._class is not ObjectClass.NONE and held:
+                self._zero_since_s = None
+                return self._result()
             if self._class is not ObjectClass.NONE:
                 if self._zero_since_s is None:
                     self._zero_since_s = t_s

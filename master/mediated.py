@@ -11,9 +11,10 @@ Two halves, each on the data it can trust:
   object has not been squeezed, its stiffness is unknown, and a k_tm from the predicted force
   would be a guess.
 
-While the model holds an object, the class it reached stays with it: a new measured grasp of the
-same object (the force relaxing below f_pre while the glove is held, then the squeeze resuming)
-does not undo it; until the measurement classifies the contact, it is undetermined, k_tm = 1.
+While the model holds an object, the measured grasp lasts and the class it reached stays with it:
+held still by the guard, the object's force falls below f_pre, and that must neither end the
+grasp (which would move Fig. 5's d* to where the guard stopped the glove) nor undo its class;
+until the measurement classifies the contact, it is undetermined, k_tm = 1.
 """
 
 from __future__ import annotations
@@ -45,7 +46,8 @@ class MediatedReaction:
         """A new measured state (``cmd_seq`` −1 when its echo is not of this master's commands)."""
         self.model.on_state(rx_s, stamp_s, cmd_seq, d_m, f_s_n, ydot_s_mps, guard_holding)
         y_applied = self.model.applied_y_m
-        s = self._measured.step(rx_s, y_m_now if y_applied is None else y_applied, ydot_s_mps, f_s_n, d_m)
+        s = self._measured.step(rx_s, y_m_now if y_applied is None else y_applied, ydot_s_mps, f_s_n, d_m,
+                                held=self.model.object is not None)
         self._latest = Classification(s.k_tm, s.object_class, s.d_star_m, s.f_s_star_n)
 
     def step(self, now_s: float, dt_s: float, y_m: float) -> ReactionSample | None:

@@ -35,15 +35,16 @@ class AxisReaction:
         self.classifier = GraspClassifier(cfg)
 
     def step(self, t_s: float, y_m: float, ydot_s_mps: float, f_s_n: float,
-             d_m: float, classified: Classification | None = None) -> ReactionSample:
+             d_m: float, classified: Classification | None = None, held: bool = False) -> ReactionSample:
         """One cycle. ``y_m`` is the non-dimensional joystick command Y_m. ``classified``: Fig. 5's
-        result from elsewhere (mediated: the measured states'), instead of this axis's own."""
+        result from elsewhere (mediated: the measured states'), instead of this axis's own; ``held``:
+        see ``GraspClassifier.update``."""
         cfg = self.cfg
         f_pre = float(law.f_pre_n(ydot_s_mps, self.curve, cfg, f_s_n))
         gain = float(law.overall_gain(f_s_n, f_pre, cfg))
         ydot_s = ydot_s_mps / cfg.ydot_0s_mps
         conv_unit = float(law.reaction_conventional(gain, y_m, ydot_s, f_s_n, 1, cfg))
-        c = classified or self.classifier.update(t_s, gain, d_m, f_s_n, conv_unit)
+        c = classified or self.classifier.update(t_s, gain, d_m, f_s_n, conv_unit, held)
         if cfg.mode == "improved":
             k_tm = c.k_tm
             raw = law.reaction_improved(gain, y_m, ydot_s, f_s_n, k_tm, cfg)

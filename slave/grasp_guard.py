@@ -3,8 +3,11 @@
 Over a delayed link the operator keeps closing for a whole round trip after a contact begins,
 because the state that shows it, and the torque it brings, are still on their way. The slave has
 the pressures without delay, so it runs Fig. 5's contact test (T > 0 by Eq. 3–4, d* the finger
-distance in the last cycle with T = 0) on its own sensor data. When a contact begins it remembers
-the seq of the first state that shows it and lets the glove close at most ``past_contact_m``
+distance in the last cycle with T = 0) on its own sensor data. A reaction is a contact once T has
+stayed above 0 for ``confirm_s`` (a shorter one is the piston's own transient on the approach,
+as when the operator slows the stick: holding on it would stop the glove short of the object,
+and the master, told the guard holds, would render an object that is not there). Then the
+guard remembers the seq of the first state that showed it and lets the glove close at most ``past_contact_m``
 beyond d* until a command arrives that the master issued after it had received that state
 (``Command.state_seq``): from then on the operator has felt it, and their squeeze goes through as
 commanded, so a stepwise squeeze still works.
@@ -45,6 +48,7 @@ class GuardConfig:
     reopen_m: float = bounded(0.005, 0.0, 0.2)  # the glove this far open of d*: the object let go
     pass_through_m: float = bounded(0.01, 0.0, 0.2)  # closing this far past the deepest point with T = 0: no object
     release_rate_per_s: float = bounded(2.0, 0.01, 1000.0)  # the closing's rise once let through (Y_m per s)
+    confirm_s: float = bounded(0.015, 0.0, 0.5)  # T > 0 this long before a reaction is a contact
     creep: float = bounded(0.0, 0.0, 0.9)  # share of the commanded Y_m let through where it holds (0: stop)
 
     def __post_init__(self) -> None:
@@ -64,6 +68,7 @@ class GraspGuard:
         self._deepest_m = float("nan")  # the smallest d with T > 0 in the contact
         self._d_free_m = float("nan")  # d in the last cycle with T = 0
         self._ramp: float | None = None  # the closing reference while it rises after a hold
+        self._onset: tuple[float, int, float] | None = None  # (t, seq, d*) of a reaction not yet confirmed
         self.holding = False  # this cycle's ``limit`` held the closing
 
     def observe(self, t_s: float, state_seq: int, ydot_s_mps: float, f_s_n: float, d_m: float) -> None:
@@ -73,11 +78,18 @@ class GraspGuard:
         touching = float(law.overall_gain(f_s_n, f_pre, self._law)) > 0.0
         if self.contact_seq is not None and self._ended(d_m, touching):
             self.contact_seq = None
+        if self.contact_seq is None and self._onset is not None and not touching:
+            self._onset = None  # T back to 0 within ``confirm_s``: a blip on the approach, not a contact
         if touching:
-            if self.contact_seq is None:
+            if self.contact_seq is None and self._onset is None:
                 d_star = self._d_free_m if self._d_free_m == self._d_free_m else d_m  # NaN: from the first sample
-                self.contact_seq, self.seen, self.d_star_m, self._deepest_m = state_seq, False, d_star, d_m
-            self._deepest_m = min(self._deepest_m, d_m)
+                self._onset = (t_s, state_seq, d_star)
+            if self.contact_seq is None and t_s - self._onset[0] >= self.cfg.confirm_s - 1e-9:
+                _, first_seq, d_star = self._onset
+                self.contact_seq, self.seen, self.d_star_m, self._deepest_m = first_seq, False, d_star, d_m
+                self._onset = None
+            if self.contact_seq is not None:
+                self._deepest_m = min(self._deepest_m, d_m)
         else:
             self._d_free_m = d_m
 

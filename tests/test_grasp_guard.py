@@ -84,6 +84,15 @@ def test_a_reaction_on_the_approach_does_not_let_the_real_contact_through_unseen
     assert guard.limit(0.5, 22, d, 0.01) > 0.0  # saw the real contact: through
 
 
+def test_a_reaction_shorter_than_confirm_s_is_no_contact():
+    """The piston's own transient as the operator slows the stick: T > 0 for one 10 ms cycle."""
+    guard = GraspGuard(GuardConfig(), LAW)
+    d = _contact(guard, [1000.0] * 5 + [6000.0] + [1000.0] * 5)
+    assert guard.contact_seq is None and guard.limit(0.5, 0, d, 0.01) == 0.5
+    _contact(guard, [1000.0] * 5 + [6000.0] * 3)
+    assert guard.contact_seq == 5  # held this long it is one, from its first state
+
+
 def test_reopening_ends_the_contact():
     guard = GraspGuard(GuardConfig(), LAW)
     _contact(guard, [1000.0] * 5 + [6000.0] * 3)
