@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import base64
 import json
+import logging
 import queue
 import threading
 import time
@@ -28,6 +29,9 @@ from common.transport import ZenohConfig, open_session
 
 TYPES = {"estop": m.EStop, "cmd": m.Command, "state": m.State, "event": m.Event, "reaction": m.Reaction,
          "latency": m.LatencyReport, "sim": m.SimObject}
+
+
+MESSAGE_OVERHEAD = 31  # an MCAP message record's bytes besides its data (before compression)
 
 
 def json_schema(cls) -> dict:
@@ -53,29 +57,75 @@ def _stamp(msg) -> int:
 
 
 class Recorder:
-    """Write samples (key, payload, arrival ns) into an MCAP file; ``add`` is thread-safe."""
+    """Write samples (key, payload, arrival ns) into MCAP files; ``add`` is thread-safe.
 
-    def __init__(self, path: Path, keys: Keys) -> None:
+    With ``split_bytes`` or ``split_s`` the recording rotates: ``run.mcap`` becomes ``run-0000.mcap``,
+    ``run-0001.mcap``, ... each finished (summary and footer written) before the next opens, so
+    every file but the one being written is complete and any MCAP reader opens it; each file has
+    all its schemas and channels. Without them, one file at ``path``.
+    """
+
+    def __init__(self, path: Path, keys: Keys, split_bytes: int | None = None, split_s: float | None = None) -> None:
         self.keys = keys
+        self.path = path
+        self.split_bytes, self.split_s = split_bytes, split_s
+        self.files: list[Path] = []
+        self._queue: queue.Queue = queue.Queue()
+        self.count = 0
+        self.undecoded = 0
+        self.lost = 0  # received after a write failed, not written
+        self._open()
+
+    @property
+    def rotating(self) -> bool:
+        return self.split_bytes is not None or self.split_s is not None
+
+    def _open(self) -> None:
+        path = self.path.with_name(f"{self.path.stem}-{len(self.files):04d}{self.path.suffix}") if self.rotating \
+            else self.path
         self._fh = open(path, "wb")
         self._writer = Writer(self._fh)
         self._writer.start(profile="", library="teleforce")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
-        self._queue: queue.Queue = queue.Queue()
-        self.count = 0
-        self.undecoded = 0
+        self._opened = time.monotonic()
+        self._bytes = 0  # the messages' bytes in this file (the writer buffers a chunk: tell() lags)
+        self.files.append(path)
+
+    def _rotate_if_due(self) -> None:
+        if not self.rotating:
+            return
+        too_big = self.split_bytes is not None and self._bytes >= self.split_bytes
+        too_old = self.split_s is not None and time.monotonic() - self._opened >= self.split_s
+        if too_big or too_old:
+            self._finish()
+            self._open()
+
+    def _finish(self) -> None:
+        self._writer.finish()
+        self._fh.close()
 
     def add(self, key: str, payload: bytes) -> None:
         self._queue.put((key, payload, time.time_ns()))
+
+    def drop(self) -> int:
+        """Empty the queue without writing (after a failure); how many were dropped."""
+        n = 0
+        while True:
+            try:
+                self._queue.get_nowait()
+            except queue.Empty:
+                return n
+            n += 1
 
     def flush(self) -> None:
         while True:
             try:
                 key, payload, arrived = self._queue.get_nowait()
             except queue.Empty:
-                return
+                break
             self._write(key, payload, arrived)
+        self._rotate_if_due()
 
     def _channel(self, key: str, cls) -> int:
         if key not in self._channels:
@@ -100,28 +150,51 @@ class Recorder:
         else:
             data = msg.as_dict()
             stamp = _stamp(msg) or arrived_ns
+        body = json.dumps(data).encode()
         self._writer.add_message(channel_id=self._channel(key, cls), log_time=arrived_ns, publish_time=stamp,
-                                 data=json.dumps(data).encode(), sequence=self.count)
+                                 data=body, sequence=self.count)
+        self._bytes += len(body) + MESSAGE_OVERHEAD
         self.count += 1
 
     def close(self) -> None:
         self.flush()
-        self._writer.finish()
-        self._fh.close()
+        self._finish()
 
 
 def record(path: Path, keys: Keys, zenoh_cfg: ZenohConfig, stop: threading.Event,
-           duration_s: float | None = None) -> int:
-    recorder = Recorder(path, keys)
+           duration_s: float | None = None, split_bytes: int | None = None, split_s: float | None = None,
+           recorder_id: str = "record") -> int:
+    """Record until ``stop``. The recorder is a liveliness token (``alive/record/<id>``): a display
+    or soak that watches it sees a recorder that died. A write that fails (a full disk) raises an
+    alarm on the event key, once, and the recorder goes on receiving and counting what it could
+    not write; it never touches the machine's loops, which do not wait for it."""
+    log = logging.getLogger("teleforce.record")
+    recorder = Recorder(path, keys, split_bytes, split_s)
     started = time.monotonic()
+    failed = None
     try:
         with open_session(zenoh_cfg) as session:
+            session.token(keys.alive("record", recorder_id))
+            events = session.publisher(keys.event, real_time=False)
             session.subscribe(keys.everything, recorder.add)
             while not stop.is_set() and (duration_s is None or time.monotonic() - started < duration_s):
                 time.sleep(0.05)
-                recorder.flush()
+                try:
+                    recorder.flush()
+                except OSError as exc:
+                    recorder.lost += recorder.drop()
+                    if failed is None:
+                        failed = exc
+                        log.error("recording stopped: %s (%s); messages are counted, not written", exc, recorder.files[-1])
+                        events.put(m.Event(f"record/{recorder_id}", time.monotonic_ns(), "alarm",
+                                           f"recording stopped: {exc.strerror or exc}"[:256], -1, -1.0).encode())
     finally:
-        recorder.close()
+        try:
+            recorder.close()
+        except OSError as exc:
+            log.error("could not finish %s: %s", recorder.files[-1], exc)
+    if recorder.lost:
+        log.error("%d messages not written after the failure", recorder.lost)
     return recorder.count
 
 

@@ -365,9 +365,14 @@ def cmd_record(args: argparse.Namespace) -> int:
     from teleforce.record import record
 
     _logging(args, "record")
+    if (args.split_mb is not None and args.split_mb <= 0) or (args.split_s is not None and args.split_s <= 0):
+        print("teleforce record: --split-mb and --split-s must be > 0", file=sys.stderr)
+        return 2
     count = record(args.out, Keys(args.machine), zenoh_config(args, listens=False), _stop_on_signals(),
-                   duration_s=args.duration_s)
-    print(f"recorded {count} messages to {args.out}")
+                   duration_s=args.duration_s, split_s=args.split_s,
+                   split_bytes=int(args.split_mb * 1e6) if args.split_mb is not None else None)
+    split = args.split_mb is not None or args.split_s is not None
+    print(f"recorded {count} messages to {args.out.with_name(args.out.stem + '-NNNN' + args.out.suffix) if split else args.out}")
     return 0
 
 
@@ -391,9 +396,15 @@ def add_record_parsers(sub) -> None:
         "record", help="record all of a machine's Zenoh traffic to an MCAP file",
         description="Subscribe to teleforce/<machine>/** and write every message, decoded to JSON with a JSON "
                     "Schema per message type (one channel per key), to an MCAP file any MCAP viewer opens. "
-                    "Stops on Ctrl-C or after --duration-s.")
+                    "Stops on Ctrl-C or after --duration-s. With --split-mb or --split-s it rotates; a write "
+                    "that fails (a full disk) is reported on the event key as an alarm, and the recorder is a "
+                    "liveliness token (alive/record/record) whose loss a watcher sees.")
     rec.add_argument("--out", type=Path, required=True, metavar="FILE", help="the MCAP file to write")
     rec.add_argument("--duration-s", type=float, metavar="S", help="stop after S seconds")
+    rec.add_argument("--split-mb", type=float, metavar="MB",
+                     help="rotate: a new file once this one holds MB megabytes of messages (before compression; "
+                          "files FILE-0000.mcap, FILE-0001.mcap, ..., each complete when the next opens)")
+    rec.add_argument("--split-s", type=float, metavar="S", help="rotate: a new file every S seconds")
     add_zenoh_flags(rec, listens=False)
     rec.set_defaults(func=cmd_record)
     rep = sub.add_parser(

@@ -48,7 +48,8 @@ def test_rtt_windows():
 def test_a_three_minute_soak_under_faults_meets_every_bound(tmp_path):
     out = tmp_path / "soak"
     proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "soak", "--duration", "3m", "--chaos",
-                           "--chaos-every-s", "20", "--out", str(out)], capture_output=True, text=True, timeout=400)
+                           "--chaos-every-s", "20", "--out", str(out), "--port", "7477", "--can-port", "43151",
+                           "--http-port", "8099"], capture_output=True, text=True, timeout=400)
     summary = json.loads((out / "soak.json").read_text())
     assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
     assert summary["unrecovered_trips"] == summary["unlatched_trips"] == summary["missing_states"] == 0
@@ -58,3 +59,19 @@ def test_a_three_minute_soak_under_faults_meets_every_bound(tmp_path):
     assert summary["recording"]["states_published"] > 150 * 200  # the slave ran all along, at 200 Hz
     assert set(summary["processes"]) == {"record", "slave", "sim", "display", "master"}
     assert (out / "soak.md").read_text().count("|") > 20 and (out / "soak.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_recorder_killed_mid_soak_leaves_the_machine_running_and_its_files_readable(tmp_path):
+    out = tmp_path / "soak"
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "soak", "--duration", "60s", "--out", str(out),
+                           "--split-mb", "2", "--kill-recorder-at-s", "30", "--port", "7467", "--can-port", "43141",
+                           "--http-port", "8097"], capture_output=True, text=True, timeout=300)
+    summary = json.loads((out / "soak.json").read_text())
+    assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
+    assert summary["recorder_alarm_s"] is not None and 30.0 <= summary["recorder_alarm_s"] <= 35.0  # seen going
+    rec = summary["recording"]
+    assert len(rec["files"]) >= 2 and all(rec["files_complete"][:-1]) and rec["missing_states"] == 0
+    assert rec["after_the_recorder_died"] > 20 * 200  # the slave went on publishing
+    slave = summary["loops"]["slave"]
+    assert slave["after_kill"]["period_p99_ms"] <= 2.0 * slave["before_kill"]["period_p99_ms"]
+    assert summary["unrecovered_trips"] == 0 and not summary["trips"][:-1]  # no stop but the end's

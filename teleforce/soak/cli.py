@@ -31,6 +31,11 @@ def add_parsers(sub) -> None:
                    help="memory growth is measured after this (default a tenth of the run, at most 10 min)")
     p.add_argument("--window-s", type=float, default=600.0, metavar="S",
                    help="RTT percentiles per window of this length (default 600; at most a third of the run)")
+    p.add_argument("--split-mb", type=float, default=100.0, metavar="MB",
+                   help="the recording rotates at this many megabytes of messages (default 100)")
+    p.add_argument("--kill-recorder-at-s", type=float, metavar="S",
+                   help="SIGKILL the recorder at S seconds: the machine's loops must keep their rate, the soak "
+                        "reports when it saw the recorder's liveliness go, and the files so far must read")
     p.add_argument("--port", type=int, default=7457, help="the slave's Zenoh port on 127.0.0.1 (default 7457)")
     p.add_argument("--can-port", type=int, default=43131, help="the CAN bus's udp_multicast port (default 43131)")
     p.add_argument("--http-port", type=int, default=8091, help="the display's port (default 8091)")
@@ -52,7 +57,8 @@ def _cmd(args: argparse.Namespace) -> int:
         return 2
     warmup = args.warmup_s if args.warmup_s is not None else min(600.0, duration_s / 10.0)
     cfg = SoakConfig(duration_s, args.chaos, args.seed, chaos_every_s=args.chaos_every_s, warmup_s=warmup,
-                     window_s=args.window_s, port=args.port, can_port=args.can_port, http_port=args.http_port)
+                     window_s=args.window_s, port=args.port, can_port=args.can_port, http_port=args.http_port,
+                     split_mb=args.split_mb, kill_recorder_at_s=args.kill_recorder_at_s)
     raw = run_soak(args.out, cfg, progress=_progress)
     sys.stderr.write("\n")
     summary = summarise(raw, args.out, Keys(cfg.machine).state)

@@ -71,18 +71,36 @@ def rtt_windows(rtt: list[tuple[float, float, float]], window_s: float, injectio
              "p99_ms": round(max(b for _, b in v), 3)} for k, v in sorted(windows.items())]
 
 
-def recording(path: Path, published: int, topic: str) -> dict:
-    """The states in the recording against the seqs the slave sent while the recorder listened:
-    from the first it recorded (the states before its subscription reached the slave, in the
-    first tenths of a second, are counted apart) to the last the slave published."""
-    from mcap.reader import make_reader
+def read_states(path: Path, topic: str) -> tuple[set[int], bool]:
+    """The state seqs in one MCAP file, read front to back as any reader would, and whether the file
+    is complete (a recorder killed mid-file leaves it without its summary: what it holds still reads)."""
+    from mcap.exceptions import McapError
+    from mcap.reader import NonSeekingReader
 
-    seqs = set()
+    seqs: set[int] = set()
     with open(path, "rb") as fh:
-        for _schema, channel, message in make_reader(fh).iter_messages(topics=[topic]):
-            seqs.add(json.loads(message.data)["seq"])
+        try:
+            for _schema, channel, message in NonSeekingReader(fh).iter_messages(topics=[topic]):
+                seqs.add(json.loads(message.data)["seq"])
+        except (McapError, EOFError, ValueError):
+            return seqs, False
+    return seqs, True
+
+
+def recording(paths: list[Path], published: int, topic: str, recorder_died: bool = False) -> dict:
+    """The states in the recording's files against the seqs the slave sent while the recorder
+    listened: from the first it recorded (the states before its subscription reached the slave,
+    in the first tenths of a second, are counted apart) to the last the slave published, or, when
+    the recorder was killed, to the last it recorded (the rest are counted apart)."""
+    seqs: set[int] = set()
+    complete = []
+    for path in paths:
+        got, whole = read_states(path, topic)
+        seqs |= got
+        complete.append(whole)
     first = min(seqs, default=published + 1)
-    missing = sorted(set(range(first, published + 1)) - seqs)
+    last = max(seqs, default=0) if recorder_died else published
+    missing = sorted(set(range(first, last + 1)) - seqs)
     gaps, start = [], None
     for a, b in zip([None, *missing], [*missing, None]):
         if b is not None and (a is None or b != a + 1):
@@ -90,8 +108,31 @@ def recording(path: Path, published: int, topic: str) -> dict:
         if a is not None and (b is None or b != a + 1):
             gaps.append([start, a])
     return {"states_published": published, "before_the_recorder_listened": first - 1,
-            "states_recorded": len(seqs & set(range(first, published + 1))),
-            "missing_states": len(missing), "gaps": gaps[:100], "size_bytes": path.stat().st_size}
+            "after_the_recorder_died": published - last,
+            "states_recorded": len(seqs & set(range(first, last + 1))),
+            "missing_states": len(missing), "gaps": gaps[:100], "files": [p.name for p in paths],
+            "files_complete": complete, "size_bytes": sum(p.stat().st_size for p in paths)}
+
+
+def loops(samples: list[tuple[float, str, float, int]], killed_s: float | None) -> dict:
+    """Per side, the loop period's p99 (largest report) and overruns per minute, before and after
+    the recorder was killed (or over the whole soak)."""
+    out = {}
+    for side in sorted({x[1] for x in samples}):
+        rows = [x for x in samples if x[1] == side]
+        parts = {"whole": rows} if killed_s is None else {
+            "before_kill": [x for x in rows if x[0] < killed_s], "after_kill": [x for x in rows if x[0] >= killed_s + 1.0]}
+        out[side] = {}
+        for name, r in parts.items():
+            span_min = (r[-1][0] - r[0][0]) / 60.0 if len(r) > 1 else 0.0
+            out[side][name] = {"period_p99_ms": round(max(x[2] for x in r), 3) if r else None,
+                               "overruns_per_min": round((r[-1][3] - r[0][3]) / span_min, 2) if span_min else None}
+    return out
+
+
+def _fd_growth(fds: list[int]) -> int:
+    """The most open file descriptors after warm-up above the count at its end (0: flat or fewer)."""
+    return max(0, max(fds) - fds[0]) if fds else 0
 
 
 def summarise(raw: dict, out: Path, topic: str) -> dict:
@@ -104,7 +145,7 @@ def summarise(raw: dict, out: Path, topic: str) -> dict:
             "rss_growth_mb_per_h": round(growth_per_hour(samples, cfg.warmup_s) / 1e6, 3),
             "fds_first": samples[0].open_fds if samples else None,
             "fds_last": samples[-1].open_fds if samples else None,
-            "fds_after_warmup": sorted({s.open_fds for s in samples if s.t_s >= cfg.warmup_s}),
+            "fds_growth_after_warmup": _fd_growth([s.open_fds for s in samples if s.t_s >= cfg.warmup_s]),
             "cpu_pct": round(cpu_percent(samples), 1),
             "samples": [[round(s.t_s, 1), s.rss_bytes, s.open_fds, round(s.cpu_s, 2)] for s in samples]}
     sim_log = (out / "sim.log").read_text(errors="replace") if (out / "sim.log").exists() else ""
@@ -112,7 +153,9 @@ def summarise(raw: dict, out: Path, topic: str) -> dict:
     windows = rtt_windows(raw["rtt"], min(cfg.window_s, max(raw["end_s"] / 3.0, 1.0)), raw["injections"])
     slave_stats = out / "slave-stats.json"
     published = json.loads(slave_stats.read_text()).get("states_published", 0) if slave_stats.exists() else 0
-    rec = recording(out / "run.mcap", max(published, raw["last_seq"]), topic)
+    rec = recording(sorted(out.glob("run-*.mcap")) or [out / "run.mcap"], max(published, raw["last_seq"]), topic,
+                    raw.get("recorder_killed_s") is not None)
+    lost = next((t for t, alive in raw.get("recorder", []) if not alive), None)
     first_p99 = windows[0]["p99_ms"] if windows else float("nan")
     summary = {
         "unrecovered_trips": sum(not x["recovered"] and not x["at_end"] for x in t),
@@ -128,6 +171,9 @@ def summarise(raw: dict, out: Path, topic: str) -> dict:
         "rtt_windows": windows,
         "rtt_p99_worst_over_first": round(max(w["p99_ms"] for w in windows) / first_p99, 3) if windows else None,
         "recording": rec, "states_seen_by_the_soak": raw["states_seen"], "returncodes": raw["returncodes"],
+        "loops": loops(raw.get("loops", []), raw.get("recorder_killed_s")),
+        "recorder_killed_s": raw.get("recorder_killed_s"),
+        "recorder_alarm_s": lost,  # when the soak saw the recorder's liveliness token go
     }
     (out / "soak.json").write_text(json.dumps(summary, indent=1) + "\n")
     _markdown(out, summary)
@@ -183,6 +229,16 @@ def _markdown(out: Path, s: dict) -> None:
         ms = "" if x["to_neutral_ms"] is None else x["to_neutral_ms"]
         rec = x["recovered_after_s"] if x["recovered_after_s"] is not None else ("(at the end)" if x["at_end"] else "no")
         lines.append(f"| {x['t_s']} | {x['cause']} | {x['injected'] or ''} | {ms} | {x['latched']} | {rec} |")
+    lines += ["", "| loop | part | period p99 (ms) | overruns per minute |", "|---|---|---:|---:|"]
+    for side, parts in s["loops"].items():
+        lines += [f"| {side} | {name} | {v['period_p99_ms']} | {v['overruns_per_min']} |" for name, v in parts.items()]
+    if s["recorder_killed_s"] is not None:
+        rec = s["recording"]
+        lines += ["", f"The recorder was killed (SIGKILL) at {s['recorder_killed_s']:.1f} s; the soak saw its "
+                  f"liveliness token go at {s['recorder_alarm_s'] if s['recorder_alarm_s'] is None else round(s['recorder_alarm_s'], 1)} s. "
+                  f"Files: " + ", ".join(f"{n} ({'complete' if c else 'cut short, read up to the cut'})"
+                                         for n, c in zip(rec["files"], rec["files_complete"]))
+                  + f"; {rec['after_the_recorder_died']} states published after it died."]
     gaps = s["recording"]["gaps"]
     lines += ["", "Gaps in the recording (state seqs): " + (", ".join(f"{a}–{b}" for a, b in gaps) if gaps else "none"),
               "", "![soak](soak.png)", ""]
@@ -202,8 +258,8 @@ def checks_failed(s: dict, max_growth_mb_per_h: float = 2.0, max_rtt_ratio: floa
     for name, p in s["processes"].items():
         if s.get("memory_growth_judged") and p["rss_growth_mb_per_h"] > max_growth_mb_per_h:
             bad.append(f"{name}: memory grows {p['rss_growth_mb_per_h']:.2f} MB/h")
-        if len(p["fds_after_warmup"]) > 1 and max(p["fds_after_warmup"]) - min(p["fds_after_warmup"]) > 2:
-            bad.append(f"{name}: open file descriptors {p['fds_after_warmup']}")
+        if p["fds_growth_after_warmup"] > 2:  # (fewer is no leak: a peer that went closed its sockets)
+            bad.append(f"{name}: {p['fds_growth_after_warmup']} more open file descriptors after warm-up")
     ratio = s["rtt_p99_worst_over_first"]
     if ratio is not None and not (isinstance(ratio, float) and math.isnan(ratio)) and ratio > max_rtt_ratio:
         bad.append(f"RTT p99 per window up to {ratio}× the first window's")

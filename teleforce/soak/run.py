@@ -49,6 +49,8 @@ class SoakConfig:
     can_port: int = 43131
     http_port: int = 8091
     machine: str = "ex5"
+    split_mb: float = 100.0  # the recording rotates (run-0000.mcap, run-0001.mcap, ...)
+    kill_recorder_at_s: float | None = None  # SIGKILL the recorder then: the machine must not notice
 
 
 @dataclass
@@ -68,6 +70,8 @@ class Watch:
     rtt: list[tuple[float, float, float]] = field(default_factory=list)  # (t_s, p50, p99) per master report
     states_seen: int = 0
     last_seq: int = 0
+    loops: list[tuple[float, str, float, int]] = field(default_factory=list)  # (t_s, side, period p99 ms, overruns)
+    recorder: list[tuple[float, bool]] = field(default_factory=list)  # (t_s, alive) of the recorder's token
 
     def t(self, stamp_ns: int) -> float:
         return (stamp_ns - self.t0_ns) * 1e-9  # one machine: every process shares CLOCK_MONOTONIC
@@ -80,10 +84,19 @@ class Watch:
 
     def on_latency(self, key: str, payload: bytes) -> None:
         r = LatencyReport.try_decode(payload)
-        rtt = r.stats.get("rtt_ms", {}) if r is not None and r.side == "master" else {}
-        if "p99" in rtt:
-            with self.lock:
+        if r is None:
+            return
+        rtt = r.stats.get("rtt_ms", {}) if r.side == "master" else {}
+        loop = r.stats.get("loop", {})
+        with self.lock:
+            if "p99" in rtt:
                 self.rtt.append((self.t(r.stamp_ns), float(rtt["p50"]), float(rtt["p99"])))
+            if "p99" in loop.get("period_ms", {}):
+                self.loops.append((self.t(r.stamp_ns), r.side, float(loop["period_ms"]["p99"]), int(loop["overruns"])))
+
+    def on_recorder(self, key: str, alive: bool) -> None:
+        with self.lock:
+            self.recorder.append((self.t(time.monotonic_ns()), alive))
 
     def on_state(self, key: str, payload: bytes) -> None:
         s = State.try_decode(payload)
@@ -113,7 +126,8 @@ def run_soak(out: Path, cfg: SoakConfig, progress=None) -> dict:
     common = ["--machine", cfg.machine, "--log-level", "INFO"]
     can = ["--can-port", str(cfg.can_port)]
     argv = {
-        "record": [*role_argv("record"), "--connect", endpoint, *common, "--out", str(out / "run.mcap")],
+        "record": [*role_argv("record"), "--connect", endpoint, *common, "--out", str(out / "run.mcap"),
+                   "--split-mb", str(cfg.split_mb)],
         "slave": [*role_argv("slave"), "--listen", endpoint, *common, *can, "--stats", str(out / "slave-stats.json")],
         "sim": [*role_argv("sim"), "--connect", endpoint, *common, *can],
         "display": [*role_argv("display"), "--connect", endpoint, *common, "--http-port", str(cfg.http_port)],
@@ -134,19 +148,27 @@ def run_soak(out: Path, cfg: SoakConfig, progress=None) -> dict:
             for name in PROCESSES:  # the recorder first: it must see the first state
                 if name == "master":
                     session.subscribe(keys.event, watch.on_event)
-                    session.subscribe(keys.latency("master"), watch.on_latency)
+                    session.subscribe(keys.latency("*"), watch.on_latency)
+                    session.watch_alive(keys.alive_all("record"), watch.on_recorder)
                     session.subscribe(keys.state, watch.on_state)
                     time.sleep(0.5)
                 procs[name] = subprocess.Popen(argv[name], stdout=logs[name], stderr=subprocess.STDOUT, env=ENV)
                 time.sleep(0.5 if name != "slave" else 1.0)
             next_fault = cfg.warmup_s / 2 + rng.expovariate(1.0 / cfg.chaos_every_s)
             next_sample = 0.0
+            killed = None
             while (now := time.monotonic() - t0) < cfg.duration_s:
-                dead = [n for n, p in procs.items() if p.poll() is not None]
+                if cfg.kill_recorder_at_s is not None and now >= cfg.kill_recorder_at_s and killed is None:
+                    procs["record"].send_signal(signal.SIGKILL)  # as the OOM killer or a crash would
+                    procs["record"].wait()
+                    killed = now
+                dead = [n for n, p in procs.items() if p.poll() is not None and not (n == "record" and killed)]
                 if dead:
                     raise RuntimeError(f"soak: {', '.join(dead)} exited at {now:.0f} s; see {out}/{dead[0]}.log")
                 if now >= next_sample:
                     for name, p in procs.items():
+                        if p.poll() is not None:
+                            continue
                         s = sample(p.pid, now)
                         if s is not None:
                             samples[name].append(s)
@@ -160,7 +182,8 @@ def run_soak(out: Path, cfg: SoakConfig, progress=None) -> dict:
             end_s = time.monotonic() - t0
             _stop(procs, ("master", "display", "sim", "slave"))  # the recorder last: it keeps the last states
             time.sleep(1.0)
-            _stop(procs, ("record",))
+            if killed is None:
+                _stop(procs, ("record",))
     finally:
         for p in procs.values():
             if p.poll() is None:
@@ -170,6 +193,7 @@ def run_soak(out: Path, cfg: SoakConfig, progress=None) -> dict:
             fh.close()
     return {"config": cfg, "samples": samples, "injections": injections, "end_s": end_s, "t0_monotonic_s": t0,
             "events": list(watch.events), "rtt": list(watch.rtt), "states_seen": watch.states_seen,
+            "loops": list(watch.loops), "recorder": list(watch.recorder), "recorder_killed_s": killed,
             "last_seq": watch.last_seq, "returncodes": {n: p.returncode for n, p in procs.items()}}
 
 
