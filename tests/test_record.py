@@ -35,3 +35,37 @@ def test_without_a_split_one_file(tmp_path):
     rec.add(KEYS.event, _event(0))
     rec.close()
     assert rec.files == [tmp_path / "run.mcap"]
+
+
+def test_a_recorder_on_a_full_disk_raises_an_alarm_and_keeps_running(tmp_path):
+    """/dev/full fails every write with ENOSPC: the recorder says so on the event key, once, and
+    goes on (it is still alive when asked to stop)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from common.transport import ZenohConfig, open_session
+    from conftest import free_tcp_port
+
+    port = free_tcp_port()
+    alarms = []
+    with open_session(ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",))) as session:
+        session.subscribe(KEYS.event, lambda key, payload: alarms.append(Event.decode(payload)))
+        pub = session.publisher(KEYS.event)
+        rec = subprocess.Popen([sys.executable, "-m", "teleforce.cli", "record", "--out", "/dev/full", "--machine",
+                                "ex5", "--connect", f"tcp/127.0.0.1:{port}"], stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True)
+        deadline = time.monotonic() + 20.0
+        k = 0
+        while time.monotonic() < deadline and not any(a.kind == "alarm" for a in alarms):
+            pub.put(_event(k))  # traffic to record: a chunk's worth fills and is written
+            k += 1
+            time.sleep(0.001)
+        time.sleep(1.0)
+        assert rec.poll() is None  # still running
+        rec.send_signal(signal.SIGINT)
+        out, _ = rec.communicate(timeout=20)
+    mine = [a for a in alarms if a.kind == "alarm"]
+    assert len(mine) == 1 and mine[0].source == "record/record" and "No space left" in mine[0].reason, (mine, out)
+    assert "recording stopped" in out and "not written after the failure" in out
