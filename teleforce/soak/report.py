@@ -38,7 +38,8 @@ def trips(events: list[tuple[float, str, str]], injections, end_s: float,
         if not running:
             continue  # still stopped (the latch's own notices), or before the first start
         running = False
-        inj = next((i for i in injections if i.t_s <= t <= i.t_s + NEUTRAL_WITHIN_S), None)
+        # (a stop at or after the end is the soak's own shutdown, whatever was injected just before)
+        inj = None if t >= end_s else next((i for i in injections if i.t_s <= t <= i.t_s + NEUTRAL_WITHIN_S), None)
         neutral = t
         if inj is not None and inj.kind == "slave_freeze":
             neutral = next((d for d in neutral_by_drivers if inj.t_s <= d <= t), t)
@@ -49,7 +50,7 @@ def trips(events: list[tuple[float, str, str]], injections, end_s: float,
                     "latched": restart is None or inj is None or restart[0] >= inj.restored_s,
                     "recovered": restart is not None and restart[0] - t <= RECOVER_WITHIN_S,
                     "recovered_after_s": round(restart[0] - t, 3) if restart else None,
-                    "at_end": restart is None and end_s - t < RECOVER_WITHIN_S})
+                    "at_end": t >= end_s or (restart is None and end_s - t < RECOVER_WITHIN_S)})
     return out
 
 
