@@ -37,6 +37,11 @@ class ObjectClass(str, Enum):
     SOFT = "soft"
     HARD = "hard"
 
+    @property
+    def decided(self) -> bool:
+        """Fig. 5 has told soft from hard (k_tm is latched)."""
+        return self in (ObjectClass.SOFT, ObjectClass.HARD)
+
 
 @dataclass(frozen=True, slots=True)
 class Classification:

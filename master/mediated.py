@@ -24,8 +24,6 @@ from common.law_config import ControlLawConfig
 from master.grasp_model import GraspModel, ModelConfig, Prediction
 from master.reaction import AxisReaction, ReactionSample
 
-DECIDED = (ObjectClass.SOFT, ObjectClass.HARD)
-
 
 class MediatedReaction:
     """The glove's reaction law under mediated control; ``on_command``, ``on_state``, then ``step``."""
@@ -62,7 +60,7 @@ class MediatedReaction:
         if not p.contact:
             self._kept = None
             return latest
-        if self._kept is not None and self._kept.object_class in DECIDED:
+        if self._kept is not None and self._kept.object_class.decided:
             return self._kept
         if latest is not None and latest.object_class is not ObjectClass.NONE:
             self._kept = latest

@@ -24,7 +24,6 @@ from common.config import bounded, check_bounds
 from master.operator_sim import FreeMotion, GraspUntilFelt, Gesture, Hold, MoveTo, StepwiseSqueeze
 
 PAPER_OBJECT_WIDTHS_M = {"concrete": 0.20, "tyre": 0.349, "foam": 0.16}
-DECIDED = (ObjectClass.SOFT.value, ObjectClass.HARD.value)
 GRASPS = {"C1": "concrete", "C2": "tyre", "C3": "foam", "C4": "foam_stepwise"}
 TIMELINE_COLUMNS = ("control", "object", "phase", "gesture", "t_s", "Y_m", "y_s_m", "ydot_s_mps", "f_s_n", "f_pre_n",
                     "T", "T_r", "k_tm", "d_m", "D", "object_class")
@@ -107,7 +106,7 @@ class GraspRecord:
         if grasp in self._settled:
             return
         if object_class is not ObjectClass.NONE:
-            if not (grasp in self.felt and self.classes.get(grasp, (1, ""))[1] in DECIDED):
+            if not (grasp in self.felt and ObjectClass(self.classes.get(grasp, (1, "none"))[1]).decided):
                 self.classes[grasp] = (k_tm, object_class.value)  # a felt grasp keeps the class it reached
             self._update_peak(grasp, d_star_m - d_m, f_s_n - f_s_star_n, D)
         elif grasp in self.felt:

@@ -32,9 +32,8 @@ from master.controls import CONTROLS
 from master.mediated import MediatedReaction
 from master.passivity import PassivityConfig, PassivityController
 from common.law_config import ControlLawConfig
-from master.operator_sim import ScriptedOperator
+from master.operator_sim import ScriptedOperator, StepwiseSqueeze
 from master.reaction import AxisReaction
-from master.operator_sim import StepwiseSqueeze
 from master.scenario import GraspRecord, paper_scenario, stepwise_figures, stepwise_peaks
 from slave.grasp_guard import GraspGuard, GuardConfig, guarded_spool
 from slave.safety import RUNNING, SafetyLatch
