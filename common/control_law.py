@@ -1,11 +1,20 @@
-"""The paper's reaction-torque law as pure, vectorised functions (numpy arrays or floats in).
+"""The paper's reaction-torque law as pure functions: floats in, float out, or numpy arrays.
 
 Non-dimensional quantities follow the paper: Y_m = y_m / y_0m (joystick), Ẏ_s = ẏ_s / ẏ_0s
 (piston velocity), T_r = τ_r / τ_0r (reaction torque, saturated to the motor's [−1, 1]).
 The readings of the paper's ambiguities are documented and switched in ``law_config``.
+
+Each equation is written once, for scalars: the loops call it every cycle with floats, where
+numpy's per-call overhead would be most of the cost. Arrays (or lists) are taken element by
+element, for offline analysis and tests.
 """
 
 from __future__ import annotations
+
+import functools
+import inspect
+import math
+from typing import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -15,89 +24,108 @@ from common.law_config import ControlLawConfig, FPreCurve
 Array = NDArray[np.float64]
 
 
-def _poly(coeffs: tuple[float, float, float], v: Array) -> Array:
+def _elementwise(fn: Callable[..., float]) -> Callable[..., float | Array]:
+    """``fn`` of floats, also applied element by element to array arguments (not ``curve``, ``cfg``)."""
+    vec = np.vectorize(fn, otypes=[float], excluded={"curve", "cfg"})
+    signature = inspect.signature(fn)
+
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        if any(isinstance(v, (np.ndarray, list, tuple)) for v in (*args, *kwargs.values())):
+            bound = signature.bind(*args, **kwargs)
+            bound.apply_defaults()
+            return vec(**bound.arguments)
+        return fn(*args, **kwargs)
+
+    return call
+
+
+def _poly(coeffs: tuple[float, float, float], v: float) -> float:
     c2, c1, c0 = coeffs
     return (c2 * v + c1) * v + c0
 
 
-def f_pre_n(ydot_s_mps: ArrayLike, curve: FPreCurve, cfg: ControlLawConfig,
-            f_s_n: ArrayLike = 0.0) -> Array:
+def _sign(x: float) -> float:
+    return float((x > 0.0) - (x < 0.0))
+
+
+@_elementwise
+def f_pre_n(ydot_s_mps: float, curve: FPreCurve, cfg: ControlLawConfig, f_s_n: float = 0.0) -> float:
     """Free-motion threshold f_pre in N, paper Eq. 4, one quadratic per direction.
 
     Reading: ẏ_s is taken in m/s unless ``cfg.f_pre_velocity == "normalised"``. Within
     ``cfg.rest_band_mps`` of rest the threshold is the rest value c0 of the direction of
     ``f_s_n`` (see ``law_config``), so estimator noise does not flip the branch.
     """
-    v_mps = np.asarray(ydot_s_mps, dtype=float)
-    v = v_mps / cfg.ydot_0s_mps if cfg.f_pre_velocity == "normalised" else v_mps
-    moving = np.where(v >= 0.0, _poly(curve.expand_n, v), _poly(curve.contract_n, v))
-    at_rest = np.where(np.asarray(f_s_n, dtype=float) >= 0.0, curve.expand_n[2], curve.contract_n[2])
-    return np.where(np.abs(v_mps) < cfg.rest_band_mps, at_rest, moving)
+    if abs(ydot_s_mps) < cfg.rest_band_mps:
+        return float(curve.expand_n[2] if f_s_n >= 0.0 else curve.contract_n[2])
+    v = ydot_s_mps / cfg.ydot_0s_mps if cfg.f_pre_velocity == "normalised" else float(ydot_s_mps)
+    return _poly(curve.expand_n if v >= 0.0 else curve.contract_n, v)
 
 
-def overall_gain(f_s_n: ArrayLike, f_pre: ArrayLike, cfg: ControlLawConfig) -> Array:
+@_elementwise
+def overall_gain(f_s_n: float, f_pre: float, cfg: ControlLawConfig) -> float:
     """Master overall gain T, paper Eq. 3, clipped to [0, 1]. T > 0 means grasping.
 
     T = 0 if |f_s| ≤ |f_pre|; (f_s − f_pre)/(f_e_max − f_pre) if f_s > 0 and f_s > f_pre;
     (f_s − f_pre)/(f_c_max − f_pre) if f_s < 0 and f_s < f_pre.
     """
-    f_s = np.asarray(f_s_n, dtype=float)
-    f_pre = np.asarray(f_pre, dtype=float)
-    active = np.abs(f_s) > np.abs(f_pre)
-    expand = active & (f_s > 0.0) & (f_s > f_pre)
-    contract = active & (f_s < 0.0) & (f_s < f_pre)
-    den_e = cfg.f_e_max_n - f_pre
-    den_c = cfg.f_c_max_n - f_pre
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # A threshold at or beyond the force limit leaves no room: any excess is full gain.
-        t_e = np.where(den_e > 0.0, (f_s - f_pre) / den_e, 1.0)
-        t_c = np.where(den_c < 0.0, (f_s - f_pre) / den_c, 1.0)
-    gain = np.where(expand, t_e, np.where(contract, t_c, 0.0))
-    return np.clip(gain, 0.0, 1.0)
+    if not abs(f_s_n) > abs(f_pre):
+        return 0.0
+    # A threshold at or beyond the force limit leaves no room: any excess is full gain.
+    if f_s_n > 0.0 and f_s_n > f_pre:
+        den = cfg.f_e_max_n - f_pre
+        gain = (f_s_n - f_pre) / den if den > 0.0 else 1.0
+    elif f_s_n < 0.0 and f_s_n < f_pre:
+        den = cfg.f_c_max_n - f_pre
+        gain = (f_s_n - f_pre) / den if den < 0.0 else 1.0
+    else:
+        return 0.0
+    return min(max(gain, 0.0), 1.0)
 
 
-def force_term(f_s_n: ArrayLike, cfg: ControlLawConfig) -> Array:
+@_elementwise
+def force_term(f_s_n: float, cfg: ControlLawConfig) -> float:
     """The driving-force term of Eq. 2 for k_tm = 1, in units of τ_0r.
 
     Reading ``normalised`` (default): F_s = f_s / f_e_max (f_s ≥ 0), f_s / |f_c_max| (f_s < 0).
     Reading ``torque``: k_f·f_s / τ_0r, Eq. 2 taken literally in Nm.
     """
-    f_s = np.asarray(f_s_n, dtype=float)
     if cfg.force_term == "torque":
-        return cfg.k_f_nm_per_n * f_s / cfg.tau_0r_nm
-    return np.where(f_s >= 0.0, f_s / cfg.f_e_max_n, f_s / abs(cfg.f_c_max_n))
+        return cfg.k_f_nm_per_n * f_s_n / cfg.tau_0r_nm
+    return f_s_n / cfg.f_e_max_n if f_s_n >= 0.0 else f_s_n / abs(cfg.f_c_max_n)
 
 
-def reaction_conventional(gain: ArrayLike, y_m: ArrayLike, ydot_s: ArrayLike, f_s_n: ArrayLike,
-                          k_tm: ArrayLike, cfg: ControlLawConfig) -> Array:
+@_elementwise
+def reaction_conventional(gain: float, y_m: float, ydot_s: float, f_s_n: float, k_tm: float,
+                          cfg: ControlLawConfig) -> float:
     """Unsaturated conventional reaction, paper Eq. 2: T·{K_p·(Y_m − Ẏ_s) + k_tm·F_s}.
 
     ``y_m`` and ``ydot_s`` are the non-dimensional Y_m and Ẏ_s. Not clipped, because the
     soft-object gain of Eq. 6 is computed from this raw value; use ``saturate`` for output.
     """
-    g = np.asarray(gain, dtype=float)
-    velocity = cfg.k_p * (np.asarray(y_m, dtype=float) - np.asarray(ydot_s, dtype=float))
-    return g * (velocity + np.asarray(k_tm, dtype=float) * force_term(f_s_n, cfg))
+    return gain * (cfg.k_p * (y_m - ydot_s) + k_tm * force_term(f_s_n, cfg))
 
 
-def reaction_improved(gain: ArrayLike, y_m: ArrayLike, ydot_s: ArrayLike, f_s_n: ArrayLike,
-                      k_tm: ArrayLike, cfg: ControlLawConfig) -> Array:
+@_elementwise
+def reaction_improved(gain: float, y_m: float, ydot_s: float, f_s_n: float, k_tm: float,
+                      cfg: ControlLawConfig) -> float:
     """Unsaturated improved reaction, paper Eq. 5 with the noticeable torque T_s.
 
     Reading ``step`` (default): T_r = T_r,conv(k_tm) + sign(f_s)·T_s when T > 0, else 0, so the
     start of a grasp is felt at once. Reading ``literal``: T·{K_p(Y_m − Ẏ_s) + k_tm·F_s + T_s},
     Eq. 5 as printed, which scales T_s by T and keeps it unnoticeable at the start of a grasp.
     """
-    g = np.asarray(gain, dtype=float)
-    conv = reaction_conventional(g, y_m, ydot_s, f_s_n, k_tm, cfg)
+    conv = reaction_conventional(gain, y_m, ydot_s, f_s_n, k_tm, cfg)
     if cfg.noticeable_torque == "literal":
-        return conv + g * cfg.t_s
-    return np.where(g > 0.0, conv + np.sign(np.asarray(f_s_n, dtype=float)) * cfg.t_s, 0.0)
+        return conv + gain * cfg.t_s
+    return conv + _sign(f_s_n) * cfg.t_s if gain > 0.0 else 0.0
 
 
-def saturate(t_r: ArrayLike) -> Array:
+@_elementwise
+def saturate(t_r: float) -> float:
     """The motor's limit: T_r saturated to [−1, 1]."""
-    return np.clip(np.asarray(t_r, dtype=float), -1.0, 1.0)
+    return min(max(float(t_r), -1.0), 1.0)
 
 
 def soft_gain(t_r_conv_unit: float, cfg: ControlLawConfig) -> int:
@@ -110,10 +138,10 @@ def soft_gain(t_r_conv_unit: float, cfg: ControlLawConfig) -> int:
     magnitude = abs(float(t_r_conv_unit))
     if magnitude * cfg.k_tm_max <= cfg.t_g:
         return cfg.k_tm_max
-    return max(1, min(cfg.k_tm_max, int(np.floor(cfg.t_g / magnitude + 0.5))))
+    return max(1, min(cfg.k_tm_max, int(math.floor(cfg.t_g / magnitude + 0.5))))
 
 
-def joystick_command(y_m_m: ArrayLike, cfg: ControlLawConfig) -> Array:
+@_elementwise
+def joystick_command(y_m_m: float, cfg: ControlLawConfig) -> float:
     """Non-dimensional Y_m = y_m / y_0m, clipped to [−1, 1]."""
-    return np.clip(np.asarray(y_m_m, dtype=float) / cfg.y_0m_m, -1.0, 1.0)
-
+    return min(max(y_m_m / cfg.y_0m_m, -1.0), 1.0)

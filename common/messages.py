@@ -9,7 +9,7 @@ and logs and then ignores. A bad payload never crashes a loop and never moves a 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import msgpack
@@ -93,8 +93,8 @@ class Message:
 
     def as_dict(self) -> dict:
         """The fields as plain values (tuples as lists): the wire body without its version."""
-        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
-                for f in fields(self)}  # type: ignore[arg-type]
+        # SPEC names the fields in their order (a test checks it): cheaper than fields() per call
+        return {name: (list(v) if type(v := getattr(self, name)) is tuple else v) for name in self.SPEC}
 
     def encode(self) -> bytes:
         return msgpack.packb({"v": VERSION, **self.as_dict()}, use_bin_type=True)
@@ -120,9 +120,9 @@ class Message:
             raise DecodeError("not a map")
         if type(body.get("v")) is not int or body["v"] != VERSION:  # 2.0 == 2 in Python: not on the wire
             raise DecodeError("bad version", repr(body.get("v")))
-        keys = set(body) - {"v"}
-        if keys != set(cls.SPEC):
-            missing, extra = sorted(set(cls.SPEC) - keys), sorted(map(str, keys - set(cls.SPEC)))
+        keys = body.keys() - {"v"}
+        if keys != cls.SPEC.keys():
+            missing, extra = sorted(cls.SPEC.keys() - keys), sorted(map(str, keys - cls.SPEC.keys()))
             raise DecodeError("bad keys", f"missing {missing}, unexpected {extra}")
         return cls(**{name: check(name, body[name]) for name, check in cls.SPEC.items()})
 

@@ -56,6 +56,7 @@ class LatencyPolicy:
         self.level = "ok"
         self.ahead_ms = -1.0  # the RTT the level was decided on
         self._samples: deque[tuple[float, float]] = deque()
+        self._slope: float | None = None  # of the samples as they are; None: to be computed
 
     def slope_ms_per_s(self) -> float:
         """The RTT's least-squares rise over the trend window (0 with fewer than 3 samples)."""
@@ -76,9 +77,13 @@ class LatencyPolicy:
         if now_s is not None and c.trend_horizon_s > 0.0:
             if not self._samples or now_s - self._samples[-1][0] >= self.SAMPLE_S:
                 self._samples.append((now_s, rtt_ms))
+                self._slope = None
             while self._samples and now_s - self._samples[0][0] > c.trend_window_s:
                 self._samples.popleft()
-            ahead = rtt_ms + max(0.0, self.slope_ms_per_s()) * c.trend_horizon_s
+                self._slope = None
+            if self._slope is None:  # the samples change every 50 ms, the loop runs every 2 ms
+                self._slope = self.slope_ms_per_s()
+            ahead = rtt_ms + max(0.0, self._slope) * c.trend_horizon_s
         self.ahead_ms = ahead
         thresholds = (c.warn_ms, c.guard_ms, c.degrade_ms, c.stop_ms)
         raw = sum(ahead >= t for t in thresholds)

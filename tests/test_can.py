@@ -1,6 +1,8 @@
 """CAN frames through the DBC, the CRC, the valve drivers' own fail-safe, the bus on loopback."""
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from slave.can_bus import CanConfig, CanPort
 from slave.can_codec import CanCodec, FrameError, ValveStatus, crc8_j1850, frame_bits
@@ -11,6 +13,20 @@ CODEC = CanCodec()
 
 def test_crc8_j1850_check_value():
     assert crc8_j1850(b"123456789") == 0x4B
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_frame_layouts_give_cantools_bytes_and_values(data):
+    """The codec's direct packing against cantools itself, every frame of the DBC: random values
+    inside each signal's range encode to the same bytes, random bytes decode to the same values."""
+    msg = CODEC.db.get_message_by_name(data.draw(st.sampled_from([m.name for m in CODEC.db.messages])))
+    layout = CODEC.layouts[msg.name]
+    values = {s.name: data.draw(st.floats(s.minimum, s.maximum) if s.scale % 1 else
+                                st.integers(int(s.minimum), int(s.maximum)), label=s.name) for s in msg.signals}
+    assert layout.encode(values) == msg.encode(values, scaling=True, strict=False)
+    raw = data.draw(st.binary(min_size=msg.length, max_size=msg.length))
+    assert layout.decode(raw) == msg.decode(raw, decode_choices=False)
 
 
 def test_valve_command_round_trip_and_quantisation():

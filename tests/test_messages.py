@@ -105,3 +105,19 @@ def test_random_maps_are_valid_commands_or_rejected(body):
 def test_try_decode_gives_the_message_or_none():
     assert Command.try_decode(command().encode()) == command()
     assert Command.try_decode(b"\xc1") is None and Command.try_decode(_raw(v=1)) is None
+
+
+def test_every_message_spec_names_its_fields_in_order():
+    import dataclasses
+
+    from common.messages import Message
+
+    def all_subclasses(cls):
+        for sub in cls.__subclasses__():
+            yield sub
+            yield from all_subclasses(sub)
+
+    kinds = [c for c in all_subclasses(Message) if dataclasses.is_dataclass(c)]
+    assert len({c.__name__ for c in kinds}) >= 7
+    for c in kinds:  # as_dict walks SPEC: a field missing from it would not go on the wire
+        assert [f.name for f in dataclasses.fields(c)] == list(c.SPEC), c.__name__
