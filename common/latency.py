@@ -7,6 +7,7 @@ reordering and duplicates by sequence number; state age; inter-arrival jitter; l
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import deque
 
@@ -92,8 +93,7 @@ class Histogram:
         self.counts = [0] * len(self.EDGES_MS)  # last bin: at or above the last edge
 
     def add(self, value_ms: float) -> None:
-        i = int(np.searchsorted(self.EDGES_MS, value_ms, side="right")) - 1
-        self.counts[max(0, i)] += 1
+        self.counts[max(0, bisect.bisect_right(self.EDGES_MS, value_ms) - 1)] += 1
 
     def summary(self) -> dict:
         return {"edges_ms": list(self.EDGES_MS), "counts": list(self.counts)}
@@ -139,21 +139,33 @@ class SequenceTracker:
 
 
 class ClockOffset:
-    """Minimum-RTT filter over the last ``window`` exchanges: remote clock − local clock, in s."""
+    """Minimum-RTT filter over the last ``window`` exchanges: remote clock − local clock, in s.
+
+    A sliding-window minimum: the deque keeps, oldest first, only the exchanges that can still be
+    the minimum (each smaller than every later one), so each exchange costs O(1) amortised, not a
+    scan of the window per state.
+    """
 
     def __init__(self, window: int = 500) -> None:
-        self._samples: deque[tuple[float, float]] = deque(maxlen=window)
+        self.window = window
+        self._n = 0
+        self._candidates: deque[tuple[float, float, int]] = deque()  # (rtt, offset, index)
 
     def add(self, t1: float, t2: float, t3: float, t4: float) -> tuple[float, float]:
         """t1 local send, t2 remote receive, t3 remote send, t4 local receive → (rtt, offset)."""
         rtt = (t4 - t1) - (t3 - t2)
         offset = ((t2 - t1) + (t3 - t4)) / 2.0
-        self._samples.append((rtt, offset))
+        while self._candidates and self._candidates[-1][:2] >= (rtt, offset):
+            self._candidates.pop()
+        self._candidates.append((rtt, offset, self._n))
+        self._n += 1
+        if self._candidates[0][2] <= self._n - 1 - self.window:
+            self._candidates.popleft()
         return rtt, offset
 
     @property
     def offset_s(self) -> float | None:
-        return min(self._samples)[1] if self._samples else None
+        return self._candidates[0][1] if self._candidates else None
 
 
 class Jitter:

@@ -38,9 +38,15 @@ def _int(lo: int, hi: int):
     return check
 
 
+_NUMBER = (int, float)  # exact types: a bool is not a number here
+
+
 def _float(lo: float, hi: float):
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError("bounds must be finite: lo <= v <= hi then also rejects NaN and infinities")
+
     def check(name: str, v: Any) -> float:
-        if type(v) not in (int, float) or not math.isfinite(v) or not lo <= v <= hi:
+        if type(v) not in _NUMBER or not lo <= v <= hi:
             raise DecodeError(f"bad {name}", f"expected a finite number in [{lo}, {hi}], got {v!r}")
         return float(v)
     return check
@@ -52,7 +58,10 @@ def _floats(lo: float, hi: float, n: int = N_AXES):
     def check(name: str, v: Any) -> tuple[float, ...]:
         if type(v) not in (list, tuple) or len(v) != n:
             raise DecodeError(f"bad {name}", f"expected a list of {n} numbers")
-        return tuple(one(name, x) for x in v)
+        for x in v:  # inline: this runs for every list of every state and command
+            if type(x) not in _NUMBER or not lo <= x <= hi:
+                one(name, x)  # raises, with the reason
+        return tuple(map(float, v))
     return check
 
 
@@ -129,7 +138,8 @@ class Message:
 
 @dataclass(frozen=True, slots=True)
 class Command(Message):
-    """master → slave, every master cycle: the stick commands Y_m and the operator's switches."""
+    """master → slave, every second master cycle and on a change of the switches: the stick
+    commands Y_m and the operator's switches."""
 
     seq: int
     master: str  # the sending master's id

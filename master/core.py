@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from common.axes import AXES, GLOVE
+from common.config import require
 from common.latency import LinkMonitor
 from common.messages import Command, DecodeError, RejectCounter, State
 from common.law_config import ControlLawConfig
@@ -39,11 +40,18 @@ ZERO = (0.0,) * len(AXES)
 class MasterConfig:
     master_id: str = "master"
     rate_hz: float = 500.0
+    # A command every ``command_every`` cycles (250 Hz at 500 Hz): the slave applies one per 5 ms
+    # cycle, so more would be decoded and dropped; a change of enable or e-stop goes at once.
+    command_every: int = 2
     state_timeout_s: float = 0.1
     law: ControlLawConfig = field(default_factory=ControlLawConfig)
     latency: LatencyPolicyConfig = field(default_factory=LatencyPolicyConfig)
     guard: bool = False  # ask for the slave's grasp guard (control "guarded")
     mediated: bool = False  # T_r from the local grasp model, with TDPA on the stick (control "mediated")
+
+    def __post_init__(self) -> None:
+        require(self.rate_hz > 0.0 and self.state_timeout_s > 0.0, "rate_hz and state_timeout_s must be > 0")
+        require(self.command_every >= 1, "command_every must be at least 1")
 
     @property
     def control(self) -> str:
@@ -71,6 +79,9 @@ class MasterCore:
         self.tdpa = PassivityController(PassivityConfig(tau_0r_nm=cfg.law.tau_0r_nm)) if cfg.mediated else None
         self.prediction: Prediction | None = None
         self._y_glove: float | None = None  # the stick's last position, for its velocity at the torque port
+        self._cycles_since_command = 0
+        self._last_switches: tuple[bool, bool] | None = None
+        self._last_command_ns: int | None = None
 
     def on_state(self, now_ns: int, payload: bytes) -> State | None:
         """Decode and account a state; returns it when it is new (the one to use)."""
@@ -136,6 +147,16 @@ class MasterCore:
         scale = self.policy.scale
         return self.t_r if scale == 1.0 else tuple(t * scale for t in self.t_r)
 
+    def command_due(self, op: OperatorInput) -> bool:
+        """Whether this cycle sends a command: every ``command_every``-th cycle, and at once when the
+        operator's enable or e-stop changes (a stop never waits for the next slot)."""
+        self._cycles_since_command += 1
+        switches = (op.enable, op.estop)
+        if self._cycles_since_command < self.cfg.command_every and switches == self._last_switches:
+            return False
+        self._cycles_since_command, self._last_switches = 0, switches
+        return True
+
     def command(self, now_ns: int, op: OperatorInput) -> Command:
         before = self.policy.level
         level = self.policy.update(self.link.last_rtt_ms, now_ns * 1e-9)
@@ -147,8 +168,11 @@ class MasterCore:
         y_m = op.y_m if scale == 1.0 else tuple(y * scale for y in op.y_m)
         self.seq += 1
         self.sent += 1
-        if self.mediated is not None:
-            self.mediated.on_command(self.seq, y_m[GLOVE], 1.0 / self.cfg.rate_hz)
+        if self.mediated is not None:  # the command holds until the next one: its interval, not a cycle
+            interval_s = (self.cfg.command_every / self.cfg.rate_hz if self._last_command_ns is None
+                          else min(0.05, (now_ns - self._last_command_ns) * 1e-9))
+            self.mediated.on_command(self.seq, y_m[GLOVE], interval_s)
+        self._last_command_ns = now_ns
         return Command(seq=self.seq, master=self.cfg.master_id, stamp_ns=now_ns, y_m=y_m,
                        enable=switches.enable, estop=switches.estop, rtt_ms=round(self.link.last_rtt_ms, 4),
                        state_seq=self.state.seq if self.state is not None else -1,

@@ -1,8 +1,9 @@
 """``teleforce master``: the operator-station process.
 
-A fixed-rate loop (500 Hz): read the operator device, publish the command, take the newest
-state, run the reaction law on each new state, hand the torque to the device (zero when the
-state is stale), publish a latency report twice a second. With ``record`` set it also writes
+A fixed-rate loop (500 Hz): read the operator device, publish the command (every second cycle,
+and at once on a change of enable or e-stop), take the newest state, run the reaction law on
+each new state, hand the torque to the device (zero when the state is stale), publish a
+latency report twice a second. With ``record`` set it also writes
 the paper experiment's timeline.csv and the grasp summary, from what the master saw live.
 """
 
@@ -64,7 +65,8 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                 if wanted != published_object or now - last_object_put >= 0.5:  # re-sent: survives a late start
                     object_pub.put(SimObject(wanted).encode())
                     published_object, last_object_put = wanted, now
-            cmd_pub.put(core.command(time.monotonic_ns(), op).encode())  # stamped as it leaves
+            if core.command_due(op):
+                cmd_pub.put(core.command(time.monotonic_ns(), op).encode())  # stamped as it leaves
             mediated = core.mediated is not None and core.state is not None
             if mediated:
                 sample = core.react(now_ns, op.y_m[GLOVE])  # every cycle: the local model moves with the stick

@@ -135,6 +135,23 @@ class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
             raise
         return sock
 
+    def recv(self, timeout: float | None = None):
+        """As python-can's, but a poll (timeout 0) is one non-blocking read instead of select and
+        read: the loops drain the bus every cycle, and most polls find a frame."""
+        if timeout != 0:
+            return super().recv(timeout)
+        try:
+            data, ancillary, _, sender = self._socket.recvmsg(self.max_buffer, self.received_ancillary_buffer_size,
+                                                              socket.MSG_DONTWAIT)
+        except (BlockingIOError, TimeoutError):  # nothing waiting (python-can sets a socket timeout)
+            return None
+        except OSError as exc:
+            raise can.CanOperationError(f"failed to receive from the multicast socket: {exc}") from exc
+        if len(ancillary) != 1 or ancillary[0][:2] != (socket.SOL_SOCKET, SO_TIMESTAMPNS):
+            raise can.CanOperationError("expected exactly the kernel receive stamp with each datagram")
+        seconds, nanoseconds = struct.unpack(self.received_timestamp_struct, ancillary[0][2])
+        return data, sender, seconds + nanoseconds * 1e-9
+
 
 class LoopbackUdpMulticastBus(UdpMulticastBus):
     """python-can's ``udp_multicast`` bus (same wire format), confined to loopback."""

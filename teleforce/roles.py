@@ -152,7 +152,8 @@ def cmd_master(args: argparse.Namespace) -> int:
     policy = LatencyPolicyConfig(warn_ms=args.rtt_warn_ms, guard_ms=args.rtt_guard_ms, degrade_ms=args.rtt_degrade_ms,
                                  stop_ms=args.rtt_stop_ms, degrade_scale=args.degrade_scale,
                                  trend_horizon_s=args.rtt_trend_s)
-    cfg = MasterConfig(master_id=args.id, rate_hz=args.rate_hz, state_timeout_s=args.state_timeout_s, law=law,
+    cfg = MasterConfig(master_id=args.id, rate_hz=args.rate_hz, command_every=args.command_every,
+                       state_timeout_s=args.state_timeout_s, law=law,
                        latency=policy, guard=guard, mediated=mediated)
     if args.operator == "lines":
         from master.operator import LineDevice
@@ -266,6 +267,9 @@ def add_role_parsers(sub) -> None:
     master.add_argument("--config", type=Path, metavar="FILE",
                         help="host config (TOML): [law] parameters, the [joystick] mapping, [master] options")
     master.add_argument("--rate-hz", type=float, default=500.0, help="loop rate (default 500)")
+    master.add_argument("--command-every", type=int, default=2, metavar="N",
+                        help="publish a command every N cycles (default 2: 250 Hz, above the slave's 200 Hz; a "
+                             "change of enable or e-stop goes at once)")
     master.add_argument("--state-timeout-s", type=float, default=0.1, help="state timeout (default 0.1 s)")
     master.add_argument("--record", type=Path, metavar="DIR", help="write timeline.csv and master.json into DIR")
     add_plant_flag(master, "the scripted operator: the sizes of the objects it sees")

@@ -116,6 +116,23 @@ def test_udp_multicast_on_loopback_between_ports():
         assert frame is not None and frame[0] == 0x200 and frame[2] > 0
 
 
+def test_udp_multicast_drain_polls_without_blocking():
+    """drain() reads what is waiting, with each frame's kernel stamp, and returns at once on an
+    empty bus (the non-blocking poll)."""
+    import time
+
+    cfg = CanConfig(port=47125)
+    with CanPort(cfg) as a, CanPort(cfg) as b:
+        assert b.drain() == []
+        for k in range(3):
+            a.send(0x200 + k, bytes([k] * 8))
+        time.sleep(0.05)
+        frames = b.drain()
+        assert [f[0] for f in frames] == [0x200, 0x201, 0x202] and frames[2][1] == bytes([2] * 8)
+        assert frames[0][2] <= frames[1][2] <= frames[2][2] and abs(frames[0][2] - time.time()) < 5.0
+        assert b.drain() == []
+
+
 def test_bad_can_config_is_refused():
     from common.config import ConfigError
 

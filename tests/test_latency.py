@@ -1,6 +1,8 @@
 """Latency statistics in fake time."""
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from common.latency import ClockOffset, Histogram, Jitter, LinkMonitor, SequenceTracker, Window
 from common.rate import Rate
@@ -74,3 +76,19 @@ def test_rate_keeps_the_period_and_counts_overruns():
     rate.wait()
     rate.wait()
     assert rate.overruns == 1 and clock.t == pytest.approx(t_before + 0.005)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 20), st.integers(-5, 5)), min_size=1, max_size=60),
+       st.integers(1, 8))
+def test_clock_offset_is_the_offset_of_the_minimum_round_trip_in_its_window(exchanges, window):
+    """Against the plain definition, min over the last ``window`` (rtt, offset) pairs; small
+    integers, so ties (equal round trips) are common."""
+    c = ClockOffset(window)
+    seen = []
+    for rtt_ms, offset_ms in exchanges:
+        # t1 = 0, t4 = rtt, zero hold: offset = t2 - rtt/2
+        t2 = offset_ms + rtt_ms / 2.0
+        got = c.add(0.0, t2, t2, float(rtt_ms))
+        seen.append(got)
+        assert c.offset_s == min(seen[-window:])[1]
