@@ -10,6 +10,7 @@ default group cannot be routed over loopback).
 
 from __future__ import annotations
 
+import select
 import socket
 import struct
 import time
@@ -111,7 +112,10 @@ class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
     """python-can's multicast socket, but bound to the loopback interface from the start.
 
     Joining the group on loopback (not on "any" interface) keeps even the kernel's IGMP
-    membership reports off the host's network interfaces.
+    membership reports off the host's network interfaces. Frames go out through a second socket
+    of their own port, so this node can tell its own frames from the others' without unpacking
+    them and, as on socketcan, does not receive them (multicast on one host loops every datagram
+    back to every member, the sender included).
     """
 
     def _create_socket(self, address_family: socket.AddressFamily) -> socket.socket:
@@ -119,9 +123,11 @@ class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
             raise OSError("udp_multicast on loopback needs an IPv4 group")
         lo = socket.inet_aton("127.0.0.1")
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, struct.pack("@I", self.hop_limit))
-            sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, lo)
+            for s in (sock, tx):
+                s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, struct.pack("@I", self.hop_limit))
+                s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, lo)
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             if hasattr(socket, "SO_REUSEPORT"):
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
@@ -130,27 +136,49 @@ class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
             self.timestamp_nanosecond = True
             sock.bind(("", self.port))
             sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, socket.inet_aton(self.group) + lo)
+            sock.setblocking(False)  # receiving polls (recv below); waiting goes through select
+            tx.bind(("127.0.0.1", 0))
+            tx.setblocking(False)
         except OSError:
             sock.close()
+            tx.close()
             raise
+        self._tx, self._own = tx, tx.getsockname()
         return sock
 
-    def recv(self, timeout: float | None = None):
-        """As python-can's, but a poll (timeout 0) is one non-blocking read instead of select and
-        read: the loops drain the bus every cycle, and most polls find a frame."""
-        if timeout != 0:
-            return super().recv(timeout)
+    def send(self, data: bytes, timeout: float | None = None) -> None:
+        """Never waits: a datagram the socket cannot take at once is an error (counted by the
+        port), as a full transmit queue is on socketcan."""
         try:
-            data, ancillary, _, sender = self._socket.recvmsg(self.max_buffer, self.received_ancillary_buffer_size,
-                                                              socket.MSG_DONTWAIT)
-        except (BlockingIOError, TimeoutError):  # nothing waiting (python-can sets a socket timeout)
-            return None
+            self._tx.sendto(data, self._send_destination)
         except OSError as exc:
-            raise can.CanOperationError(f"failed to receive from the multicast socket: {exc}") from exc
-        if len(ancillary) != 1 or ancillary[0][:2] != (socket.SOL_SOCKET, SO_TIMESTAMPNS):
-            raise can.CanOperationError("expected exactly the kernel receive stamp with each datagram")
-        seconds, nanoseconds = struct.unpack(self.received_timestamp_struct, ancillary[0][2])
-        return data, sender, seconds + nanoseconds * 1e-9
+            raise can.CanOperationError(f"failed to send to the multicast group: {exc}") from exc
+
+    def recv(self, timeout: float | None = None):
+        """The next frame from another node, or None once ``timeout`` has passed (0: a poll, one
+        non-blocking read per datagram waiting; the loops drain the bus every cycle)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            try:
+                data, ancillary, _, sender = self._socket.recvmsg(self.max_buffer, self.received_ancillary_buffer_size)
+            except BlockingIOError:
+                left = None if deadline is None else deadline - time.monotonic()
+                if left is not None and left <= 0.0:
+                    return None
+                select.select([self._socket], [], [], left)
+                continue
+            except OSError as exc:
+                raise can.CanOperationError(f"failed to receive from the multicast socket: {exc}") from exc
+            if sender == self._own:
+                continue  # our own frame
+            if len(ancillary) != 1 or ancillary[0][:2] != (socket.SOL_SOCKET, SO_TIMESTAMPNS):
+                raise can.CanOperationError("expected exactly the kernel receive stamp with each datagram")
+            seconds, nanoseconds = struct.unpack(self.received_timestamp_struct, ancillary[0][2])
+            return data, sender, seconds + nanoseconds * 1e-9
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self._tx.close()
 
 
 class LoopbackUdpMulticastBus(UdpMulticastBus):

@@ -131,6 +131,10 @@ def test_udp_multicast_drain_polls_without_blocking():
         assert [f[0] for f in frames] == [0x200, 0x201, 0x202] and frames[2][1] == bytes([2] * 8)
         assert frames[0][2] <= frames[1][2] <= frames[2][2] and abs(frames[0][2] - time.time()) < 5.0
         assert b.drain() == []
+        assert a.drain() == []  # as on socketcan, a node does not receive its own frames
+        assert a.sent == 3 and b.received == 3
+        assert a.drain() == []  # as on socketcan, a node does not receive its own frames
+        assert a.sent == 3 and b.received == 3
 
 
 def test_bad_can_config_is_refused():
