@@ -36,13 +36,17 @@ def cpu_seconds(pid: int) -> float:
 
 
 class Processes:
-    """Named child processes, stopped (SIGINT, then kill) on exit."""
+    """Named child processes, stopped (SIGINT, then kill) on exit. ``code_dir``: run the teleforce
+    found there (another revision's source tree) instead of the installed one."""
 
-    def __init__(self) -> None:
+    def __init__(self, code_dir: Path | None = None) -> None:
         self.procs: dict[str, subprocess.Popen] = {}
+        # ``python -m`` puts the working directory first on the path: run there, not just PYTHONPATH
+        self.cwd = code_dir
+        self.env = ROLE_ENV if code_dir is None else {**ROLE_ENV, "PYTHONPATH": str(code_dir)}
 
     def start(self, name: str, args: list[str]) -> None:
-        self.procs[name] = subprocess.Popen([*BASE, *args, "--log-level", "WARNING"], env=ROLE_ENV,
+        self.procs[name] = subprocess.Popen([*BASE, *args, "--log-level", "WARNING"], env=self.env, cwd=self.cwd,
                                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
     def cpu_percent(self, window_s: float) -> dict[str, float]:
@@ -71,12 +75,13 @@ class Processes:
         self.stop()
 
 
-def default_rates(duration_s: float, free_port, can_port: int, plant: Path | None = None) -> dict:
+def default_rates(duration_s: float, free_port, can_port: int, plant: Path | None = None,
+                  code_dir: Path | None = None) -> dict:
     """sim + slave + master at their default rates (200 Hz sim and slave, 500 Hz master): the
-    loops' period statistics and overruns, CPU per process, the CAN bus load."""
+    loops' period statistics and overruns, CPU per process, the CAN bus load, the master's RTT."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     can = ["--can-port", str(can_port)]
-    with tempfile.TemporaryDirectory() as tmp, Processes() as ps:
+    with tempfile.TemporaryDirectory() as tmp, Processes(code_dir) as ps:
         stats = {role: Path(tmp) / f"{role}.json" for role in ("slave", "master")}
         ps.start("slave", ["slave", "--listen", endpoint, *can, "--stats", str(stats["slave"])])
         plant_flag = ["--plant", str(plant)] if plant is not None else []
@@ -87,7 +92,7 @@ def default_rates(duration_s: float, free_port, can_port: int, plant: Path | Non
         ps.stop()
         slave, master = (json.loads(stats[r].read_text()) for r in ("slave", "master"))
     return {"cpu_percent_of_one_core": cpu,
-            "slave_loop": slave["loop"], "master_loop": master["loop"],
+            "slave_loop": slave["loop"], "master_loop": master["loop"], "rtt_ms": master["rtt_ms"],
             "can_bus_load": {"share_of_500_kbit_s": slave["bus_load"],
                              "note": "frames the slave sent and saw over its last second, 8-byte frames with "
                                      "worst-case bit stuffing"}}

@@ -158,6 +158,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from teleforce.bench_rtt import run as run_rtt
 
         result = run_rtt(quick=args.quick)
+    elif args.what == "cpu":
+        from teleforce import bench_cpu
+
+        result = bench_cpu.run(args.against, args.rounds, 5.0 if args.quick else 20.0,
+                               progress=lambda line: print(f"bench cpu: {line}", file=sys.stderr))
     else:
         from teleforce.bench import run_bench
 
@@ -329,8 +334,14 @@ def build_parser() -> argparse.ArgumentParser:
                                        "ping-pongs (ratios); master and slave loop periods and overruns, CPU per "
                                        "process and the CAN bus load at the default rates; 1 vs 10 "
                                        "machine/station pairs on one Zenoh network (RTT p99 ratio, cost per "
-                                       "pair); the simulator's speed. `bench rtt`: the round trips alone.")
-    bench.add_argument("what", nargs="?", choices=("rtt",), help="rtt: the round-trip comparison")
+                                       "pair); the simulator's speed. `bench rtt`: the round trips alone. "
+                                       "`bench cpu`: CPU per node, loops and RTT at the default rates, in "
+                                       "alternating rounds beside another revision's code (--against REV).")
+    bench.add_argument("what", nargs="?", choices=("rtt", "cpu"),
+                       help="rtt: the round-trip comparison; cpu: CPU per node, this code beside --against")
+    bench.add_argument("--against", metavar="REV", help="cpu: also run this git revision's code (e.g. a commit "
+                                                        "before a change), round by round beside this code")
+    bench.add_argument("--rounds", type=int, default=3, metavar="N", help="cpu: rounds per side (default 3)")
     bench.add_argument("--quick", action="store_true", help="shorter runs")
     bench.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")
     add_plant_flag(bench)

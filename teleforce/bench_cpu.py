@@ -1,0 +1,97 @@
+"""``teleforce bench cpu``: CPU per node at the default rates, this code beside another revision's.
+
+Each round runs sim + slave + master (``bench_scale.default_rates``) once with this code and, with
+``against``, once with the source tree of that git revision (``git archive`` into a temporary
+directory, run with the same interpreter and libraries), alternating, so both see the same machine
+in the same minutes. The figures are the medians over the rounds: CPU per process (% of one
+core), the loops' period p99 and overruns per 1 000 cycles, and the master's round trip.
+"""
+
+from __future__ import annotations
+
+import compileall
+import os
+import statistics
+import subprocess
+import tarfile
+import tempfile
+from io import BytesIO
+from pathlib import Path
+
+from teleforce import bench_rtt, bench_scale
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def export_revision(rev: str, into: Path) -> str:
+    """The source tree of ``rev`` of this checkout, written into ``into``; returns the full hash."""
+    try:
+        full = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--verify", f"{rev}^{{commit}}"],
+                              check=True, capture_output=True, text=True).stdout.strip()
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", "--format=tar", full],
+                                 check=True, capture_output=True).stdout
+    except FileNotFoundError:
+        raise RuntimeError("--against needs git") from None
+    except subprocess.CalledProcessError as exc:
+        raise RuntimeError(f"--against {rev}: not a revision of {ROOT} "
+                           f"({(exc.stderr or b'').strip()[-200:]!r})") from None
+    with tarfile.open(fileobj=BytesIO(archive)) as tar:
+        tar.extractall(into, filter="data")
+    compileall.compile_dir(into, quiet=1)  # as the installed code is: no compiling inside the measurement
+    return full
+
+
+def _check_runs_there(code_dir: Path) -> None:
+    """The child processes must import that tree's teleforce, not the installed one."""
+    ps = bench_scale.Processes(code_dir)
+    found = subprocess.run([bench_scale.BASE[0], "-c", "import teleforce, slave, master, common; "
+                            "print(teleforce.__file__, slave.__file__, master.__file__, common.__file__)"],
+                           env=ps.env, cwd=ps.cwd, capture_output=True, text=True, check=True).stdout.split()
+    outside = [f for f in found if not Path(f).resolve().is_relative_to(code_dir.resolve())]
+    if outside:
+        raise RuntimeError(f"the exported revision would import {outside} instead of its own code")
+
+
+def _figures(run: dict) -> dict:
+    per_k = {loop: 1000.0 * run[loop]["overruns"] / max(1, run[loop]["cycles"]) for loop in ("slave_loop", "master_loop")}
+    return {"cpu_percent_of_one_core": run["cpu_percent_of_one_core"],
+            "slave_period_p99_ms": run["slave_loop"]["period_ms"].get("p99", -1.0),
+            "master_period_p99_ms": run["master_loop"]["period_ms"].get("p99", -1.0),
+            "slave_overruns_per_1000": round(per_k["slave_loop"], 2),
+            "master_overruns_per_1000": round(per_k["master_loop"], 2),
+            "rtt_p50_ms": run["rtt_ms"].get("p50", -1.0), "rtt_p99_ms": run["rtt_ms"].get("p99", -1.0)}
+
+
+def _median(rounds: list[dict]) -> dict:
+    out: dict = {"cpu_percent_of_one_core": {
+        node: round(statistics.median(r["cpu_percent_of_one_core"][node] for r in rounds), 1)
+        for node in rounds[0]["cpu_percent_of_one_core"]}}
+    for key in rounds[0]:
+        if key != "cpu_percent_of_one_core":
+            out[key] = round(statistics.median(r[key] for r in rounds), 3)
+    return out
+
+
+def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, progress=lambda line: None) -> dict:
+    if rounds < 1 or duration_s <= 0.0:
+        raise ValueError("rounds must be at least 1 and the duration > 0")
+    with tempfile.TemporaryDirectory(prefix="teleforce-bench-") as tmp:
+        old_dir, old_rev = (Path(tmp), export_revision(against, Path(tmp))) if against else (None, None)
+        if old_dir is not None:
+            _check_runs_there(old_dir)
+        sides: dict[str, list[dict]] = {"this": [], **({"against": []} if against else {})}
+        for k in range(rounds):
+            for side in sides:
+                progress(f"round {k + 1}/{rounds}: {'this code' if side == 'this' else old_rev[:10]}")
+                can_port = 40000 + (os.getpid() + 2 * k + len(sides[side])) % 20000  # a bus of its own per run
+                figures = bench_scale.default_rates(duration_s, bench_rtt.free_port, can_port,
+                                                    code_dir=old_dir if side == "against" else None)
+                sides[side].append(_figures(figures))
+    result = {"rounds": rounds, "duration_s_per_round": duration_s,
+              "note": "medians over the rounds; CPU from /proc/<pid>/stat after start-up, % of one core",
+              "this": _median(sides["this"])}
+    if against:
+        result["against"] = {"revision": old_rev, **_median(sides["against"])}
+        this, old = result["this"]["cpu_percent_of_one_core"], result["against"]["cpu_percent_of_one_core"]
+        result["cpu_ratio_this_over_against"] = {n: round(this[n] / old[n], 3) for n in this if old.get(n)}
+    return result
