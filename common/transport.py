@@ -108,6 +108,11 @@ def _init_zenoh_log() -> None:
 class Publisher(Protocol):
     def put(self, payload: bytes) -> None: ...
 
+    @property
+    def matching(self) -> bool:
+        """Whether a subscriber is known for the key (a put without one goes nowhere)."""
+        ...
+
 
 class Inbox(Protocol):
     def take_all(self) -> list[tuple[bytes, int]]:
@@ -145,6 +150,8 @@ class _ZInbox:
             self._samples.append(item)
 
     def take_all(self) -> list[tuple[bytes, int]]:
+        if not self._samples:  # most cycles: nothing new, no lock to take
+            return []
         with self._lock:
             items = list(self._samples)
             self._samples.clear()

@@ -73,10 +73,11 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
             if new_state is not None:
                 if not mediated:
                     sample = core.react(now_ns, op.y_m[GLOVE])
-                model_d = core.prediction.d_m if core.prediction is not None else -1.0
-                reaction_pub.put(Reaction(cfg.master_id, cfg.law.mode, new_state.seq, core.state_rx_ns, op.y_m[GLOVE],
-                                          sample.gain, sample.f_pre_n, core.t_r, sample.k_tm, sample.object_class.value,
-                                          max(-1.0, min(1.0, model_d))).encode())
+                if reaction_pub.matching:  # a display or recorder listens (zenoh would drop it otherwise)
+                    model_d = core.prediction.d_m if core.prediction is not None else -1.0
+                    reaction_pub.put(Reaction(cfg.master_id, cfg.law.mode, new_state.seq, core.state_rx_ns,
+                                              op.y_m[GLOVE], sample.gain, sample.f_pre_n, core.t_r, sample.k_tm,
+                                              sample.object_class.value, max(-1.0, min(1.0, model_d))).encode())
                 if record is not None and scripted is not None and not scripted.done:
                     step = scripted.step
                     s = new_state
