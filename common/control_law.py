@@ -17,7 +17,7 @@ import math
 from typing import Callable
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from common.law_config import ControlLawConfig, FPreCurve
 

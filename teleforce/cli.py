@@ -155,11 +155,11 @@ def _cmd_calibrate_perception(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "rtt":
-        from teleforce.bench_rtt import run as run_rtt
+        from teleforce.bench.rtt import run as run_rtt
 
         result = run_rtt(quick=args.quick)
     elif args.what == "cpu":
-        from teleforce import bench_cpu
+        from teleforce.bench import cpu as bench_cpu
 
         result = bench_cpu.run(args.against, args.rounds, 5.0 if args.quick else 20.0,
                                progress=lambda line: print(f"bench cpu: {line}", file=sys.stderr))

@@ -61,7 +61,7 @@ def _udp_echo(port: int) -> None:
 
 def udp_pingpong(n: int, size: int, period_s: float) -> dict:
     port = free_port()
-    echo = subprocess.Popen([sys.executable, "-m", "teleforce.bench_rtt", "udp-echo", str(port)], env=ROLE_ENV)
+    echo = subprocess.Popen([sys.executable, "-m", "teleforce.bench.rtt", "udp-echo", str(port)], env=ROLE_ENV)
     try:
         time.sleep(0.5)
         rtts = []
@@ -83,7 +83,7 @@ def udp_pingpong(n: int, size: int, period_s: float) -> dict:
 # -- bare zenoh-python -------------------------------------------------------------------------
 def zenoh_pingpong(n: int, size: int, period_s: float) -> dict:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    echo = subprocess.Popen([sys.executable, "-m", "teleforce.bench_rtt", "zenoh-echo", endpoint], env=ROLE_ENV)
+    echo = subprocess.Popen([sys.executable, "-m", "teleforce.bench.rtt", "zenoh-echo", endpoint], env=ROLE_ENV)
     try:
         rtts = transport.reference_ping(endpoint, n + 20, size, period_s)
         return _summary(rtts[20:])

@@ -1,8 +1,8 @@
 """Benchmarks that print figures (``teleforce bench``); never timed assertions in tests.
 
 One JSON with every figure: the full stack's round trip beside bare zenoh-python and raw UDP
-(``bench_rtt``), the loops' period statistics and overruns, CPU per process and the CAN bus load
-at the default rates, 1 vs 10 machine/station pairs on one Zenoh network (``bench_scale``), and
+(``bench.rtt``), the loops' period statistics and overruns, CPU per process and the CAN bus load
+at the default rates, 1 vs 10 machine/station pairs on one Zenoh network (``bench.rates``), and
 the simulator's speed. ``--quick`` shortens every run (under two minutes in all).
 """
 
@@ -45,7 +45,7 @@ def _loop_speed(sim_s: float, plant=None) -> float:
 
 
 def run_bench(quick: bool = False, progress=lambda line: None, plant_path=None) -> dict:
-    from teleforce import bench_rtt, bench_scale
+    from teleforce.bench import rates, rtt
 
     result = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                           "platform": platform.platform(), "processor": platform.processor()},
@@ -53,12 +53,12 @@ def run_bench(quick: bool = False, progress=lambda line: None, plant_path=None) 
     progress("simulator speed")
     result["simulator"] = simulator(quick, plant_or_default(plant_path))
     progress("round trip: raw UDP, bare zenoh-python, full stack")
-    result["rtt"] = bench_rtt.run(quick)
+    result["rtt"] = rtt.run(quick)
     progress("sim + slave + master at their default rates: loops, CPU, CAN bus load")
-    result["default_rates"] = bench_scale.default_rates(5.0 if quick else 20.0, bench_rtt.free_port,
+    result["default_rates"] = rates.default_rates(5.0 if quick else 20.0, rtt.free_port,
                                                         40000 + os.getpid() % 20000, plant=plant_path)
     progress("scale: 1 and 10 pairs through one router")
-    result["scale"] = bench_scale.scale(5.0 if quick else 20.0, bench_rtt.free_port)
+    result["scale"] = rates.scale(5.0 if quick else 20.0, rtt.free_port)
     return result
 
 

@@ -1,6 +1,6 @@
 """``teleforce bench cpu``: CPU per node at the default rates, this code beside another revision's.
 
-Each round runs sim + slave + master (``bench_scale.default_rates``) once with this code and, with
+Each round runs sim + slave + master (``rates.default_rates``) once with this code and, with
 ``against``, once with the source tree of that git revision (``git archive`` into a temporary
 directory, run with the same interpreter and libraries), alternating, so both see the same machine
 in the same minutes. The figures are the medians over the rounds: CPU per process (% of one
@@ -18,9 +18,9 @@ import tempfile
 from io import BytesIO
 from pathlib import Path
 
-from teleforce import bench_rtt, bench_scale
+from teleforce.bench import rates, rtt
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]  # the checkout: teleforce/bench/cpu.py
 
 
 def export_revision(rev: str, into: Path) -> str:
@@ -43,8 +43,8 @@ def export_revision(rev: str, into: Path) -> str:
 
 def _check_runs_there(code_dir: Path) -> None:
     """The child processes must import that tree's teleforce, not the installed one."""
-    ps = bench_scale.Processes(code_dir)
-    found = subprocess.run([bench_scale.BASE[0], "-c", "import teleforce, slave, master, common; "
+    ps = rates.Processes(code_dir)
+    found = subprocess.run([rates.BASE[0], "-c", "import teleforce, slave, master, common; "
                             "print(teleforce.__file__, slave.__file__, master.__file__, common.__file__)"],
                            env=ps.env, cwd=ps.cwd, capture_output=True, text=True, check=True).stdout.split()
     outside = [f for f in found if not Path(f).resolve().is_relative_to(code_dir.resolve())]
@@ -84,7 +84,7 @@ def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, p
             for side in sides:
                 progress(f"round {k + 1}/{rounds}: {'this code' if side == 'this' else old_rev[:10]}")
                 can_port = 40000 + (os.getpid() + 2 * k + len(sides[side])) % 20000  # a bus of its own per run
-                figures = bench_scale.default_rates(duration_s, bench_rtt.free_port, can_port,
+                figures = rates.default_rates(duration_s, rtt.free_port, can_port,
                                                     code_dir=old_dir if side == "against" else None)
                 sides[side].append(_figures(figures))
     result = {"rounds": rounds, "duration_s_per_round": duration_s,
