@@ -2,3 +2,6 @@
 
 AXES: tuple[str, ...] = ("glove", "swing", "boom", "arm")
 GLOVE = 0
+SWING = 1
+BOOM = 2
+ARM = 3

@@ -18,8 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.axes import AXES, GLOVE
+from common.axes import ARM, AXES, BOOM, GLOVE
 from common.config import bounded, check_bounds, require
+from common.kinematics import BoomArm
 from slave import geometry
 from slave.geometry import GloveGeometry
 from slave.sim import hydraulics as hy
@@ -57,6 +58,9 @@ class MachineConfig:
         2, mass_kg=600.0, valve_k=1.6e-7, gravity_n=6e3, gravity_slope_n_per_m=-8e3))
     arm: hy.CylinderParams = field(default_factory=lambda: _cylinder(
         3, mass_kg=300.0, valve_k=1.02e-7, gravity_n=2.5e3, gravity_slope_n_per_m=-4e3))
+    # Boom and arm as a linkage (common.kinematics): gravity on their cylinders with the pose. Its
+    # masses are 0 unless a plant gives them, and the cylinders' own gravity_n terms then stay.
+    boom_arm: BoomArm = field(default_factory=BoomArm)
     sensors: SensorParams = field(default_factory=SensorParams)
     concrete: RigidBlock = field(default_factory=RigidBlock)
     tyre: Tyre = field(default_factory=Tyre)
@@ -72,6 +76,10 @@ class MachineConfig:
         for name, cyl, y in zip(AXES, self.cylinders, self.initial_stroke_m):
             require(0.0 <= y <= cyl.geometry.stroke_m,
                     f"initial_stroke_m: {name} at {y} m lies outside its stroke [0, {cyl.geometry.stroke_m:.4f}]")
+        for axis, joint in ((BOOM, self.boom_arm.boom_joint), (ARM, self.boom_arm.arm_joint)):
+            require(abs(joint.stroke_m - self.cylinders[axis].geometry.stroke_m) < 1e-4,
+                    f"boom_arm: the {AXES[axis]} joint's stroke_m {joint.stroke_m} must be the cylinder's "
+                    f"{self.cylinders[axis].geometry.stroke_m}")
         for obj in self.objects().values():
             require(obj.width_m < self.linkage.d_open_m,
                     f"{obj.name}: {obj.width_m} m across does not fit the open glove ({self.linkage.d_open_m} m)")
@@ -107,6 +115,9 @@ class SimulatedMachine:
         self.spools = [0.0] * len(AXES)  # commanded
         self.spool_positions = [0.0] * len(AXES)  # actual, lagging the command
         self.states = [hy.CylinderState(y_m=y) for y in self.cfg.initial_stroke_m]
+        self.payload_kg = 0.0  # a load held in the glove and off the ground (its weight on boom and arm)
+        self._linkage_gravity_n = [0.0] * len(AXES)
+        self._update_linkage_gravity()
         for i in range(len(AXES)):  # settle the locked chambers onto their loads
             self.states[i] = self._step_axis(i, 0.0, self.cfg.step_s)
 
@@ -137,6 +148,7 @@ class SimulatedMachine:
         """Step the plant for ``duration_s`` (a whole number of steps, at least one)."""
         n = max(1, round(duration_s / self.cfg.step_s))
         dt = duration_s / n
+        self._update_linkage_gravity()  # once per advance: the pose moves little in a few ms
         for i, command in enumerate(self.spools):
             p = self.cfg.cylinders[i]
             spool = self.spool_positions[i]
@@ -155,7 +167,7 @@ class SimulatedMachine:
         p = self.cfg.cylinders[i]
         s = self.states[i]
         load, stiffness, damping = hy.end_stop_load(p, s.y_m)
-        load += hy.gravity_load(p, s.y_m)
+        load += hy.gravity_load(p, s.y_m) + self._linkage_gravity_n[i]
         if i == GLOVE and self.object is not None:
             d = self.cfg.linkage.finger_distance_m(s.y_m)
             closing = self.object.width_m - d
@@ -169,6 +181,12 @@ class SimulatedMachine:
             else:
                 self._object_compression_m = 0.0
         return hy.step(p, s, spool, load, stiffness, damping, dt)
+
+    def _update_linkage_gravity(self) -> None:
+        k = self.cfg.boom_arm
+        if k.boom_mass_kg or k.arm_mass_kg or self.payload_kg:
+            boom, arm = k.gravity_n(self.states[BOOM].y_m, self.states[ARM].y_m, self.payload_kg)
+            self._linkage_gravity_n[BOOM], self._linkage_gravity_n[ARM] = boom, arm
 
     def _contact(self, closing_m: float) -> tuple[float, float, float]:
         """(tip force, its stiffness, the object's share of a closing increment) for a closing δ.

@@ -1,0 +1,118 @@
+"""The boom and arm as a planar linkage: joint angles from cylinder strokes, and gravity on the cylinders.
+
+Side view, the boom's foot pin at the origin, x forward, z up. Each cylinder closes a triangle
+with its joint: the pin, the cylinder's fixed eye at ``a_m`` from the pin and its moving eye at
+``b_m``; the cylinder's length is ``closed_m`` plus its stroke, and the angle at the pin follows
+from the law of cosines, φ(L) = acos((a² + b² − L²) / 2ab). The joint angle is its value at zero
+stroke plus ``sense`` · (φ(L) − φ(closed)):
+
+- boom: θ₁, the boom's elevation above horizontal; extending the cylinder raises the boom;
+- arm: θ₂, the elbow's interior angle between boom and arm (π: the arm continues the boom);
+  extending the cylinder crowds the arm in, so ``sense`` is −1. The arm points down the
+  direction ψ = θ₁ − (π − θ₂).
+
+Gravity: the potential energy V = g·Σ mᵢ·zᵢ of the boom (its centre of mass at ``boom_com_m``
+along it), the arm with the fork glove (at ``arm_com_m`` along the arm) and a payload in the glove
+(at the arm's tip, ``arm_m``). By virtual work the force that gravity puts on a cylinder,
+resisting its extension, is ∂V/∂y of its stroke: so the boom carries the arm and the load with a
+share that changes with both poses, which a threshold on the boom's own stroke cannot know.
+The inertia each cylinder moves is left to its ``mass_kg`` (reflected, constant).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from common.config import bounded, check_bounds, require
+
+G_MPS2 = 9.81
+
+
+@dataclass(frozen=True, slots=True)
+class CylinderJoint:
+    """A cylinder driving a pin joint through a triangle (see the module docstring)."""
+
+    a_m: float = bounded(0.40, 0.01, 5.0)  # pin to the cylinder's fixed eye
+    b_m: float = bounded(0.70, 0.01, 5.0)  # pin to the cylinder's moving eye
+    closed_m: float = bounded(0.55, 0.01, 10.0)  # eye-to-eye length at zero stroke
+    stroke_m: float = bounded(0.35, 0.01, 5.0)
+    angle_at_zero_rad: float = bounded(-0.6, -math.pi, math.pi)
+    sense: float = bounded(1.0, -1.0, 1.0)  # +1: extending opens φ into the joint angle; −1: the other way
+
+    def __post_init__(self) -> None:
+        check_bounds(self)
+        require(abs(self.sense) == 1.0, "sense must be +1 or -1")
+        for length in (self.closed_m, self.closed_m + self.stroke_m):
+            require(abs(self.a_m - self.b_m) < length < self.a_m + self.b_m,
+                    f"a cylinder {length:.3f} m long cannot close a triangle with a_m {self.a_m}, b_m {self.b_m}")
+
+    def _phi(self, length_m: float) -> float:
+        c = (self.a_m ** 2 + self.b_m ** 2 - length_m ** 2) / (2.0 * self.a_m * self.b_m)
+        return math.acos(min(1.0, max(-1.0, c)))
+
+    def angle_rad(self, y_m: float) -> float:
+        """The joint angle at stroke ``y_m`` (clamped to the stroke)."""
+        y = min(max(y_m, 0.0), self.stroke_m)
+        return self.angle_at_zero_rad + self.sense * (self._phi(self.closed_m + y) - self._phi(self.closed_m))
+
+
+def _boom_joint() -> CylinderJoint:
+    return CylinderJoint(a_m=0.40, b_m=0.70, closed_m=0.55, stroke_m=0.35, angle_at_zero_rad=-0.6, sense=1.0)
+
+
+def _arm_joint() -> CylinderJoint:
+    return CylinderJoint(a_m=0.45, b_m=0.40, closed_m=0.45, stroke_m=0.30, angle_at_zero_rad=2.6, sense=-1.0)
+
+
+@dataclass(frozen=True, slots=True)
+class BoomArm:
+    """The boom–arm linkage with its masses. All masses 0 (the default): no gravity from it."""
+
+    boom_joint: CylinderJoint = field(default_factory=_boom_joint)
+    arm_joint: CylinderJoint = field(default_factory=_arm_joint)
+    boom_m: float = bounded(1.8, 0.1, 20.0)  # foot pin to elbow pin
+    arm_m: float = bounded(1.0, 0.1, 20.0)  # elbow pin to the glove
+    boom_mass_kg: float = bounded(0.0, 0.0, 1e5)
+    boom_com_m: float = bounded(0.9, 0.0, 20.0)  # along the boom from its foot
+    arm_mass_kg: float = bounded(0.0, 0.0, 1e5)  # arm and fork glove
+    arm_com_m: float = bounded(0.6, 0.0, 20.0)  # along the arm from the elbow
+
+    def __post_init__(self) -> None:
+        check_bounds(self)
+
+    def angles_rad(self, y_boom_m: float, y_arm_m: float) -> tuple[float, float]:
+        """(θ₁ boom elevation, ψ the arm's direction), both from horizontal."""
+        theta1 = self.boom_joint.angle_rad(y_boom_m)
+        theta2 = self.arm_joint.angle_rad(y_arm_m)
+        return theta1, theta1 - (math.pi - theta2)
+
+    def tip_m(self, y_boom_m: float, y_arm_m: float) -> tuple[float, float]:
+        """(x, z) of the glove from the boom's foot pin."""
+        theta1, psi = self.angles_rad(y_boom_m, y_arm_m)
+        return (self.boom_m * math.cos(theta1) + self.arm_m * math.cos(psi),
+                self.boom_m * math.sin(theta1) + self.arm_m * math.sin(psi))
+
+    def potential_j(self, y_boom_m: float, y_arm_m: float, payload_kg: float = 0.0) -> float:
+        """V = g·Σ m·z of boom, arm and payload."""
+        theta1, psi = self.angles_rad(y_boom_m, y_arm_m)
+        z_elbow = self.boom_m * math.sin(theta1)
+        return G_MPS2 * (self.boom_mass_kg * self.boom_com_m * math.sin(theta1)
+                         + self.arm_mass_kg * (z_elbow + self.arm_com_m * math.sin(psi))
+                         + payload_kg * (z_elbow + self.arm_m * math.sin(psi)))
+
+    def gravity_n(self, y_boom_m: float, y_arm_m: float, payload_kg: float = 0.0) -> tuple[float, float]:
+        """(boom, arm) cylinder forces that gravity puts on the pistons, resisting extension:
+        ∂V/∂y by central differences (1 mm), one-sided at the stroke's ends."""
+        return (self._dv(0, y_boom_m, y_arm_m, payload_kg), self._dv(1, y_boom_m, y_arm_m, payload_kg))
+
+    def _dv(self, which: int, y_boom_m: float, y_arm_m: float, payload_kg: float) -> float:
+        h = 1e-3
+        stroke = (self.boom_joint if which == 0 else self.arm_joint).stroke_m
+        y = (y_boom_m, y_arm_m)[which]
+        lo, hi = max(0.0, y - h), min(stroke, y + h)
+
+        def v(at: float) -> float:
+            return self.potential_j(at, y_arm_m, payload_kg) if which == 0 else self.potential_j(y_boom_m, at, payload_kg)
+
+        return (v(hi) - v(lo)) / (hi - lo)
