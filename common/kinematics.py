@@ -22,8 +22,9 @@ The inertia each cylinder moves is left to its ``mass_kg`` (reflected, constant)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
+from common.axes import ARM, BOOM
 from common.config import bounded, check_bounds, require
 
 G_MPS2 = 9.81
@@ -116,3 +117,17 @@ class BoomArm:
             return self.potential_j(at, y_arm_m, payload_kg) if which == 0 else self.potential_j(y_boom_m, at, payload_kg)
 
         return (v(hi) - v(lo)) / (hi - lo)
+
+
+def gravity_basis(linkage: BoomArm, axis: int, y_boom_m: float, y_arm_m: float) -> tuple[float, float]:
+    """Gravity on the ``axis`` cylinder (boom or arm) per unit mass moment, in N per kg·m: on the
+    boom's elevation (q_boom = m_boom·c_boom + (m_arm + payload)·l_boom) and on the arm's direction
+    (q_arm = m_arm·c_arm + payload·l_arm). V is linear in both, so gravity on a cylinder is
+    q_boom·b₀ + q_arm·b₁, and q can be fitted from free motion with the geometry known."""
+    if axis not in (BOOM, ARM):
+        return 0.0, 0.0
+    which = 0 if axis == BOOM else 1
+    unit_boom = replace(linkage, boom_mass_kg=1.0, boom_com_m=1.0, arm_mass_kg=0.0)
+    unit_arm = replace(linkage, boom_mass_kg=0.0, arm_mass_kg=1.0, arm_com_m=1.0)  # it also rides on the elbow
+    b0 = unit_boom.gravity_n(y_boom_m, y_arm_m)[which]
+    return b0, unit_arm.gravity_n(y_boom_m, y_arm_m)[which] - linkage.boom_m * b0

@@ -27,7 +27,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from common.axes import ARM, BOOM
 from common.config import bounded, check_bounds, finite, require
+from common.kinematics import BoomArm, gravity_basis
 
 Mode = Literal["conventional", "improved"]
 
@@ -51,6 +53,46 @@ class FPreCurve:
                 finite(c, f"f_pre.{name}")
         require(self.expand_n[2] >= 0.0, "f_pre.expand_n offset c0 must be >= 0 (a threshold above rest)")
         require(self.contract_n[2] <= 0.0, "f_pre.contract_n offset c0 must be <= 0 (a threshold below rest)")
+
+
+@dataclass(frozen=True, slots=True)
+class AxisLaw:
+    """Swing, boom or arm: the work reaction felt on its stick (off until calibrated).
+
+    Its own Eq. 4 threshold per direction and Eq. 3 force limits (the cylinder's stall forces),
+    written by ``teleforce calibrate f-pre --axis``. Readings:
+
+    - ``gravity``: ``"compensated"`` (default) takes the linkage's gravity, from the pose and the
+      fitted mass moments ``q_boom_kgm``/``q_arm_kgm`` (``common.kinematics.gravity_basis``), off
+      f_s before Eq. 3; ``"none"`` uses f_s as measured (the threshold then has to cover
+      gravity's whole spread over the workspace).
+    - ``noticeable_torque`` and ``variable_gain``: the glove's T_s step and Eq. 6's k_tm are a
+      grasping method; on these axes they are off unless set (the reaction is Eq. 2's).
+    """
+
+    enabled: bool = False
+    f_pre: FPreCurve = field(default_factory=FPreCurve)
+    f_e_max_n: float = 11.7e3
+    f_c_max_n: float = -6.8e3
+    gravity: Literal["compensated", "none"] = "compensated"
+    q_boom_kgm: float = 0.0
+    q_arm_kgm: float = 0.0
+    noticeable_torque: bool = False
+    variable_gain: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("f_e_max_n", "f_c_max_n", "q_boom_kgm", "q_arm_kgm"):
+            finite(getattr(self, name), name)
+        require(self.f_e_max_n > 0.0 > self.f_c_max_n, "need f_e_max_n > 0 > f_c_max_n")
+        require(self.f_c_max_n < self.f_pre.contract_n[2] and self.f_pre.expand_n[2] < self.f_e_max_n,
+                "f_pre at rest must lie between f_c_max_n and f_e_max_n")
+
+    def gravity_n(self, linkage: BoomArm, axis: int, strokes) -> float:
+        """What gravity puts on this axis's cylinder in the pose ``strokes`` (0 if not compensated)."""
+        if self.gravity != "compensated" or axis not in (BOOM, ARM):
+            return 0.0
+        b = gravity_basis(linkage, axis, strokes[BOOM], strokes[ARM])
+        return self.q_boom_kgm * b[0] + self.q_arm_kgm * b[1]
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,6 +122,11 @@ class ControlLawConfig:
     force_term: Literal["normalised", "torque"] = "normalised"
     k_f_nm_per_n: float = 0.57 / 11.7e3  # only for force_term = "torque": τ_0r per f_e_max
     noticeable_torque: Literal["step", "literal"] = "step"
+    # The other axes (the whole machine felt) and the boom–arm geometry their gravity needs
+    swing: AxisLaw = field(default_factory=AxisLaw)
+    boom: AxisLaw = field(default_factory=AxisLaw)
+    arm: AxisLaw = field(default_factory=AxisLaw)
+    linkage: BoomArm = field(default_factory=BoomArm)  # geometry only: the masses are the axes' q
 
     def __post_init__(self) -> None:
         check_bounds(self)

@@ -91,28 +91,42 @@ def _cmd_experiment_latency(args: argparse.Namespace) -> int:
 
 
 def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
+    from common.axes import AXES
     from teleforce.experiments.calibrate import calibrate
+    from slave.sim.plant import default_plant
+    from teleforce.experiments.calibrate_axes import axis_law, calibrate_axis
 
     law = law_config(args.config)
-    result = calibrate(law, seed=args.seed, offset_step_n=args.offset_step_n, plant=_plant(args))
+    plant = _plant(args)
     data = load_toml(args.out) if args.out.exists() else {}
     law_table = data.setdefault("law", {})
-    law_table["f_pre"] = to_mapping(result.curve)
-    from_mapping(ControlLawConfig, law_table, "law")  # what we write must load back
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("# f_pre written by `teleforce calibrate f-pre` (free grasping experiment)\n"
-                        + dump_toml(data))
 
     def fmt(c: tuple[float, float, float]) -> str:
         return f"({c[0] / 1e3:8.2f}·ẏ² + {c[1] / 1e3:6.2f}·ẏ + {c[2] / 1e3:6.3f}) kN"
 
-    print(f"{result.samples} free-motion samples; fit RMS residual {result.rms_residual_n[0]:.0f} N "
-          f"(expand), {result.rms_residual_n[1]:.0f} N (contract)")
-    print(f"fit      ẏ ≥ 0: {fmt(result.fitted.expand_n)}   ẏ < 0: {fmt(result.fitted.contract_n)}")
-    print(f"f_pre    ẏ ≥ 0: {fmt(result.curve.expand_n)}   ẏ < 0: {fmt(result.curve.contract_n)}")
-    print(f"offset raised in {result.iterations - 1} steps of {args.offset_step_n:g} N "
-          f"(free-motion cycles with T > 0: {', '.join(map(str, result.trips_per_iteration))})")
-    print(f"wrote {args.out} ([law.f_pre]); use it with --config {args.out}")
+    for name in AXES if args.axis == "all" else (args.axis,):
+        if name == "glove":
+            result = calibrate(law, seed=args.seed, offset_step_n=args.offset_step_n, plant=plant)
+            law_table["f_pre"] = to_mapping(result.curve)
+            rms = f"{result.rms_residual_n[0]:.0f} N (expand), {result.rms_residual_n[1]:.0f} N (contract)"
+            written = "[law.f_pre]"
+        else:
+            result = calibrate_axis(AXES.index(name), law, plant, gravity=args.gravity, seed=args.seed)
+            law_table[name] = to_mapping(result.law)
+            law_table["linkage"] = to_mapping(axis_law(law, plant or default_plant(), result.axis).linkage)
+            rms = f"{result.rms_residual_n:.0f} N"
+            written = f"[law.{name}]" + (f", gravity {result.law.gravity}: q_boom {result.law.q_boom_kgm:.1f}, "
+                                         f"q_arm {result.law.q_arm_kgm:.1f} kg·m" if name in ("boom", "arm") else "")
+        print(f"{name}: {result.samples} free-motion samples; fit RMS residual {rms}")
+        print(f"  fit      ẏ ≥ 0: {fmt(result.fitted.expand_n)}   ẏ < 0: {fmt(result.fitted.contract_n)}")
+        print(f"  f_pre    ẏ ≥ 0: {fmt(result.curve.expand_n)}   ẏ < 0: {fmt(result.curve.contract_n)}")
+        print(f"  free-motion cycles with T > 0 per offset step: {', '.join(map(str, result.trips_per_iteration))}"
+              f"; {written}")
+    from_mapping(ControlLawConfig, law_table, "law")  # what we write must load back
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("# f_pre written by `teleforce calibrate f-pre` (free grasping experiment)\n"
+                        + dump_toml(data))
+    print(f"wrote {args.out}; use it with --config {args.out}")
     return 0
 
 
@@ -294,15 +308,24 @@ def build_parser() -> argparse.ArgumentParser:
     cal_sub = cal.add_subparsers(dest="calibration", metavar="CALIBRATION", required=True)
     fpre = cal_sub.add_parser(
         "f-pre", help="fit the free-motion threshold f_pre on the simulated machine",
-        description="The paper's free grasping experiment on the simulated machine: the glove is "
+        description="The paper's free grasping experiment on the simulated machine: an axis is "
                     "driven through free space at many velocities and poses, a quadratic is fitted per "
-                    "direction, and its offset raised step by step until T stays 0 over a whole "
-                    "free-motion run. The coefficients are written to FILE's [law.f_pre] table "
-                    "(other keys of an existing FILE are kept).")
+                    "direction, and its offset raised until T stays 0 over free motion. The glove's "
+                    "coefficients go to FILE's [law.f_pre] table. Swing, boom and arm are swept in five "
+                    "poses of the others at eleven speeds each way; for boom and arm the fit also finds "
+                    "the linkage's mass moments, so gravity (which depends on the pose) comes off f_s "
+                    "(--gravity compensated), and each axis's law goes to [law.<axis>] with the "
+                    "geometry in [law.linkage]. Other keys of an existing FILE are kept.")
+    fpre.add_argument("--axis", choices=("glove", "swing", "boom", "arm", "all"), default="glove",
+                      help="the axis to calibrate (default glove; all: the four in turn)")
+    fpre.add_argument("--gravity", choices=("compensated", "none"), default="compensated",
+                      help="boom and arm: take the fitted gravity off f_s (default), or fit f_pre to f_s "
+                           "as measured over every pose")
     fpre.add_argument("--out", type=Path, required=True, metavar="FILE", help="TOML config to write or update")
     fpre.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table to start from")
     fpre.add_argument("--offset-step-n", type=float, default=20.0, metavar="N",
-                      help="offset raised per step, in N (default 20)")
+                      help="glove: offset raised per step, in N (default 20); swing, boom and arm are "
+                           "raised at once past the largest excess seen, plus 100 N")
     fpre.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     add_plant_flag(fpre)
     fpre.set_defaults(func=_cmd_calibrate_f_pre)

@@ -66,3 +66,17 @@ def test_the_simulated_boom_holds_the_linkage_weight_in_its_pressures():
         expected = LINKAGE.gravity_n(y[BOOM], y[ARM])
         assert m.driving_force_n(BOOM) == pytest.approx(expected[0], rel=0.05, abs=100.0)
         assert m.driving_force_n(ARM) == pytest.approx(expected[1], rel=0.05, abs=150.0)
+
+
+@settings(max_examples=50, deadline=None)
+@given(strokes, st.floats(0.0, 50.0))
+def test_gravity_is_linear_in_the_two_mass_moments(y, payload_kg):
+    from common.kinematics import gravity_basis
+
+    yb, ya = y
+    k = LINKAGE
+    q_boom = k.boom_mass_kg * k.boom_com_m + (k.arm_mass_kg + payload_kg) * k.boom_m
+    q_arm = k.arm_mass_kg * k.arm_com_m + payload_kg * k.arm_m
+    for axis, force in zip((BOOM, ARM), k.gravity_n(yb, ya, payload_kg)):
+        b = gravity_basis(k, axis, yb, ya)
+        assert q_boom * b[0] + q_arm * b[1] == pytest.approx(force, rel=1e-6, abs=1e-6)
