@@ -24,7 +24,7 @@ Every reading of the paper that control-law.md marks as ambiguous is a switch he
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from common.axes import ARM, BOOM
@@ -150,3 +150,16 @@ class ControlLawConfig:
         # Eq. 3 divides by (f_e_max − f_pre) and (f_c_max − f_pre): f_pre at rest must lie inside.
         require(self.f_pre.expand_n[2] < self.f_e_max_n, "f_pre at rest must stay below f_e_max_n")
         require(self.f_pre.contract_n[2] > self.f_c_max_n, "f_pre at rest must stay above f_c_max_n")
+
+    def axis_law(self, axis: int) -> AxisLaw | None:
+        """Swing's, boom's or arm's law (None for the glove, whose law is this config itself)."""
+        return {1: self.swing, 2: self.boom, 3: self.arm}.get(axis)
+
+    def for_axis(self, axis: int) -> ControlLawConfig:
+        """This law as it applies to one of the other axes: its threshold and force limits; Eq. 2's
+        reaction, with the glove's noticeable torque only where that axis's reading turns it on."""
+        a = self.axis_law(axis)
+        if a is None:
+            return self
+        return replace(self, mode="improved" if a.noticeable_torque else "conventional",
+                       f_pre=a.f_pre, f_e_max_n=a.f_e_max_n, f_c_max_n=a.f_c_max_n)

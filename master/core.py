@@ -11,9 +11,10 @@ The slave decides who owns the machine: while the state names another owner, thi
 commands are refused there, so its torque is zero and its alarm says who has the machine. On
 exit it releases the machine (``release_command``).
 
-The reaction law runs on the fork glove, the paper's axis. Swing, boom and arm get no reaction
-torque yet: their thresholds need their own f_pre curves and, for boom and arm, gravity
-compensation, which this release does not calibrate.
+The reaction law runs on the fork glove, the paper's axis, and on each of swing, boom and arm
+whose law is enabled (``[law.<axis>]``, written by ``teleforce calibrate f-pre --axis``): its
+own threshold, and for boom and arm the linkage's gravity for the measured pose taken off f_s
+first (``AxisLaw.gravity_n``), so that only work on the environment is felt.
 """
 
 from __future__ import annotations
@@ -78,6 +79,14 @@ class MasterCore:
         self.mediated = MediatedReaction(cfg.law) if cfg.mediated else None
         self.tdpa = PassivityController(PassivityConfig(tau_0r_nm=cfg.law.tau_0r_nm)) if cfg.mediated else None
         self.prediction: Prediction | None = None
+        # swing, boom and arm: the work reaction on the axes whose law is enabled
+        self.axis_reactions: dict[int, AxisReaction] = {}
+        for axis in range(1, len(AXES)):
+            axis_law = cfg.law.axis_law(axis)
+            if axis_law.enabled:
+                self.axis_reactions[axis] = AxisReaction(cfg.law.for_axis(axis), variable_gain=axis_law.variable_gain)
+        self.axis_samples: dict[int, ReactionSample] = {}
+        self._t_axes = [0.0] * len(AXES)
         self._y_glove: float | None = None  # the stick's last position, for its velocity at the torque port
         self._cycles_since_command = 0
         self._last_switches: tuple[bool, bool] | None = None
@@ -120,10 +129,21 @@ class MasterCore:
             v_mps = (y_m_glove - previous) * self.cfg.law.y_0m_m / dt
             self._y_glove = y_m_glove
             t_glove = self.tdpa.step(self.sample.t_r, v_mps, dt)
-        t_r = [0.0] * len(AXES)
-        t_r[GLOVE] = t_glove
-        self.t_r = tuple(t_r)
+        self._t_axes[GLOVE] = t_glove
+        self.t_r = tuple(self._t_axes)
         return self.sample
+
+    def react_axes(self, y_m: tuple[float, ...]) -> None:
+        """Swing, boom and arm on the newest state (call once per new state): their T_r, from f_s
+        with the linkage's gravity for the measured pose taken off."""
+        s = self.state
+        law = self.cfg.law
+        for axis, reaction in self.axis_reactions.items():
+            f_s = s.f_s_n[axis] - law.axis_law(axis).gravity_n(law.linkage, axis, s.y_s_m)
+            sample = reaction.step(self.state_rx_ns * 1e-9, y_m[axis], s.ydot_s_mps[axis], f_s, s.d_m)
+            self.axis_samples[axis] = sample
+            self._t_axes[axis] = sample.t_r
+        self.t_r = tuple(self._t_axes)
 
     def fresh(self, now_ns: int) -> bool:
         return self.state is not None and now_ns - self.state_rx_ns <= self.cfg.state_timeout_s * 1e9

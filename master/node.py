@@ -73,6 +73,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
             if new_state is not None:
                 if not mediated:
                     sample = core.react(now_ns, op.y_m[GLOVE])
+                core.react_axes(op.y_m)
                 if reaction_pub.matching:  # a display or recorder listens (zenoh would drop it otherwise)
                     model_d = core.prediction.d_m if core.prediction is not None else -1.0
                     reaction_pub.put(Reaction(cfg.master_id, cfg.law.mode, new_state.seq, core.state_rx_ns,

@@ -29,10 +29,11 @@ class ReactionSample:
 class AxisReaction:
     """The reaction-torque law of one cylinder, with its own f_pre curve."""
 
-    def __init__(self, cfg: ControlLawConfig, curve: FPreCurve | None = None) -> None:
+    def __init__(self, cfg: ControlLawConfig, curve: FPreCurve | None = None, variable_gain: bool = True) -> None:
         self.cfg = cfg
         self.curve = cfg.f_pre if curve is None else curve
         self.classifier = GraspClassifier(cfg)
+        self.variable_gain = variable_gain  # off: k_tm = 1 whatever the class (the other axes' default)
 
     def step(self, t_s: float, y_m: float, ydot_s_mps: float, f_s_n: float,
              d_m: float, classified: Classification | None = None, held: bool = False) -> ReactionSample:
@@ -46,7 +47,7 @@ class AxisReaction:
         conv_unit = float(law.reaction_conventional(gain, y_m, ydot_s, f_s_n, 1, cfg))
         c = classified or self.classifier.update(t_s, gain, d_m, f_s_n, conv_unit, held)
         if cfg.mode == "improved":
-            k_tm = c.k_tm
+            k_tm = c.k_tm if self.variable_gain else 1
             raw = law.reaction_improved(gain, y_m, ydot_s, f_s_n, k_tm, cfg)
         else:
             k_tm = 1

@@ -25,3 +25,38 @@ def test_every_cycle_when_asked_and_a_bad_setting_refused():
     assert all(core.command_due(held) for _ in range(5))
     with pytest.raises(ValueError, match="command_every"):
         MasterConfig(command_every=0)
+
+
+def _state(seq, f_s_n, ydot=(0.0,) * 4, y_s=(0.0, 0.125, 0.175, 0.15)):
+    from common.messages import State
+
+    return State(seq=seq, slave="slave", stamp_ns=seq * 5_000_000, cmd_seq=-1, cmd_stamp_ns=0, cmd_rx_ns=0, hold_ns=0,
+                 y_s_m=y_s, ydot_s_mps=ydot, p_c_pa=(0.0,) * 4, p_r_pa=(0.0,) * 4, f_s_n=f_s_n, d_m=0.7,
+                 spool=(0.0,) * 4, safety="running", faults=(), owner="master", cmd_master="master",
+                 guard_holding=False).encode()
+
+
+def test_the_other_axes_react_only_once_their_law_is_on_and_gravity_is_taken_off():
+    from dataclasses import replace
+
+    from common.axes import ARM, BOOM, SWING
+    from common.kinematics import BoomArm, gravity_basis
+    from common.law_config import AxisLaw, ControlLawConfig, FPreCurve
+
+    curve = FPreCurve(expand_n=(0.0, 0.0, 1000.0), contract_n=(0.0, 0.0, -1000.0))
+    linkage = BoomArm()
+    boom = AxisLaw(enabled=True, f_pre=curve, f_e_max_n=26e3, f_c_max_n=-17e3, q_boom_kgm=200.0, q_arm_kgm=36.0)
+    law = replace(ControlLawConfig(), boom=boom, linkage=linkage)
+    pose = (0.0, 0.125, 0.175, 0.15)
+    b = gravity_basis(linkage, BOOM, pose[BOOM], pose[ARM])
+    weight = 200.0 * b[0] + 36.0 * b[1]  # what the boom holds up in this pose
+    assert weight > 3000.0
+    core = MasterCore(MasterConfig(law=law))
+    assert set(core.axis_reactions) == {BOOM}
+    stick = (0.0, 0.5, 0.0, 0.5)
+    core.on_state(1, _state(1, (0.0, 5000.0, weight + 500.0, 5000.0), y_s=pose))  # holding its own weight
+    core.react_axes(stick)
+    assert core.t_r[BOOM] == 0.0 and core.t_r[SWING] == 0.0 and core.t_r[ARM] == 0.0  # swing, arm: off
+    core.on_state(2, _state(2, (0.0, 5000.0, weight + 4000.0, 5000.0), y_s=pose))  # pressing on the ground
+    core.react_axes(stick)
+    assert core.t_r[BOOM] > 0.0 and core.axis_samples[BOOM].k_tm == 1
