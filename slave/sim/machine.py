@@ -18,12 +18,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.axes import ARM, AXES, BOOM, GLOVE
+from common.axes import ARM, AXES, BOOM, GLOVE, SWING
 from common.config import bounded, check_bounds, require
 from common.kinematics import BoomArm
 from slave import geometry
 from slave.geometry import GloveGeometry
 from slave.sim import hydraulics as hy
+from slave.sim.environment import Environment
 from slave.sim.objects import Foam, GraspObject, RigidBlock, Tyre
 from slave.sim.sensors import SensorModel, SensorParams
 
@@ -61,6 +62,7 @@ class MachineConfig:
     # Boom and arm as a linkage (common.kinematics): gravity on their cylinders with the pose. Its
     # masses are 0 unless a plant gives them, and the cylinders' own gravity_n terms then stay.
     boom_arm: BoomArm = field(default_factory=BoomArm)
+    environment: Environment = field(default_factory=Environment)  # ground, wall (slave.sim.environment)
     sensors: SensorParams = field(default_factory=SensorParams)
     concrete: RigidBlock = field(default_factory=RigidBlock)
     tyre: Tyre = field(default_factory=Tyre)
@@ -116,6 +118,8 @@ class SimulatedMachine:
         self.spool_positions = [0.0] * len(AXES)  # actual, lagging the command
         self.states = [hy.CylinderState(y_m=y) for y in self.cfg.initial_stroke_m]
         self.payload_kg = 0.0  # a load held in the glove and off the ground (its weight on boom and arm)
+        self.ground_normal_n = 0.0  # what the ground pushes back on the glove with
+        self.grip_n = 0.0  # the forks' squeeze on the object
         self._linkage_gravity_n = [0.0] * len(AXES)
         self._update_linkage_gravity()
         for i in range(len(AXES)):  # settle the locked chambers onto their loads
@@ -168,22 +172,36 @@ class SimulatedMachine:
         s = self.states[i]
         load, stiffness, damping = hy.end_stop_load(p, s.y_m)
         load += hy.gravity_load(p, s.y_m) + self._linkage_gravity_n[i]
+        env = self.cfg.environment
+        if i in (BOOM, ARM):
+            b, a = self.states[BOOM], self.states[ARM]
+            loads, k, self.ground_normal_n = env.ground_loads(self.cfg.boom_arm, b.y_m, a.y_m, b.v_mps, a.v_mps)
+            load += loads[0 if i == BOOM else 1]
+            stiffness += k[0 if i == BOOM else 1]
+        elif i == SWING:
+            wall, k, c = env.wall_load(s.y_m, s.v_mps)
+            load, stiffness, damping = load + wall, stiffness + k, damping + c
         if i == GLOVE and self.object is not None:
             d = self.cfg.linkage.finger_distance_m(s.y_m)
             closing = self.object.width_m - d
             if closing > 0.0:
                 jac = self.cfg.linkage.jacobian(s.y_m)
                 force, k_tip, share = self._contact(closing)
+                self.grip_n = force
                 # Virtual work: a tip force F resists the piston with F·J, stiffness k·J².
                 load += force * jac
                 stiffness += k_tip * jac * jac
                 damping += self.object.damping_ns_per_m * share * jac * jac
             else:
-                self._object_compression_m = 0.0
+                self._object_compression_m = self.grip_n = 0.0
         return hy.step(p, s, spool, load, stiffness, damping, dt)
+
+    LIFT_GRIP_N = 1000.0  # a squeeze that holds the block
 
     def _update_linkage_gravity(self) -> None:
         k = self.cfg.boom_arm
+        held = self.object is not None and self.object.name == "concrete" and self.grip_n > self.LIFT_GRIP_N
+        self.payload_kg = self.cfg.environment.block_mass_kg if held and self.ground_normal_n == 0.0 else 0.0
         if k.boom_mass_kg or k.arm_mass_kg or self.payload_kg:
             boom, arm = k.gravity_n(self.states[BOOM].y_m, self.states[ARM].y_m, self.payload_kg)
             self._linkage_gravity_n[BOOM], self._linkage_gravity_n[ARM] = boom, arm
