@@ -121,8 +121,9 @@ def test_neutral_valve_locks_the_boom_under_its_weight():
     m.command([0.0, 0.0, 0.0, 0.0])
     m.advance(2.0)
     assert m.states[2].y_m == y0
-    gravity = hy.gravity_load(m.cfg.cylinders[2], y0)
-    assert m.driving_force_n(2) == pytest.approx(gravity, rel=1e-6)
+    # the weight it holds: the cylinder's own term and the linkage's share in this pose
+    gravity = hy.gravity_load(m.cfg.cylinders[2], y0) + m.cfg.boom_arm.gravity_n(y0, m.states[3].y_m)[0]
+    assert gravity > 1000.0 and m.driving_force_n(2) == pytest.approx(gravity, rel=1e-6)
 
 
 def test_end_stops_hold():
