@@ -90,6 +90,21 @@ def _cmd_experiment_latency(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_experiment_work(args: argparse.Namespace) -> int:
+    from teleforce.experiments.work import AXES_CONFIG, run_work, write_work
+
+    config = args.config or AXES_CONFIG
+    rows, summary = run_work(law_config(config), plant=_plant(args), seed=args.seed)
+    write_work(args.out, rows, summary, plots=not args.no_plots)
+    print(f"wrote {args.out}/summary.json, timeline.csv" + ("" if args.no_plots else " and work.png")
+          + f" (law: {config})")
+    print("free motion, largest T: " + ", ".join(f"{a} {t:g}" for a, t in summary["free_motion_max_T"].items()))
+    for c in summary["contacts"]:
+        print(f"{c['name']:7} {c['axis']:6} {'felt' if c['felt'] else 'NOT felt':9} |T_r| peak {c['t_r_peak']:.3f}, "
+              f"f_s rose {c['f_s_rise_n'] / 1e3:.2f} kN")
+    return 0
+
+
 def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
     from common.axes import AXES
     from teleforce.experiments.calibrate import calibrate
@@ -274,6 +289,23 @@ def build_parser() -> argparse.ArgumentParser:
     add_plant_flag(paper)
     add_scenario_flag(paper)
     paper.set_defaults(func=_cmd_experiment_paper)
+
+    work = exp_sub.add_parser(
+        "work", help="the whole machine felt: free motion, the ground, the wall, lifting a block",
+        description="A work scenario on the simulated machine, every axis under the reaction law: swing, "
+                    "boom and arm swept through free space, the glove pressed into the ground, the swing "
+                    "pushed against a wall, the boom lifting without a load and then with the concrete "
+                    "block gripped. Writes summary.json (free_motion_max_T per axis; contacts, each with "
+                    "felt, t_r_peak and f_s_rise_n), timeline.csv and work.png.")
+    work.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
+    work.add_argument("--config", type=Path, metavar="FILE",
+                      help="TOML file with the [law] table and its [law.swing], [law.boom], [law.arm] tables "
+                           "(default: teleforce/experiments/axes.toml, written by `teleforce calibrate f-pre "
+                           "--axis` on the default plant)")
+    work.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    work.add_argument("--no-plots", action="store_true", help="skip the PNG figure")
+    add_plant_flag(work)
+    work.set_defaults(func=_cmd_experiment_work)
 
     lat = exp_sub.add_parser(
         "latency", help="sweep network delay, jitter and loss; report what the operator feels",

@@ -13,7 +13,8 @@ from common.axes import ARM
 from common.config import from_mapping, load_toml
 from common.law_config import ControlLawConfig
 from slave.sim.plant import default_plant
-from teleforce.experiments.calibrate_axes import POSE_FRACTIONS, SPEEDS, axis_law, calibrate_axis, free_motion_trips
+from teleforce.experiments.calibrate_axes import (POSE_FRACTIONS, SPEEDS, axis_law, calibrate_axis, free_motion_trips,
+                                                  in_free_space)
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +31,7 @@ def test_the_fit_finds_the_arms_mass_moment(arm):
 def test_after_calibration_free_motion_in_every_pose_at_every_speed_gives_no_reaction(arm):
     assert len(POSE_FRACTIONS) == 5 and len(SPEEDS) == 11
     assert arm.trips_per_iteration[0] > 0 and arm.trips_per_iteration[-1] == 0
-    plant = default_plant()
+    plant = in_free_space(default_plant())
     law = axis_law(ControlLawConfig(), plant, ARM)
     fresh = free_motion_trips(ARM, law, plant, arm.curve, arm.law, seed=11)  # sensor noise it has not seen
     assert fresh.total == 0, fresh
@@ -39,7 +40,7 @@ def test_after_calibration_free_motion_in_every_pose_at_every_speed_gives_no_rea
 def test_the_gloves_threshold_on_the_arm_reacts_in_free_motion(arm):
     """Why gravity matters: the glove's curve knows friction only, and the arm's weight, pulling
     one way in one pose and the other way in another, crosses it in both directions."""
-    plant = default_plant()
+    plant = in_free_space(default_plant())
     law = axis_law(ControlLawConfig(), plant, ARM)
     glove = free_motion_trips(ARM, law, plant, ControlLawConfig().f_pre, None, seed=11)
     assert glove.expand > 100 and glove.contract > 100, glove

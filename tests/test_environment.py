@@ -1,6 +1,5 @@
 """The simulated machine's surroundings: the ground under the glove, the wall, a lifted block."""
 
-from dataclasses import replace
 
 import pytest
 

@@ -65,6 +65,13 @@ def axis_law(law: ControlLawConfig, plant: MachineConfig, axis: int) -> ControlL
                    linkage=linkage)
 
 
+def in_free_space(plant: MachineConfig) -> MachineConfig:
+    """The plant with nothing to touch: the ground out of reach and the wall beyond the swing's
+    stroke (the paper's free grasping experiment is done in the air)."""
+    env = replace(plant.environment, ground_z_m=-20.0, wall_swing_stroke_m=5.0)
+    return replace(plant, environment=env)
+
+
 def poses(axis: int, plant: MachineConfig) -> list[tuple[float, ...]]:
     """Initial strokes: the swept axis mid-span, the others at five points of their strokes."""
     strokes = [c.geometry.stroke_m for c in plant.cylinders]
@@ -175,7 +182,7 @@ def calibrate_axis(axis: int, law: ControlLawConfig, plant: MachineConfig | None
         raise ValueError("calibrate_axis takes swing, boom or arm (the glove: calibrate.calibrate)")
     if gravity not in ("compensated", "none"):
         raise ValueError(f"gravity must be compensated or none, got {gravity!r}")
-    plant = plant or default_plant()
+    plant = in_free_space(plant or default_plant())
     law = axis_law(law, plant, axis)
     v, f, yb, ya = sweep(axis, law, plant, seed)
     fitted, (q_boom, q_arm), rms = fit(axis, law.linkage, v, f, yb, ya, gravity)
