@@ -2,7 +2,8 @@
 
 Each cycle (500 Hz by default): take the newest state, reject malformed or stale ones (counted);
 measure the round trip from its echo (master clock only; the slave's hold time subtracted);
-run the reaction law on each new state; and build the command. No fresh state for
+run the reaction law on each new state; and, when one is due (``command_due``: every second
+cycle, or at once on a switch change), build the command. No fresh state for
 ``state_timeout_s`` → torque to zero (centring spring only), an alarm, and enable dropped until
 the operator re-enables (``master.safety``); an e-stop input latches. The latency policy
 (``master.latency_policy``) warns, asks for the slave's grasp guard, degrades (sticks and torque
