@@ -21,6 +21,7 @@ The inertia each cylinder moves is left to its ``mass_kg`` (reflected, constant)
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -127,7 +128,14 @@ def gravity_basis(linkage: BoomArm, axis: int, y_boom_m: float, y_arm_m: float) 
     if axis not in (BOOM, ARM):
         return 0.0, 0.0
     which = 0 if axis == BOOM else 1
-    unit_boom = replace(linkage, boom_mass_kg=1.0, boom_com_m=1.0, arm_mass_kg=0.0)
-    unit_arm = replace(linkage, boom_mass_kg=0.0, arm_mass_kg=1.0, arm_com_m=1.0)  # it also rides on the elbow
+    unit_boom, unit_arm = _unit_linkages(linkage)
     b0 = unit_boom.gravity_n(y_boom_m, y_arm_m)[which]
     return b0, unit_arm.gravity_n(y_boom_m, y_arm_m)[which] - linkage.boom_m * b0
+
+
+@functools.lru_cache(maxsize=8)
+def _unit_linkages(linkage: BoomArm) -> tuple[BoomArm, BoomArm]:
+    """The geometry with a unit mass moment on the boom's elevation, and on the arm's direction
+    (which also rides on the elbow): built once per geometry, not per state."""
+    return (replace(linkage, boom_mass_kg=1.0, boom_com_m=1.0, arm_mass_kg=0.0),
+            replace(linkage, boom_mass_kg=0.0, arm_mass_kg=1.0, arm_com_m=1.0))

@@ -27,7 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
-from common.axes import ARM, BOOM
+from common.axes import ARM, BOOM, SWING
 from common.config import bounded, check_bounds, finite, require
 from common.kinematics import BoomArm, gravity_basis
 
@@ -153,7 +153,13 @@ class ControlLawConfig:
 
     def axis_law(self, axis: int) -> AxisLaw | None:
         """Swing's, boom's or arm's law (None for the glove, whose law is this config itself)."""
-        return {1: self.swing, 2: self.boom, 3: self.arm}.get(axis)
+        return {SWING: self.swing, BOOM: self.boom, ARM: self.arm}.get(axis)
+
+    def work_force_n(self, axis: int, f_s_n: float, strokes) -> float:
+        """An axis's f_s as its law sees it: with the linkage's gravity for the pose ``strokes``
+        taken off where that axis's law compensates it (the glove's f_s as measured)."""
+        a = self.axis_law(axis)
+        return f_s_n if a is None else f_s_n - a.gravity_n(self.linkage, axis, strokes)
 
     def for_axis(self, axis: int) -> ControlLawConfig:
         """This law as it applies to one of the other axes: its threshold and force limits; Eq. 2's

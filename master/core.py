@@ -138,9 +138,8 @@ class MasterCore:
         """Swing, boom and arm on the newest state (call once per new state): their T_r, from f_s
         with the linkage's gravity for the measured pose taken off."""
         s = self.state
-        law = self.cfg.law
         for axis, reaction in self.axis_reactions.items():
-            f_s = s.f_s_n[axis] - law.axis_law(axis).gravity_n(law.linkage, axis, s.y_s_m)
+            f_s = self.cfg.law.work_force_n(axis, s.f_s_n[axis], s.y_s_m)
             sample = reaction.step(self.state_rx_ns * 1e-9, y_m[axis], s.ydot_s_mps[axis], f_s, s.d_m)
             self.axis_samples[axis] = sample
             self._t_axes[axis] = sample.t_r

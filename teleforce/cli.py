@@ -108,8 +108,7 @@ def _cmd_experiment_work(args: argparse.Namespace) -> int:
 def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
     from common.axes import AXES
     from teleforce.experiments.calibrate import calibrate
-    from slave.sim.plant import default_plant
-    from teleforce.experiments.calibrate_axes import axis_law, calibrate_axis
+    from teleforce.experiments.calibrate_axes import calibrate_axis
 
     law = law_config(args.config)
     plant = _plant(args)
@@ -128,7 +127,7 @@ def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
         else:
             result = calibrate_axis(AXES.index(name), law, plant, gravity=args.gravity, seed=args.seed)
             law_table[name] = to_mapping(result.law)
-            law_table["linkage"] = to_mapping(axis_law(law, plant or default_plant(), result.axis).linkage)
+            law_table["linkage"] = to_mapping(result.linkage)
             rms = f"{result.rms_residual_n:.0f} N"
             written = f"[law.{name}]" + (f", gravity {result.law.gravity}: q_boom {result.law.q_boom_kgm:.1f}, "
                                          f"q_arm {result.law.q_arm_kgm:.1f} kg·m" if name in ("boom", "arm") else "")

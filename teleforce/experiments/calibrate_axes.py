@@ -47,6 +47,7 @@ class AxisCalibration:
     axis: int
     fitted: FPreCurve  # the least-squares quadratics, before the offsets
     law: AxisLaw  # the axis's law: the threshold with its offsets raised, force limits, gravity
+    linkage: BoomArm  # the geometry its gravity was fitted on (the master's [law.linkage])
     samples: int
     trips_per_iteration: tuple[int, ...]
     rms_residual_n: float
@@ -92,6 +93,7 @@ def _runs(axis: int, law: ControlLawConfig, plant: MachineConfig, seed: int, cur
     """Every pose, every speed both ways: yields (loop, cycle, steady) per control cycle."""
     stroke = plant.cylinders[axis].geometry.stroke_m
     lo, hi = SPAN[0] * stroke, SPAN[1] * stroke
+    master = None if model is None else replace(law, **{AXES[axis]: model})  # the law the master would run
     for k, pose in enumerate(poses(axis, plant)):
         loop = ClosedLoop(LoopConfig(law=law, seed=seed * 101 + k, machine=replace(plant, initial_stroke_m=pose),
                                      axis=axis, f_pre=curve))
@@ -102,9 +104,8 @@ def _runs(axis: int, law: ControlLawConfig, plant: MachineConfig, seed: int, cur
                     sensed = loop.sense()
                     if done(sensed[0]) or loop.t_s - started > 60.0:
                         break
-                    if model is not None:  # the master's view: gravity off f_s
-                        gravity = model.gravity_n(law.linkage, axis, loop.strokes)
-                        sensed = (sensed[0], sensed[1], sensed[2] - gravity, sensed[3])
+                    if master is not None:  # the master's view: gravity off f_s
+                        sensed = (sensed[0], sensed[1], master.work_force_n(axis, sensed[2], loop.strokes), sensed[3])
                     cycle = loop.step(y_m, sensed)
                     yield loop, cycle, loop.t_s - started > SETTLE_S
                 for _ in range(30):  # a moment at rest before turning
@@ -194,7 +195,7 @@ def calibrate_axis(axis: int, law: ControlLawConfig, plant: MachineConfig | None
         runs = [free_motion_trips(axis, law, plant, curve, use_model, seed + 1 + k) for k in range(verify_runs)]
         trips.append(sum(r.total for r in runs))
         if trips[-1] == 0:
-            return AxisCalibration(axis, fitted, replace(result, f_pre=curve), len(v), tuple(trips), rms)
+            return AxisCalibration(axis, fitted, replace(result, f_pre=curve), law.linkage, len(v), tuple(trips), rms)
         # Raise the branch that tripped past the largest excess seen, plus a step: inertia at the
         # start of a move shows as force, and this reaches the offset in a few runs, not hundreds.
         up = max(r.excess_expand_n for r in runs)

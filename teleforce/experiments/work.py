@@ -106,10 +106,8 @@ class WorkLoop:
         d = self.machine.cfg.linkage.finger_distance_m(strokes[GLOVE])
         row = {"t_s": round(self.t_s, 3)}
         for axis, cyl in enumerate(self.machine.cfg.cylinders):
-            f_s = cyl.geometry.driving_force_n(float(p_c[axis]), float(p_r[axis]))
-            a = self.law.axis_law(axis)
-            if a is not None:
-                f_s -= a.gravity_n(self.law.linkage, axis, strokes)
+            f_s = self.law.work_force_n(axis, cyl.geometry.driving_force_n(float(p_c[axis]), float(p_r[axis])),
+                                        strokes)
             reaction = self.reactions.get(axis)
             if reaction is not None:
                 s = reaction.step(self.t_s, y_m[axis], ydot[axis], f_s, d)
