@@ -15,7 +15,7 @@ import threading
 import time
 from pathlib import Path
 
-from common.axes import GLOVE
+from common.axes import AXES, GLOVE
 from common.glove import D_OPEN_M
 from common.glove import normalised_distance as _D
 from common.keys import Keys
@@ -23,8 +23,10 @@ from common.messages import Event, LatencyReport, Reaction, SimObject
 from common.rate import Rate
 from common.transport import ZenohConfig, open_session
 from master.core import MasterConfig, MasterCore
-from master.operator import OperatorDevice, ScriptedDevice
+from master.operator import OperatorDevice, ScriptedDevice, TrainedHand, WorkDevice
 from master.scenario import GraspRecord, timeline_row, write_timeline
+from master.work_script import summarise as work_summary
+from master.work_script import timeline_row as work_row
 
 log = logging.getLogger("teleforce.master")
 
@@ -35,6 +37,8 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
     source = f"master/{cfg.master_id}"
     rows: list[dict] = []
     scripted = device if isinstance(device, ScriptedDevice) else None
+    hand = device if isinstance(device, TrainedHand) else None  # asks the simulated machine for objects
+    work = device if isinstance(device, WorkDevice) else None
     grasps = GraspRecord(scripted.op.cfg.perception_threshold if scripted else cfg.law.t_s)
     with open_session(zenoh_cfg) as session:
         cmd_pub = session.publisher(keys.cmd)
@@ -60,8 +64,8 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                 new_state = core.on_state(arrived_ns, payload) or new_state
             d_m = core.state.d_m if core.state is not None else D_OPEN_M
             op = device.read(now, d_m)
-            if scripted is not None:
-                wanted = scripted.wanted_object or ""
+            if hand is not None:
+                wanted = hand.wanted_object or ""
                 if wanted != published_object or now - last_object_put >= 0.5:  # re-sent: survives a late start
                     object_pub.put(SimObject(wanted).encode())
                     published_object, last_object_put = wanted, now
@@ -79,6 +83,8 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                     reaction_pub.put(Reaction(cfg.master_id, cfg.law.mode, new_state.seq, core.state_rx_ns,
                                               op.y_m[GLOVE], sample.gain, sample.f_pre_n, core.t_r, sample.k_tm,
                                               sample.object_class.value, max(-1.0, min(1.0, model_d))).encode())
+                if record is not None and work is not None and not work.done:
+                    rows.append(_work_row(core, now - t0, op.y_m, work))
                 if record is not None and scripted is not None and not scripted.done:
                     step = scripted.step
                     s = new_state
@@ -110,16 +116,34 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
         stats = _stats(core, rate, time.monotonic())
     if record is not None:
         record.mkdir(parents=True, exist_ok=True)
-        write_timeline(record / "timeline.csv", rows)
+        write_timeline(record / "timeline.csv", rows, list(rows[0]) if work is not None and rows else None)
         # t0 on this host's monotonic clock: the grasps' t_s are seconds after it
-        summary = {cfg.control: grasps.summary(), "master": stats, "t0_monotonic_s": t0}
+        if work is not None:
+            enabled = [AXES[GLOVE], *(AXES[a] for a in core.axis_reactions)]
+            results = work_summary(rows, enabled, work.script.cfg.perception_threshold)
+        else:
+            results = grasps.summary()
+        summary = {"work" if work is not None else cfg.control: results, "master": stats, "t0_monotonic_s": t0}
         (record / "master.json").write_text(json.dumps(summary, indent=2) + "\n")
     return stats
+
+
+def _work_row(core: MasterCore, t_s: float, y_m: tuple[float, ...], work: WorkDevice) -> dict:
+    """The work timeline's row for the newest state, as the master saw it."""
+    s, law = core.state, core.cfg.law
+    f_work = [law.work_force_n(axis, f, s.y_s_m) for axis, f in enumerate(s.f_s_n)]
+    samples = {GLOVE: core.sample, **core.axis_samples}
+    gains = [samples[a].gain if a in samples else 0.0 for a in range(len(AXES))]
+    row = work_row(t_s, y_m, s.y_s_m, s.ydot_s_mps, f_work, gains, core.t_r)
+    seg = work.script.segment
+    row.update(segment=work.script.index, phase=seg.phase, label=seg.label)
+    return row
 
 
 def _stats(core: MasterCore, rate: Rate, now: float) -> dict:
     return {**core.link.summary(now), "loop": rate.summary(now), "commands_sent": core.sent,
             "states_received": core.link.states.received, "rejected": dict(core.rejected.by_reason),
             "alarm": core.alarm, "latency_level": core.policy.level, "t_r_glove": core.t_r[GLOVE],
+            "t_r": [round(t, 4) for t in core.t_r],
             "k_tm": core.sample.k_tm if core.sample else 1,
             "object_class": core.sample.object_class.value if core.sample else "none"}

@@ -14,6 +14,7 @@ from typing import Callable, Protocol
 from common.axes import AXES, GLOVE
 from master.operator_sim import OperatorConfig, ScriptedOperator
 from master.scenario import Step
+from master.work_script import WorkScript
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,12 +51,12 @@ class OperatorDevice(Protocol):
     def done(self) -> bool: ...
 
 
-class ScriptedDevice:
-    """The simulated operator on the glove axis; the other sticks rest at centre, deadman held.
-
-    ``wanted_object`` is the object the scenario wants between the forks now (the demo's master
-    asks the simulated machine to put it there).
-    """
+class TrainedHand:
+    """What every simulated operator does between gestures, like a trained operator: wait for the
+    link, re-enable after a stop (release the enabling device, press it again), hold the sticks at
+    centre while the slave awaits it, and bring them back over ``RESUME_RAMP_S``, not in one step.
+    Subclasses say what the sticks do (``_sticks``), what they feel (``feedback``) and which object
+    the machine should hold (``wanted_object``; the demo's simulated machine places it)."""
 
     RELEASE_S = 0.2  # how long the simulated hand lets the enabling device go to re-enable
     # After a stop the hand brings the stick back over this time, not in one step: a stick stepped
@@ -63,36 +64,25 @@ class ScriptedDevice:
     # reads as a hard object although nothing is touched.
     RESUME_RAMP_S = 0.3
 
-    def __init__(self, steps: list[Step], cfg: OperatorConfig | None = None,
-                 repeat: Callable[[], list[Step]] | None = None, pause_s: tuple[float, float] = (1.0, 10.0),
-                 seed: int = 0) -> None:
-        """``repeat``: a fresh scenario each time one ends, after a pause drawn from ``pause_s``
-        (the soak's operator works the shift through); None: the scenario runs once."""
-        self.steps = steps
-        self.cfg = cfg
-        self.op = ScriptedOperator([s.gesture for s in steps], cfg)
-        self.runs = 1
-        self._repeat, self._pause_s, self._rng = repeat, pause_s, random.Random(seed)
-        self._t_r = 0.0
+    def __init__(self) -> None:
         self._t0: float | None = None
         self._status: LinkStatus | None = None
         self._released_at: float | None = None
         self._resumed_at: float | None = None  # when the stick last came back after a hold
 
     @property
-    def step(self) -> Step:
-        return self.steps[min(self.op.index, len(self.steps) - 1)]
-
-    @property
     def done(self) -> bool:
-        return self.op.done and self._repeat is None
+        raise NotImplementedError
 
     @property
     def wanted_object(self) -> str | None:
-        return self.step.object
+        return None
+
+    def _sticks(self, t_s: float, d_m: float) -> tuple[float, ...]:
+        """The sticks at ``t_s`` seconds into the script."""
+        raise NotImplementedError
 
     def read(self, now_s: float, d_m: float) -> OperatorInput:
-        """Like a trained operator: on a stop, centre the stick and re-enable, then go on."""
         status = self._status
         zero = (0.0,) * len(AXES)
         if status is None or status.alarm:
@@ -106,25 +96,62 @@ class ScriptedDevice:
             return OperatorInput(zero, enable=pressed, estop=False)
         self._released_at = None
         if self._t0 is None:
-            self._t0 = now_s  # the scenario starts once the machine can move
+            self._t0 = now_s  # the script starts once the machine can move
         if status.slave_awaits_centre:
             self._resumed_at = None
             return OperatorInput(zero, enable=True, estop=False)
         if self._resumed_at is None:
             self._resumed_at = now_s
+        ramp = min(1.0, (now_s - self._resumed_at) / self.RESUME_RAMP_S)
+        return OperatorInput(tuple(ramp * y for y in self._sticks(now_s - self._t0, d_m)), enable=not self.done,
+                             estop=False)
+
+    def feedback(self, now_s: float, t_r: tuple[float, ...], status: LinkStatus) -> None:
+        self._status = status
+
+
+class ScriptedDevice(TrainedHand):
+    """The simulated operator on the glove axis, playing the paper's scenario; the other sticks
+    rest at centre, deadman held. ``wanted_object``: the object between the forks now."""
+
+    def __init__(self, steps: list[Step], cfg: OperatorConfig | None = None,
+                 repeat: Callable[[], list[Step]] | None = None, pause_s: tuple[float, float] = (1.0, 10.0),
+                 seed: int = 0) -> None:
+        """``repeat``: a fresh scenario each time one ends, after a pause drawn from ``pause_s``
+        (the soak's operator works the shift through); None: the scenario runs once."""
+        super().__init__()
+        self.steps = steps
+        self.cfg = cfg
+        self.op = ScriptedOperator([s.gesture for s in steps], cfg)
+        self.runs = 1
+        self._repeat, self._pause_s, self._rng = repeat, pause_s, random.Random(seed)
+        self._t_r = 0.0
+
+    @property
+    def step(self) -> Step:
+        return self.steps[min(self.op.index, len(self.steps) - 1)]
+
+    @property
+    def done(self) -> bool:
+        return self.op.done and self._repeat is None
+
+    @property
+    def wanted_object(self) -> str | None:
+        return self.step.object
+
+    def _sticks(self, t_s: float, d_m: float) -> tuple[float, ...]:
         if self.op.done and self._repeat is not None:
-            self._again(now_s)
-        y = self.op.command(now_s - self._t0, self._t_r, d_m)
-        y *= min(1.0, (now_s - self._resumed_at) / self.RESUME_RAMP_S)
+            self._again(t_s)
+            t_s = 0.0
         y_m = [0.0] * len(AXES)
-        y_m[GLOVE] = y
-        return OperatorInput(tuple(y_m), enable=not self.done, estop=False)
+        y_m[GLOVE] = self.op.command(t_s, self._t_r, d_m)
+        return tuple(y_m)
 
     def feedback(self, now_s: float, t_r: tuple[float, ...], status: LinkStatus) -> None:
         self._t_r = t_r[GLOVE]
         self._status = status
 
-    def _again(self, now_s: float) -> None:
+    def _again(self, t_s: float) -> None:
         """The next run of the scenario, after a pause with the stick at centre and the glove open."""
         from master.operator_sim import Hold
 
@@ -132,8 +159,32 @@ class ScriptedDevice:
         pause = Step(None, Hold("A", self._rng.uniform(*self._pause_s), label="pause"))
         self.steps = [pause, *steps]
         self.op = ScriptedOperator([s.gesture for s in self.steps], self.cfg)
-        self._t0 = now_s
+        self._t0 = (self._t0 or 0.0) + t_s
         self.runs += 1
+
+
+class WorkDevice(TrainedHand):
+    """The simulated operator on every stick, playing the work scenario (``master.work_script``)."""
+
+    def __init__(self, script: WorkScript | None = None) -> None:
+        super().__init__()
+        self.script = script or WorkScript()
+        self._t_r: tuple[float, ...] = (0.0,) * len(AXES)
+
+    @property
+    def done(self) -> bool:
+        return self.script.done
+
+    @property
+    def wanted_object(self) -> str | None:
+        return self.script.wanted_object
+
+    def _sticks(self, t_s: float, d_m: float) -> tuple[float, ...]:
+        return self.script.command(t_s, self._t_r)
+
+    def feedback(self, now_s: float, t_r: tuple[float, ...], status: LinkStatus) -> None:
+        self._t_r = t_r
+        self._status = status
 
 
 class LineDevice:

@@ -58,6 +58,13 @@ def _felt(t_r: float, op: OperatorConfig) -> bool:
     return abs(t_r) >= op.perception_threshold
 
 
+def hand_move(y_m: float, target: float, dt_s: float, op: OperatorConfig) -> float:
+    """The stick one step of ``dt_s`` closer to ``target`` (clipped to ±1): the hand's speed,
+    ``max_rate_per_s``, limits how fast the stick follows the intention."""
+    step = op.max_rate_per_s * max(0.0, dt_s)
+    return y_m + max(-step, min(step, max(-1.0, min(1.0, target)) - y_m))
+
+
 def _let_go(y0: float, since_s: float, op: OperatorConfig) -> float:
     return y0 * math.exp(-max(0.0, since_s) / op.spring_return_s)
 
@@ -226,9 +233,6 @@ class ScriptedOperator:
         return self._move(t_s, 0.0)
 
     def _move(self, t_s: float, target: float) -> float:
-        # The hand's speed limits how fast the stick can follow the intention.
-        step = self.cfg.max_rate_per_s * (0.0 if self._t_s is None else t_s - self._t_s)
+        self._y_m = hand_move(self._y_m, target, 0.0 if self._t_s is None else t_s - self._t_s, self.cfg)
         self._t_s = t_s
-        target = max(-1.0, min(1.0, target))
-        self._y_m += max(-step, min(step, target - self._y_m))
         return self._y_m

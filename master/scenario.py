@@ -191,11 +191,12 @@ def timeline_row(control: str, obj: str | None, phase: str, t_s: float, y_m: flo
             "object_class": sample.object_class.value}
 
 
-def write_timeline(path, rows: list[dict]) -> None:
+def write_timeline(path, rows: list[dict], columns: list[str] | None = None) -> None:
+    """The rows as CSV, floats to 6 significant digits; ``columns`` default the paper's."""
     import csv
 
     with open(path, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=TIMELINE_COLUMNS)
+        writer = csv.DictWriter(fh, fieldnames=columns or TIMELINE_COLUMNS)
         writer.writeheader()
         for row in rows:
             writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})

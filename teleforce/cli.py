@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 from pathlib import Path
@@ -98,11 +99,15 @@ def _cmd_experiment_work(args: argparse.Namespace) -> int:
     write_work(args.out, rows, summary, plots=not args.no_plots)
     print(f"wrote {args.out}/summary.json, timeline.csv" + ("" if args.no_plots else " and work.png")
           + f" (law: {config})")
+    _print_work(summary)
+    return 0
+
+
+def _print_work(summary: dict) -> None:
     print("free motion, largest T: " + ", ".join(f"{a} {t:g}" for a, t in summary["free_motion_max_T"].items()))
     for c in summary["contacts"]:
         print(f"{c['name']:7} {c['axis']:6} {'felt' if c['felt'] else 'NOT felt':9} |T_r| peak {c['t_r_peak']:.3f}, "
               f"f_s rose {c['f_s_rise_n'] / 1e3:.2f} kN")
-    return 0
 
 
 def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
@@ -138,8 +143,12 @@ def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
               f"; {written}")
     from_mapping(ControlLawConfig, law_table, "law")  # what we write must load back
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("# f_pre written by `teleforce calibrate f-pre` (free grasping experiment)\n"
-                        + dump_toml(data))
+    header = "# f_pre written by `teleforce calibrate f-pre` (free grasping experiment)\n"
+    if args.out.exists():  # an existing file's opening comment says what it is for: keep it
+        lines = args.out.read_text().splitlines(keepends=True)
+        kept = "".join(itertools.takewhile(lambda line: line.startswith("#"), lines))
+        header = kept or header
+    args.out.write_text(header + dump_toml(data))
     print(f"wrote {args.out}; use it with --config {args.out}")
     return 0
 
@@ -241,13 +250,22 @@ def _cmd_faults(args: argparse.Namespace) -> int:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from teleforce.demo import run_demo
+    from teleforce.launch import sigterm_interrupts
 
+    sigterm_interrupts()
+    config = args.config
+    if args.scenario == "work" and config is None:
+        from teleforce.experiments.work import AXES_CONFIG
+
+        config = AXES_CONFIG
     summary = run_demo(args.out, control=args.control, duration_s=args.duration, port=args.port,
-                       can_port=args.can_port, machine=args.machine, config=args.config, status=not args.quiet,
-                       http_port=args.http_port, plant=args.plant)
+                       can_port=args.can_port, machine=args.machine, config=config, status=not args.quiet,
+                       http_port=args.http_port, plant=args.plant, scenario=args.scenario)
     rtt = summary["rtt_ms"]
     print(f"wrote {args.out}/summary.json and timeline.csv (logs: {args.out}/*.log)")
-    for obj in ("concrete", "tyre", "foam", "foam_stepwise"):
+    if args.scenario == "work":
+        _print_work(summary["work"])
+    for obj in ("concrete", "tyre", "foam", "foam_stepwise") if args.scenario == "paper" else ():
         entry = summary[args.control][obj]
         felt = entry["felt_at"]
         where = (f"felt at {felt['t_s']:6.2f} s, closing {felt['compression_m']:.4f} m, D {felt['D']:.3f}"
@@ -411,6 +429,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR", help="output directory (default out/demo)")
     demo.add_argument("--control", choices=CONTROLS, default="improved",
                       help=f"control law (default improved; {CONTROL_HELP})")
+    demo.add_argument("--scenario", choices=("paper", "work"), default="paper",
+                      help="paper (default): the paper's grasping scenario on the glove; work: every stick, free "
+                           "motion, the glove pressed into the ground, the swing against the wall, the block "
+                           "lifted (per-axis laws from teleforce/experiments/axes.toml unless --config)")
     demo.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: the whole scenario)")
     demo.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table for the master")
     demo.add_argument("--port", type=int, default=7447, help="the slave's Zenoh TCP port on 127.0.0.1 (default 7447)")

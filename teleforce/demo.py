@@ -2,10 +2,11 @@
 
 They talk as on a real site: Zenoh between master and slave (the slave listening on
 tcp/127.0.0.1:7447), CAN between slave and machine (udp_multicast on loopback). The master's
-simulated operator plays the paper's grasping scenario in real time; a status line shows the
-link and the grasp live. At the end (or on Ctrl-C) all three are stopped and the run's results
-are written: summary.json and timeline.csv, in the offline experiment's format, and run.mcap,
-every message of the run (``teleforce record``), which ``teleforce replay`` checks.
+simulated operator plays the paper's grasping scenario in real time (or, ``scenario="work"``,
+the work scenario on every stick); a status line shows the link and the grasp live. At the end
+(or on Ctrl-C) all three are stopped and the run's results are written: summary.json and
+timeline.csv, in the offline experiment's format, and run.mcap, every message of the run
+(``teleforce record``), which ``teleforce replay`` checks.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import threading
 import time
 from pathlib import Path
 
+from common.axes import AXES
 from common.keys import Keys
 from common.messages import Event, LatencyReport, State
 from common.transport import ZenohConfig, open_session
@@ -28,7 +30,8 @@ from teleforce.launch import ENV, role_argv
 class _Watch:
     """What the status line shows, fed from Zenoh callbacks."""
 
-    def __init__(self) -> None:
+    def __init__(self, per_axis: bool = False) -> None:
+        self.per_axis = per_axis  # every axis's T_r (the work scenario), or the glove's grasp
         self.lock = threading.Lock()
         self.master: dict = {}
         self.safety = "?"
@@ -76,8 +79,11 @@ class _Watch:
         rtt_text = (f"RTT p50 {p50:.2f} ms p99 {p99:.2f} ms ({m.get('latency_level', '?')})"
                     if p50 is not None else "RTT -")
         safety_text = safety if not faults else f"{safety} ({', '.join(faults)})"
-        return (f"t {elapsed_s:5.1f} s | {rtt_text} | T_r {m.get('t_r_glove', 0.0):+.2f} k_tm {m.get('k_tm', 1)} "
-                f"{m.get('object_class', 'none'):12} | slave {safety_text}")
+        if self.per_axis:
+            feel = "T_r " + " ".join(f"{a[0]} {t:+.2f}" for a, t in zip(AXES, m.get("t_r", [0.0] * len(AXES))))
+        else:
+            feel = f"T_r {m.get('t_r_glove', 0.0):+.2f} k_tm {m.get('k_tm', 1)} {m.get('object_class', 'none'):12}"
+        return f"t {elapsed_s:5.1f} s | {rtt_text} | {feel} | slave {safety_text}"
 
 
 def _free_or_any(port: int) -> int:
@@ -95,13 +101,14 @@ def _free_or_any(port: int) -> int:
 
 def run_demo(out: Path, control: str = "improved", duration_s: float | None = None, port: int = 7447,
              can_port: int = 43113, machine: str = "ex5", config: Path | None = None, status: bool = True,
-             http_port: int = 8080, plant: Path | None = None) -> dict:
+             http_port: int = 8080, plant: Path | None = None, scenario: str = "paper") -> dict:
     out.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/127.0.0.1:{port}"
     common = ["--machine", machine, "--log-level", "INFO"]
     can = ["--can-port", str(can_port)]
     master_cmd = [*role_argv("master"), "--connect", endpoint, *common, "--control", control, "--record", str(out),
-                  "--exit-when-done", "--stats", str(out / "master-stats.json")]
+                  "--exit-when-done", "--stats", str(out / "master-stats.json"),
+                  "--operator", "work" if scenario == "work" else "scripted"]
     if duration_s is not None:
         master_cmd += ["--duration-s", str(duration_s)]
     if config is not None:
@@ -113,7 +120,7 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
     logs = {name: (out / f"{name}.log").open("w") for name in ("slave", "sim", "master", "record", "display")}
     http_port = _free_or_any(http_port)
     procs: dict[str, subprocess.Popen] = {}
-    watch = _Watch()
+    watch = _Watch(per_axis=scenario == "work")
     started = time.monotonic()
     interrupted = False
     try:
@@ -168,7 +175,8 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
             fh.close()
     if procs["master"].returncode not in (0, -signal.SIGINT):
         raise RuntimeError(f"the master exited with {procs['master'].returncode}; see {out / 'master.log'}")
-    return _summarise(out, control, failsafe_events, time.monotonic() - started, interrupted)
+    return _summarise(out, "work" if scenario == "work" else control, failsafe_events, time.monotonic() - started,
+                      interrupted)
 
 
 def _check_alive(procs: dict[str, subprocess.Popen], out: Path) -> None:
@@ -178,12 +186,12 @@ def _check_alive(procs: dict[str, subprocess.Popen], out: Path) -> None:
             raise RuntimeError(f"teleforce {name} exited early ({p.returncode}):\n{log}")
 
 
-def _summarise(out: Path, control: str, failsafe_events: int, wall_s: float, interrupted: bool) -> dict:
+def _summarise(out: Path, results: str, failsafe_events: int, wall_s: float, interrupted: bool) -> dict:
     recorded = json.loads((out / "master.json").read_text())
     master = recorded["master"]
     slave_path = out / "slave-stats.json"
     slave = json.loads(slave_path.read_text()) if slave_path.exists() else {}
-    summary = {control: recorded[control],
+    summary = {results: recorded[results],
                "rtt_ms": master.get("rtt_lifetime_ms", {}),
                "commands_sent": master["commands_sent"],
                "commands_applied": slave.get("commands_applied"),

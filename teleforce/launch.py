@@ -34,6 +34,18 @@ def niced(argv: list[str], nice: int) -> list[str]:
     return ["nice", "-n", str(nice), *argv]
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def sigterm_interrupts() -> None:
+    """SIGTERM (``kill``, systemd, a CI timeout) raised as KeyboardInterrupt, as Ctrl-C is: a
+    command that starts the roles as processes then stops them in its ``finally``, none left over."""
+    import signal
+
+    signal.signal(signal.SIGTERM, _interrupt)
+
+
 def role_argv(role: str, *args: str) -> list[str]:
     """``teleforce ROLE ARGS`` as a command line, niced as the role asks where permitted."""
     return niced([*CLI, role, *args], NICE.get(role, 0))

@@ -8,8 +8,10 @@ IPv4 group and port, confined to loopback.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import logging
+import os
 import signal
 import sys
 import threading
@@ -91,11 +93,28 @@ def _stop_on_signals() -> threading.Event:
 
 
 def _logging(args: argparse.Namespace, role: str) -> None:
+    """What every node process sets up first: its log, the interpreter's switch interval and the
+    allocator's arenas."""
     # A real-time loop shares the interpreter with Zenoh's callback threads: switch often so a
     # sample's arrival stamp is not held back by the 5 ms default switch interval.
     sys.setswitchinterval(0.0005)
+    _few_malloc_arenas()
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format=f"%(asctime)s {role} %(levelname)s %(message)s")
+
+
+def _few_malloc_arenas(arenas: int = 2) -> None:
+    """At most ``arenas`` glibc malloc arenas (the default allows 8 per core). Zenoh's threads
+    would each take one, and what a thread frees stays in its arena for that thread alone: after a
+    stall the backlog decoded at once raised each arena's high-water mark, and the slave's memory
+    grew with every freeze of the soak (35 freezes of 0.3 s: +4.2 MB; with two arenas +0.1 MB).
+    A MALLOC_ARENA_MAX in the environment wins; other C libraries are left as they are."""
+    if "MALLOC_ARENA_MAX" in os.environ:
+        return
+    try:
+        ctypes.CDLL(None).mallopt(-8, arenas)  # M_ARENA_MAX, glibc's malloc.h
+    except (OSError, AttributeError):
+        pass
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
@@ -159,6 +178,10 @@ def cmd_master(args: argparse.Namespace) -> int:
         from master.operator import LineDevice
 
         device = LineDevice(sys.stdin)
+    elif args.operator == "work":
+        from master.operator import WorkDevice
+
+        device = WorkDevice()
     elif args.operator == "evdev":
         from master.joystick_evdev import EvdevJoystick, open_device
 
@@ -255,9 +278,12 @@ def add_role_parsers(sub) -> None:
                     "the state is stale). --operator scripted is the simulated operator playing the paper's "
                     "grasping scenario.")
     master.add_argument("--id", default="master", help="this master's id (default master)")
-    master.add_argument("--operator", choices=("scripted", "lines", "sdl", "evdev"), default="scripted",
+    master.add_argument("--operator", choices=("scripted", "work", "lines", "sdl", "evdev"), default="scripted",
                         help="operator device: scripted (default), the simulated operator playing the paper's "
-                             "scenario; lines, sticks and switches as lines on stdin: 'stick Y', 'axes G S B A', "
+                             "scenario; work, a simulated operator on every stick playing the work scenario "
+                             "(free motion, the ground, the wall, the block lifted; give the per-axis laws with "
+                             "--config, e.g. teleforce/experiments/axes.toml); lines, sticks and switches as "
+                             "lines on stdin: 'stick Y', 'axes G S B A', "
                              "'enable 0|1', 'estop 0|1', 'quit'; sdl, a force-feedback joystick through SDL2 "
                              "(mapping in the config's [joystick] table), a plain gamepad rumbling instead; evdev, a Linux "
                              "force-feedback stick through /dev/input (FF_CONSTANT and FF_SPRING)")

@@ -47,12 +47,16 @@ def test_the_gloves_threshold_on_the_arm_reacts_in_free_motion(arm):
 
 
 def test_cli_writes_the_axis_table_the_law_reads(tmp_path):
+    """The fit replaces the threshold; the file's opening comment, its other keys and the axis's
+    readings (here the noticeable torque, from --config) are kept."""
     out = tmp_path / "host.toml"
-    out.write_text('[law]\nmode = "conventional"\n')
+    out.write_text('# the station at bay 3\n[law]\nmode = "conventional"\n[law.swing]\nnoticeable_torque = true\n')
     proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "calibrate", "f-pre", "--axis", "swing",
-                           "--out", str(out)], capture_output=True, text=True, timeout=300)
+                           "--config", str(out), "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
+    assert out.read_text().startswith("# the station at bay 3\n")
     law = from_mapping(ControlLawConfig, load_toml(out)["law"])
     assert law.mode == "conventional" and law.f_pre == ControlLawConfig().f_pre  # the rest is kept
     assert law.swing.enabled and law.swing.f_pre.expand_n[2] > 0.0 > law.swing.f_pre.contract_n[2]
+    assert law.swing.noticeable_torque and not law.swing.variable_gain
     assert not law.boom.enabled and "swing:" in proc.stdout and "[law.swing]" in proc.stdout

@@ -37,11 +37,28 @@ def test_the_ground_and_the_wall_are_felt_on_their_axes(work):
     assert contacts["ground"]["felt"] and contacts["wall"]["felt"], contacts
 
 
-@pytest.mark.xfail(strict=True, reason="the boom's threshold sits 4.4 kN above its friction, raised to cover the "
-                                       "inertial force at the start of a move; the 25 kg block adds 1.5 kN")
 def test_a_lifted_block_is_felt_as_its_load(work):
-    _, summary = work
+    """Lifted without a load the boom's T stays 0; with the block gripped and off the ground its
+    weight takes f_s past the threshold, and the noticeable torque (the shipped reading) makes it felt."""
+    rows, summary = work
     assert {c["name"]: c for c in summary["contacts"]}["block"]["felt"]
+    free = [r for r in rows if r["label"] == "lifting, no load"]
+    lifted = [r for r in rows if r["label"] == "lifting the block" and r["payload_kg"] > 0.0]
+    assert free and all(r["boom_T"] == 0.0 for r in free)
+    assert len(lifted) > 50 and max(abs(r["boom_T_r"]) for r in lifted) >= summary["perception_threshold"]
+
+
+def test_without_the_noticeable_torque_the_block_is_not_felt():
+    """The other reading (the law's default): Eq. 2 alone scales the block's 1.6 kN by the
+    cylinder's 26 kN range, far below what an operator feels; the ground and the wall saturate."""
+    table = load_toml(AXES_CONFIG)["law"]
+    for axis in ("swing", "boom", "arm"):
+        table[axis]["noticeable_torque"] = False
+    _, summary = run_work(from_mapping(ControlLawConfig, table, "law"))
+    contacts = {c["name"]: c for c in summary["contacts"]}
+    assert not contacts["block"]["felt"] and contacts["block"]["t_r_peak"] < 0.05, contacts
+    assert contacts["ground"]["felt"] and contacts["wall"]["felt"]
+    assert summary["free_motion_max_T"] == {"glove": 0.0, "swing": 0.0, "boom": 0.0, "arm": 0.0}
 
 
 def test_pressing_into_the_ground_the_boom_torque_comes_with_the_ground_force(work):

@@ -31,6 +31,7 @@ import numpy as np
 from common.axes import ARM, AXES, BOOM, GLOVE, SWING
 from common.kinematics import BoomArm, gravity_basis
 from common.law_config import AxisLaw, ControlLawConfig, FPreCurve
+from master.operator_sim import OperatorConfig, hand_move
 from slave.sim.machine import MachineConfig
 from slave.sim.plant import default_plant
 from teleforce.loop import ClosedLoop, LoopConfig
@@ -39,6 +40,8 @@ SPEEDS = (0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)  # stick comma
 POSE_FRACTIONS = (0.1, 0.3, 0.5, 0.7, 0.9)  # of the other axes' strokes
 SPAN = (0.3, 0.7)  # the swept axis moves between these fractions of its stroke, clear of the stops
 SETTLE_S = 0.5
+REST_CYCLES = 80  # 0.8 s: the stick back to centre at the hand's speed, then still
+HAND = OperatorConfig()  # the stick moves at the hand's speed (the scripted operator's), never in steps
 MARGIN_N = 100.0  # above the largest excess seen: room for sensor noise the runs have not seen
 
 
@@ -92,13 +95,15 @@ def _runs(axis: int, law: ControlLawConfig, plant: MachineConfig, seed: int, cur
           model: AxisLaw | None):
     """Every pose, every speed both ways: yields (loop, cycle, steady) per control cycle."""
     stroke = plant.cylinders[axis].geometry.stroke_m
+    dt = LoopConfig().period_s
     lo, hi = SPAN[0] * stroke, SPAN[1] * stroke
     master = None if model is None else replace(law, **{AXES[axis]: model})  # the law the master would run
     for k, pose in enumerate(poses(axis, plant)):
         loop = ClosedLoop(LoopConfig(law=law, seed=seed * 101 + k, machine=replace(plant, initial_stroke_m=pose),
                                      axis=axis, f_pre=curve))
+        stick = 0.0
         for level in SPEEDS:
-            for y_m, done in ((level, lambda y: y >= hi), (-level, lambda y: y <= lo)):
+            for target, done in ((level, lambda y: y >= hi), (-level, lambda y: y <= lo)):
                 started = loop.t_s
                 while True:
                     sensed = loop.sense()
@@ -106,10 +111,12 @@ def _runs(axis: int, law: ControlLawConfig, plant: MachineConfig, seed: int, cur
                         break
                     if master is not None:  # the master's view: gravity off f_s
                         sensed = (sensed[0], sensed[1], master.work_force_n(axis, sensed[2], loop.strokes), sensed[3])
-                    cycle = loop.step(y_m, sensed)
+                    stick = hand_move(stick, target, dt, HAND)
+                    cycle = loop.step(stick, sensed)
                     yield loop, cycle, loop.t_s - started > SETTLE_S
-                for _ in range(30):  # a moment at rest before turning
-                    loop.step(0.0, loop.sense())
+                for _ in range(REST_CYCLES):  # the stick back to centre, a moment at rest before turning
+                    stick = hand_move(stick, 0.0, dt, HAND)
+                    loop.step(stick, loop.sense())
 
 
 def sweep(axis: int, law: ControlLawConfig, plant: MachineConfig, seed: int = 0):
@@ -187,8 +194,10 @@ def calibrate_axis(axis: int, law: ControlLawConfig, plant: MachineConfig | None
     law = axis_law(law, plant, axis)
     v, f, yb, ya = sweep(axis, law, plant, seed)
     fitted, (q_boom, q_arm), rms = fit(axis, law.linkage, v, f, yb, ya, gravity)
-    result = AxisLaw(enabled=True, f_pre=fitted, f_e_max_n=law.f_e_max_n, f_c_max_n=law.f_c_max_n, gravity=gravity,
-                     q_boom_kgm=q_boom, q_arm_kgm=q_arm)
+    # The fit measures the threshold; the axis's readings (noticeable torque, variable gain) are
+    # choices, kept as ``law`` has them.
+    result = replace(law.axis_law(axis), enabled=True, f_pre=fitted, f_e_max_n=law.f_e_max_n,
+                     f_c_max_n=law.f_c_max_n, gravity=gravity, q_boom_kgm=q_boom, q_arm_kgm=q_arm)
     use_model = result if gravity == "compensated" and axis in (BOOM, ARM) else None
     curve, trips = fitted, []
     for _ in range(max_iterations):

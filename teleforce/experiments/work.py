@@ -3,30 +3,20 @@
 One loop runs what the deployment runs on every axis: the machine, the slave's estimators and
 velocity servos, and the master's reaction law on the glove and on each of swing, boom and arm
 whose law is enabled, with the linkage's gravity for the measured pose taken off f_s
-(``AxisLaw.gravity_n``). A scripted operator works through:
-
-1. free motion through the workspace: swing, boom and arm each swept back and forth;
-2. pressing the glove into the ground (boom down, then held down);
-3. swinging into the wall (swing out, then held against it);
-4. lifting without a load (boom up and down), then gripping the concrete block and lifting it.
-
-``summary.json``: ``free_motion_max_T`` (per axis, the largest T while nothing is touched: the
-sweeps and the free lift) and ``contacts``, one entry per contact with its axis, whether its T_r
-reached the operator's perception threshold (``felt``), the peak |T_r| and how far f_s (gravity
-taken off) rose from the phase's start.
+(``ControlLawConfig.work_force_n``). The operator plays ``master.work_script``'s scenario, the
+one the live master plays with ``--operator work``; ``summary.json`` is its ``summarise``.
 """
 
 from __future__ import annotations
 
 import json
-import math
-from dataclasses import dataclass
 from pathlib import Path
 
 from common.axes import ARM, AXES, BOOM, GLOVE, SWING
 from common.law_config import ControlLawConfig
-from master.operator_sim import OperatorConfig
 from master.reaction import AxisReaction
+from master.scenario import write_timeline
+from master.work_script import WorkScript, summarise, timeline_row
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
 from slave.sim.machine import MachineConfig, SimulatedMachine
 from slave.sim.plant import default_plant
@@ -34,53 +24,6 @@ from slave.sim.plant import default_plant
 PERIOD_S = 0.01
 # swing, boom and arm's laws for the default plant, as `teleforce calibrate f-pre --axis` wrote them
 AXES_CONFIG = Path(__file__).with_name("axes.toml")
-
-
-@dataclass(frozen=True, slots=True)
-class Segment:
-    """The sticks held at ``y_m`` (per axis) for ``duration_s``, or until ``until`` says so."""
-
-    phase: str  # free, ground, wall, lift, block
-    label: str
-    y_m: tuple[float, float, float, float]
-    duration_s: float
-    until: str = ""  # "felt:<axis>": stop early once that axis's T_r is felt
-
-
-def _sweep(axis: int, amplitude: float, period_s: float) -> list[Segment]:
-    """A sine sweep as steps of 0.1 s (the operator's hand, coarsely)."""
-    out = []
-    n = int(period_s / 0.1)
-    for k in range(n):
-        y = [0.0] * 4
-        y[axis] = amplitude * math.sin(2.0 * math.pi * (k + 0.5) / n)
-        out.append(Segment("free", f"{AXES[axis]} free motion", tuple(y), 0.1))
-    return out
-
-
-def _axes(**kw: float) -> tuple[float, float, float, float]:
-    return tuple(kw.get(a, 0.0) for a in AXES)  # type: ignore[return-value]
-
-
-def work_scenario() -> list[Segment]:
-    rest = Segment("rest", "rest", _axes(), 1.0)
-    segments = [rest]
-    for axis in (SWING, BOOM, ARM):
-        segments += _sweep(axis, 0.6, 4.0) + [rest]
-    segments += [Segment("ground", "boom down to the ground", _axes(boom=-0.5), 8.0, until=f"felt:{BOOM}"),
-                 Segment("ground", "pressing into the ground", _axes(boom=-0.3), 1.5),
-                 Segment("rest", "boom back up", _axes(boom=0.5), 2.5), rest,
-                 Segment("wall", "swing out to the wall", _axes(swing=0.5), 8.0, until=f"felt:{SWING}"),
-                 Segment("wall", "pushing against the wall", _axes(swing=0.3), 1.5),
-                 Segment("rest", "swing back", _axes(swing=-0.5), 2.0), rest,
-                 Segment("free", "lifting, no load", _axes(boom=0.4), 2.0),
-                 Segment("free", "lowering, no load", _axes(boom=-0.4), 2.0), rest,
-                 Segment("grip", "closing on the block", _axes(glove=0.6), 8.0, until=f"felt:{GLOVE}"),
-                 Segment("grip", "squeezing the block", _axes(glove=0.3), 1.0),
-                 Segment("block", "lifting the block", _axes(glove=0.3, boom=0.4), 2.0),
-                 Segment("block", "holding it up", _axes(glove=0.3), 1.0),
-                 Segment("rest", "setting it down", _axes(glove=0.3, boom=-0.4), 2.0)]
-    return segments
 
 
 class WorkLoop:
@@ -104,7 +47,7 @@ class WorkLoop:
         ydot = [est.update(float(y), PERIOD_S) for est, y in zip(self.estimators, stroke)]
         strokes = [float(y) for y in stroke]
         d = self.machine.cfg.linkage.finger_distance_m(strokes[GLOVE])
-        row = {"t_s": round(self.t_s, 3)}
+        f_work, gains = [], []
         for axis, cyl in enumerate(self.machine.cfg.cylinders):
             f_s = self.law.work_force_n(axis, cyl.geometry.driving_force_n(float(p_c[axis]), float(p_r[axis])),
                                         strokes)
@@ -114,9 +57,9 @@ class WorkLoop:
                 self.t_r[axis], gain = s.t_r, s.gain
             else:
                 self.t_r[axis], gain = 0.0, 0.0
-            name = AXES[axis]
-            row.update({f"{name}_y_m": y_m[axis], f"{name}_y_s_m": strokes[axis], f"{name}_ydot_mps": ydot[axis],
-                        f"{name}_f_s_n": f_s, f"{name}_T": gain, f"{name}_T_r": self.t_r[axis]})
+            f_work.append(f_s)
+            gains.append(gain)
+        row = timeline_row(self.t_s, y_m, strokes, ydot, f_work, gains, self.t_r)
         row.update(ground_n=self.machine.ground_normal_n, payload_kg=self.machine.payload_kg)
         self.machine.command([servo.update(y, v, PERIOD_S) for servo, y, v in zip(self.servos, y_m, ydot)])
         self.machine.advance(PERIOD_S)
@@ -127,52 +70,24 @@ class WorkLoop:
 def run_work(law: ControlLawConfig, plant: MachineConfig | None = None, seed: int = 0) -> tuple[list[dict], dict]:
     plant = plant or default_plant()
     loop = WorkLoop(law, plant, seed)
-    felt_at = OperatorConfig().perception_threshold
+    script = WorkScript()
     rows: list[dict] = []
-    for k, seg in enumerate(work_scenario()):
-        if seg.phase == "grip" and loop.machine.object is None:
+    while not script.done:
+        sticks = script.command(loop.t_s, loop.t_r)
+        if script.wanted_object == "concrete" and loop.machine.object is None:
             loop.machine.place_object(plant.concrete)
-        started = loop.t_s
-        while loop.t_s - started < seg.duration_s - 1e-9:
-            row = loop.cycle(seg.y_m)
-            row.update(segment=k, phase=seg.phase, label=seg.label)
-            rows.append(row)
-            if seg.until.startswith("felt:") and abs(loop.t_r[int(seg.until[5:])]) >= felt_at:
-                break
-    return rows, summarise(rows, law, felt_at)
-
-
-CONTACTS = (("ground", "ground", BOOM), ("wall", "wall", SWING), ("block", "block", BOOM))
-
-
-def summarise(rows: list[dict], law: ControlLawConfig, felt_at: float) -> dict:
-    free = [r for r in rows if r["phase"] == "free"]
-    out = {"free_motion_max_T": {a: round(max((r[f"{a}_T"] for r in free), default=0.0), 4) for a in AXES},
-           "perception_threshold": felt_at,
-           "axes_enabled": [a for i, a in enumerate(AXES) if i == GLOVE or law.axis_law(i).enabled]}
-    contacts = []
-    for name, phase, axis in CONTACTS:
-        seg = [r for r in rows if r["phase"] == phase]
-        if not seg:
-            continue
-        a = AXES[axis]
-        peak = max(abs(r[f"{a}_T_r"]) for r in seg)
-        rise = max(abs(r[f"{a}_f_s_n"] - seg[0][f"{a}_f_s_n"]) for r in seg)
-        contacts.append({"name": name, "axis": a, "felt": peak >= felt_at, "t_r_peak": round(peak, 4),
-                         "f_s_rise_n": round(rise, 1)})
-    out["contacts"] = contacts
-    return out
+        seg = script.segment
+        row = loop.cycle(sticks)
+        row.update(segment=script.index, phase=seg.phase, label=seg.label)
+        rows.append(row)
+    enabled = [a for i, a in enumerate(AXES) if i == GLOVE or law.axis_law(i).enabled]
+    return rows, summarise(rows, enabled, script.cfg.perception_threshold)
 
 
 def write_work(out: Path, rows: list[dict], summary: dict, plots: bool = True) -> None:
-    import csv
-
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    with (out / "timeline.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_timeline(out / "timeline.csv", rows, list(rows[0]))
     if plots:
         import matplotlib
 

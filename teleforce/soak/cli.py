@@ -45,6 +45,7 @@ def add_parsers(sub) -> None:
 def _cmd(args: argparse.Namespace) -> int:
     from common.keys import Keys
     from teleforce.soak.report import checks_failed, summarise
+    from teleforce.launch import sigterm_interrupts
     from teleforce.soak.run import SoakConfig, parse_duration, run_soak
 
     try:
@@ -59,6 +60,7 @@ def _cmd(args: argparse.Namespace) -> int:
     cfg = SoakConfig(duration_s, args.chaos, args.seed, chaos_every_s=args.chaos_every_s, warmup_s=warmup,
                      window_s=args.window_s, port=args.port, can_port=args.can_port, http_port=args.http_port,
                      split_mb=args.split_mb, kill_recorder_at_s=args.kill_recorder_at_s)
+    sigterm_interrupts()
     raw = run_soak(args.out, cfg, progress=_progress)
     sys.stderr.write("\n")
     summary = summarise(raw, args.out, Keys(cfg.machine).state)
