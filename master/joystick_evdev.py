@@ -3,13 +3,15 @@
 Reads ABS axes and buttons from ``/dev/input/event*`` and drives the stick's motors with the
 kernel's force-feedback interface: one FF_CONSTANT effect per mapped axis, re-uploaded every
 cycle with a level from T_r (±1 = the device's full ±32767), and an FF_SPRING effect for the
-centring spring. The device object is injected (``open_device`` gives the real one), so the
-effect parameters can be checked against ``FakeEvdevDevice`` where no device exists.
+centring spring. One event device carries both sticks (a gamepad), or each stick is its own
+(two joysticks): ``EvdevConfig.pattern`` places the cylinders on them (``master.sticks``). The
+device objects are injected (``open_device`` gives the real one), so the effect parameters can
+be checked against ``FakeEvdevDevice`` where no device exists.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import evdev
 from evdev import ecodes, ff
@@ -17,6 +19,7 @@ from evdev import ecodes, ff
 from common.axes import AXES
 from common.config import require
 from master.operator import LinkStatus, OperatorInput
+from master.sticks import placements
 
 FULL = 32767
 DIRECTION = {0: 0x4000, 1: 0x0000}  # evdev directions: 0x4000 points along x (left/right), 0 along y
@@ -26,30 +29,53 @@ DIRECTION = {0: 0x4000, 1: 0x0000}  # evdev directions: 0x4000 points along x (l
 class EvdevAxis:
     code: int  # ABS_* code
     inverted: bool = False
+    device: int = 0  # 0: the first event device; 1: the second (the right stick as its own joystick)
+
+
+# a stick's (x, y) ABS codes: both sticks on one device (a gamepad), or each stick its own
+ONE_DEVICE = ((ecodes.ABS_X, ecodes.ABS_Y), (ecodes.ABS_RX, ecodes.ABS_RY))
+OWN_DEVICE = (ecodes.ABS_X, ecodes.ABS_Y)
+X_CODES = {ecodes.ABS_X, ecodes.ABS_RX, ecodes.ABS_HAT0X}  # side to side: the motor pushes along x
 
 
 @dataclass(frozen=True, slots=True)
 class EvdevConfig:
-    axes: tuple[EvdevAxis, ...] = field(default_factory=lambda: (
-        EvdevAxis(ecodes.ABS_Y, True), EvdevAxis(ecodes.ABS_X), EvdevAxis(ecodes.ABS_RZ, True),
-        EvdevAxis(ecodes.ABS_THROTTLE)))
+    """``pattern`` places the cylinders on the two sticks (``master.sticks``); ``axes``, one
+    ``EvdevAxis`` per cylinder, replaces it for any other device. Buttons are the first device's."""
+
+    pattern: str = "iso"
+    axes: tuple[EvdevAxis, ...] = ()
     dead_zone: float = 0.05
     enable_button: int = ecodes.BTN_TRIGGER
     estop_button: int = ecodes.BTN_THUMB
     spring_coefficient: int = 16000
 
     def __post_init__(self) -> None:
-        require(len(self.axes) == len(AXES), f"map one ABS axis to each of {', '.join(AXES)}")
+        placements(self.pattern)
+        require(len(self.axes) in (0, len(AXES)), f"map one ABS axis to each of {', '.join(AXES)}")
         require(0.0 <= self.dead_zone < 0.5, "dead_zone must lie in [0, 0.5)")
+
+    def mapping(self, devices: int) -> tuple[EvdevAxis, ...]:
+        """Per cylinder, its device and ABS code, for one event device or two."""
+        require(devices in (1, 2), "one event device (both sticks) or two (one per stick)")
+        if self.axes:
+            require(all(a.device < devices for a in self.axes), "an axis on device 1 needs a second event device")
+            return self.axes
+        out = []
+        for p in placements(self.pattern):
+            k = 0 if p.axis == "x" else 1
+            code = ONE_DEVICE[p.stick][k] if devices == 1 else OWN_DEVICE[k]
+            out.append(EvdevAxis(code, p.inverted, 0 if devices == 1 else p.stick))
+        return tuple(out)
 
 
 def open_device(path: str) -> evdev.InputDevice:
     return evdev.InputDevice(path)
 
 
-def constant_effect(level: int, axis_index: int, effect_id: int = -1) -> ff.Effect:
-    """The FF_CONSTANT effect for one axis at ``level`` (−32767..32767), infinite length."""
-    return ff.Effect(ecodes.FF_CONSTANT, effect_id, DIRECTION[axis_index % 2], ff.Trigger(0, 0),
+def constant_effect(level: int, code: int, effect_id: int = -1) -> ff.Effect:
+    """The FF_CONSTANT effect along the ABS axis ``code`` at ``level`` (−32767..32767), infinite length."""
+    return ff.Effect(ecodes.FF_CONSTANT, effect_id, DIRECTION[0 if code in X_CODES else 1], ff.Trigger(0, 0),
                      ff.Replay(0, 0), ff.EffectType(ff_constant_effect=ff.Constant(max(-FULL, min(FULL, level)),
                                                                                    ff.Envelope(0, 0, 0, 0))))
 
@@ -61,61 +87,64 @@ def spring_effect(coefficient: int) -> ff.Effect:
 
 
 class EvdevJoystick:
-    """An ``OperatorDevice`` on an evdev joystick with force feedback."""
+    """An ``OperatorDevice`` on one evdev joystick or two (one per stick) with force feedback."""
 
-    def __init__(self, device, cfg: EvdevConfig | None = None) -> None:
-        self.dev = device
+    def __init__(self, devices, cfg: EvdevConfig | None = None) -> None:
+        self.devs = tuple(devices)
         self.cfg = cfg or EvdevConfig()
+        self._map = self.cfg.mapping(len(self.devs))
         self.unplugged = False
-        self._ranges = {a.code: device.absinfo(a.code) for a in self.cfg.axes}
-        self._effects: dict[int, int] = {}
-        spring = device.upload_effect(spring_effect(self.cfg.spring_coefficient))
-        device.write(ecodes.EV_FF, spring, 1)
+        self._ranges = {(a.device, a.code): self.devs[a.device].absinfo(a.code) for a in self._map}
+        self._effects: dict[int, int] = {}  # per cylinder: its constant effect on its device
+        for dev in self.devs:
+            dev.write(ecodes.EV_FF, dev.upload_effect(spring_effect(self.cfg.spring_coefficient)), 1)
 
     @property
     def done(self) -> bool:
         return False
 
-    def _normalise(self, code: int, value: int) -> float:
-        info = self._ranges[code]
+    def _normalise(self, a: EvdevAxis, value: int) -> float:
+        info = self._ranges[(a.device, a.code)]
         mid, half = (info.max + info.min) / 2.0, (info.max - info.min) / 2.0
         return max(-1.0, min(1.0, (value - mid) / half)) if half > 0 else 0.0
 
     def read(self, now_s: float, d_m: float) -> OperatorInput:
         try:
-            keys = set(self.dev.active_keys())
-            values = [self.dev.absinfo(a.code).value for a in self.cfg.axes]
-        except OSError:  # the device is gone: ENODEV
+            keys = set(self.devs[0].active_keys())
+            values = [self.devs[a.device].absinfo(a.code).value for a in self._map]
+        except OSError:  # a device is gone: ENODEV
             self.unplugged = True
             return OperatorInput((0.0,) * len(AXES), enable=False, estop=False)
         y = []
-        for a, raw in zip(self.cfg.axes, values):
-            v = self._normalise(a.code, raw)
+        for a, raw in zip(self._map, values):
+            v = self._normalise(a, raw)
             v = -v if a.inverted else v
             dz = self.cfg.dead_zone
             y.append(0.0 if abs(v) < dz else (v - dz * (1 if v > 0 else -1)) / (1.0 - dz))
         return OperatorInput(tuple(y), enable=self.cfg.enable_button in keys, estop=self.cfg.estop_button in keys)
 
     def feedback(self, now_s: float, t_r: tuple[float, ...], status: LinkStatus) -> None:
+        """Each cylinder's torque on the motor of the stick axis it is on; none when stale."""
         if self.unplugged:
             return
         stale = bool(status.alarm)
-        for i, (a, t) in enumerate(zip(self.cfg.axes, t_r)):
+        for i, (a, t) in enumerate(zip(self._map, t_r)):
             level = 0 if stale else int(round(max(-1.0, min(1.0, t)) * FULL))
-            effect = constant_effect(-level if a.inverted else level, i, self._effects.get(i, -1))
+            dev = self.devs[a.device]
+            effect = constant_effect(-level if a.inverted else level, a.code, self._effects.get(i, -1))
             try:
-                effect_id = self.dev.upload_effect(effect)
+                effect_id = dev.upload_effect(effect)
                 if i not in self._effects:
-                    self.dev.write(ecodes.EV_FF, effect_id, 1)
+                    dev.write(ecodes.EV_FF, effect_id, 1)
                 self._effects[i] = effect_id
             except OSError:
                 self.unplugged = True
                 return
 
     def close(self) -> None:
-        for effect_id in self._effects.values():
+        for i, effect_id in self._effects.items():
             try:
-                self.dev.erase_effect(effect_id)
+                self.devs[self._map[i].device].erase_effect(effect_id)
             except OSError:
                 pass
 

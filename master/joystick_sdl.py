@@ -25,6 +25,7 @@ import sdl2  # noqa: E402
 from common.axes import AXES  # noqa: E402
 from common.config import require  # noqa: E402
 from master.operator import LinkStatus, OperatorInput  # noqa: E402
+from master.sticks import placements  # noqa: E402
 
 FULL = 32767
 
@@ -33,23 +34,49 @@ FULL = 32767
 class AxisMap:
     device_axis: int  # SDL axis index
     inverted: bool = False
+    device: int = 0  # 0: the device at device_index; 1: the one at right_device_index
 
 
 @dataclass(frozen=True, slots=True)
 class JoystickConfig:
-    """Which device axis drives which cylinder (glove, swing, boom, arm), and the buttons."""
+    """Which device axis drives which cylinder (glove, swing, boom, arm), and the buttons.
+
+    ``pattern`` places the cylinders on the two sticks (``master.sticks``: ``iso`` by default,
+    or ``paper``); both sticks on the device at ``device_index`` (a gamepad: left stick axes 0/1,
+    right 2/3), or the right stick its own joystick at ``right_device_index``. ``axes``, one
+    ``AxisMap`` per cylinder, replaces the pattern for any other device. Buttons are the first
+    device's.
+    """
 
     device_index: int = 0
-    axes: tuple[AxisMap, ...] = field(default_factory=lambda: (AxisMap(1, True), AxisMap(0), AxisMap(3, True),
-                                                               AxisMap(2)))
+    right_device_index: int | None = None
+    pattern: str = "iso"
+    axes: tuple[AxisMap, ...] = ()
     dead_zone: float = 0.05
     enable_button: int = 0  # the deadman: held to move
     estop_button: int = 1
     spring_coefficient: int = 16000  # centring spring strength, SDL units
 
     def __post_init__(self) -> None:
-        require(len(self.axes) == len(AXES), f"map one device axis to each of {', '.join(AXES)}")
+        placements(self.pattern)
+        require(len(self.axes) in (0, len(AXES)), f"map one device axis to each of {', '.join(AXES)}")
         require(0.0 <= self.dead_zone < 0.5, "dead_zone must lie in [0, 0.5)")
+        require(self.right_device_index is not None or all(m.device == 0 for m in self.axes),
+                "an axis on device 1 needs right_device_index")
+
+    @property
+    def mapping(self) -> tuple[AxisMap, ...]:
+        """Per cylinder, its device and axis: ``axes`` if given, else the pattern's."""
+        if self.axes:
+            return self.axes
+        one = self.right_device_index is None
+        return tuple(AxisMap(axis, p.inverted, device) for p in placements(self.pattern)
+                     for device, axis in (p.device_axis(one),))
+
+    @property
+    def devices(self) -> tuple[int, ...]:
+        return (self.device_index,) if self.right_device_index is None else (self.device_index,
+                                                                              self.right_device_index)
 
 
 class Haptics(Protocol):
@@ -137,22 +164,30 @@ def _init() -> None:
 
 
 class SdlJoystick:
-    """An ``OperatorDevice`` on an SDL joystick, with force feedback through ``haptics``."""
+    """An ``OperatorDevice`` on one SDL joystick or two (one per stick), with force feedback
+    through ``haptics`` (one per device)."""
 
-    def __init__(self, cfg: JoystickConfig | None = None, haptics: Haptics | None = None) -> None:
+    def __init__(self, cfg: JoystickConfig | None = None, haptics: tuple[Haptics, ...] | None = None) -> None:
         _init()
         self.cfg = cfg or JoystickConfig()
-        if sdl2.SDL_NumJoysticks() <= self.cfg.device_index:
-            raise RuntimeError(f"no joystick at index {self.cfg.device_index} ({sdl2.SDL_NumJoysticks()} found)")
-        self._js = sdl2.SDL_JoystickOpen(self.cfg.device_index)
-        self.name = (sdl2.SDL_JoystickName(self._js) or b"?").decode(errors="replace")
+        self._map = self.cfg.mapping
+        found = sdl2.SDL_NumJoysticks()
+        for index in self.cfg.devices:
+            if found <= index:
+                raise RuntimeError(f"no joystick at index {index} ({found} found)")
+        self._js = [sdl2.SDL_JoystickOpen(index) for index in self.cfg.devices]
+        self.name = " + ".join((sdl2.SDL_JoystickName(js) or b"?").decode(errors="replace") for js in self._js)
         self.force_feedback = True
         if haptics is None:
-            try:
-                haptics = SdlHaptics(self._js, len(AXES), self.cfg.spring_coefficient)
-            except RuntimeError:
-                haptics, self.force_feedback = RumbleHaptics(self._js), False  # a gamepad: rumble only
-        self.haptics = haptics
+            made = []
+            for js in self._js:
+                try:
+                    made.append(SdlHaptics(js, 2 if len(self._js) > 1 else len(AXES), self.cfg.spring_coefficient))
+                except RuntimeError:
+                    made.append(RumbleHaptics(js))  # a gamepad: rumble only
+                    self.force_feedback = False
+            haptics = tuple(made)
+        self.haptics = tuple(haptics)
         self.unplugged = False
 
     @property
@@ -161,31 +196,34 @@ class SdlJoystick:
 
     def read(self, now_s: float, d_m: float) -> OperatorInput:
         sdl2.SDL_JoystickUpdate()
-        if not sdl2.SDL_JoystickGetAttached(self._js):
+        if not all(sdl2.SDL_JoystickGetAttached(js) for js in self._js):
             self.unplugged = True
             return OperatorInput((0.0,) * len(AXES), enable=False, estop=False)  # unplugged: stop
         y = []
-        for m in self.cfg.axes:
-            v = sdl2.SDL_JoystickGetAxis(self._js, m.device_axis) / FULL
+        for m in self._map:
+            v = sdl2.SDL_JoystickGetAxis(self._js[m.device], m.device_axis) / FULL
             v = max(-1.0, min(1.0, -v if m.inverted else v))
             dz = self.cfg.dead_zone
             y.append(0.0 if abs(v) < dz else (v - dz * (1 if v > 0 else -1)) / (1.0 - dz))
-        button = lambda i: bool(sdl2.SDL_JoystickGetButton(self._js, i))  # noqa: E731
+        button = lambda i: bool(sdl2.SDL_JoystickGetButton(self._js[0], i))  # noqa: E731
         return OperatorInput(tuple(y), enable=button(self.cfg.enable_button), estop=button(self.cfg.estop_button))
 
     def button_pressed(self, button: int) -> bool:
-        return bool(sdl2.SDL_JoystickGetButton(self._js, button))
+        return bool(sdl2.SDL_JoystickGetButton(self._js[0], button))
 
     def feedback(self, now_s: float, t_r: tuple[float, ...], status: LinkStatus) -> None:
-        """Constant force per mapped axis from T_r; none when the state is stale or the stick is gone."""
+        """Constant force per mapped axis from T_r, on the stick that axis is on; none when the
+        state is stale or a stick is gone."""
         stale = bool(status.alarm) or self.unplugged
-        for m, t in zip(self.cfg.axes, t_r):
+        for m, t in zip(self._map, t_r):
             level = 0 if stale else int(round(max(-1.0, min(1.0, t)) * FULL))
-            self.haptics.set_constant(m.device_axis, -level if m.inverted else level)
+            self.haptics[m.device].set_constant(m.device_axis, -level if m.inverted else level)
 
     def close(self) -> None:
-        self.haptics.close()
-        sdl2.SDL_JoystickClose(self._js)
+        for haptics in self.haptics:
+            haptics.close()
+        for js in self._js:
+            sdl2.SDL_JoystickClose(js)
 
 
 def attach_virtual(n_axes: int = 4, n_buttons: int = 4) -> int:

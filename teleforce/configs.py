@@ -78,11 +78,12 @@ def merge_file_lists(args: argparse.Namespace) -> None:
             setattr(args, option, value)
 
 
-def joystick_config(path: Path | None, device_index: int | None = None):
-    """The joystick mapping: defaults, a TOML file's [joystick] table, then the index flag."""
+def joystick_config(path: Path | None, device_index: int | None = None, pattern: str | None = None):
+    """The joystick mapping: defaults, a TOML file's [joystick] table, then the index and pattern flags."""
     from dataclasses import replace
 
     from master.joystick_sdl import JoystickConfig
 
     cfg = JoystickConfig() if path is None else from_mapping(JoystickConfig, _host(path).get("joystick", {}), "joystick")
-    return cfg if device_index is None else replace(cfg, device_index=device_index)
+    cfg = cfg if device_index is None else replace(cfg, device_index=device_index)
+    return cfg if pattern is None else replace(cfg, pattern=pattern)

@@ -183,17 +183,18 @@ def cmd_master(args: argparse.Namespace) -> int:
 
         device = WorkDevice()
     elif args.operator == "evdev":
-        from master.joystick_evdev import EvdevJoystick, open_device
+        from master.joystick_evdev import EvdevConfig, EvdevJoystick, open_device
 
-        if not args.evdev_device:
-            print("teleforce master: --operator evdev needs --evdev-device /dev/input/eventN", file=sys.stderr)
+        if not args.evdev_device or len(args.evdev_device) > 2:
+            print("teleforce master: --operator evdev needs --evdev-device /dev/input/eventN, once (both sticks "
+                  "on one device) or twice (left stick, then right)", file=sys.stderr)
             return 2
-        device = EvdevJoystick(open_device(args.evdev_device))
+        device = EvdevJoystick([open_device(path) for path in args.evdev_device], EvdevConfig(pattern=args.sticks or "iso"))
     elif args.operator == "sdl":
         from master.joystick_sdl import SdlJoystick
         from teleforce.configs import joystick_config
 
-        device = SdlJoystick(joystick_config(args.config, args.joystick_index))
+        device = SdlJoystick(joystick_config(args.config, args.joystick_index, args.sticks))
         logging.getLogger("teleforce.master").info("joystick: %s", device.name)
     else:
         from slave.sim.plant import plant_or_default
@@ -287,7 +288,14 @@ def add_role_parsers(sub) -> None:
                              "'enable 0|1', 'estop 0|1', 'quit'; sdl, a force-feedback joystick through SDL2 "
                              "(mapping in the config's [joystick] table), a plain gamepad rumbling instead; evdev, a Linux "
                              "force-feedback stick through /dev/input (FF_CONSTANT and FF_SPRING)")
-    master.add_argument("--evdev-device", metavar="PATH", help="--operator evdev: the event device, /dev/input/eventN")
+    master.add_argument("--evdev-device", metavar="PATH", action="append",
+                        help="--operator evdev: the event device, /dev/input/eventN; twice for two joysticks, the "
+                             "left stick's first")
+    master.add_argument("--sticks", choices=("iso", "paper"),
+                        help="sdl, evdev: which stick axis moves which cylinder (default iso, or the [joystick] "
+                             "table's pattern): iso, left stick swing and arm, right stick boom and glove; paper, "
+                             "the glove alone on the left stick's fore-aft axis, swing on its side-to-side, boom "
+                             "and arm on the right stick")
     master.add_argument("--joystick-index", type=int, metavar="N", help="--operator sdl: SDL device index")
     master.add_argument("--control", choices=CONTROLS, help=f"override the config's mode; {CONTROL_HELP}")
     master.add_argument("--config", type=Path, metavar="FILE",

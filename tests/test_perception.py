@@ -58,20 +58,20 @@ def test_the_staircase_through_the_sdl_backend_with_a_virtual_stick():
 
     index = sdl.attach_virtual(n_axes=4, n_buttons=4)
     haptics = sdl.FakeHaptics()
-    stick = sdl.SdlJoystick(sdl.JoystickConfig(device_index=index), haptics=haptics)
+    stick = sdl.SdlJoystick(sdl.JoystickConfig(device_index=index), haptics=(haptics,))
     clock = [0.0]
     feeler = SimulatedFeeler(threshold=0.12, seed=3)
 
     def sleep(dt):  # fake time; the "hand" feels the level sent to the glove axis' motor and presses
         clock[0] += dt
-        level = abs(haptics.levels.get(stick.cfg.axes[0].device_axis, 0)) / sdl.FULL
+        level = abs(haptics.levels.get(stick.cfg.mapping[0].device_axis, 0)) / sdl.FULL
         sdl.set_virtual(index, buttons={2: feeler.pressed(clock[0], level)})
 
     try:
         stairs = calibrate_device(PerceptionConfig(), stick, 0, 2, lambda: clock[0], sleep,
                                   LinkStatus("", False, "ok", False, "running", ()))
         assert 0.12 <= stairs.t_s <= 0.13 + 1e-9 and len(stairs.readings) == 5
-        assert haptics.levels[stick.cfg.axes[0].device_axis] == 0  # the push is off at the end
+        assert haptics.levels[stick.cfg.mapping[0].device_axis] == 0  # the push is off at the end
     finally:
         stick.close()
         sdl.detach_virtual(index)

@@ -3,7 +3,9 @@
 The glove's calibration (``calibrate``) sweeps one axis whose free-motion force is friction
 alone. Boom and arm also carry the linkage's weight, which depends on the pose of both
 (``common.kinematics``): in one pose the arm cylinder is pulled out by gravity, in another it
-holds the arm up. So each axis is swept in five poses of the others, at eleven speeds each way:
+holds the arm up. So each axis is swept in five poses of the others, at eleven speeds each way,
+with the stick moved at the hand's speed (the scripted operator's ``max_rate_per_s``: a stepped
+stick would read the machine's inertia as force) and the loop at the slave's rate:
 
 1. Sweep: steady (ẏ_s, f_s, strokes) samples of free motion.
 2. Fit, one linear least-squares problem: a quadratic per direction (Eq. 4's form, the friction)
@@ -32,6 +34,7 @@ from common.axes import ARM, AXES, BOOM, GLOVE, SWING
 from common.kinematics import BoomArm, gravity_basis
 from common.law_config import AxisLaw, ControlLawConfig, FPreCurve
 from master.operator_sim import OperatorConfig, hand_move
+from slave.core import SlaveConfig
 from slave.sim.machine import MachineConfig
 from slave.sim.plant import default_plant
 from teleforce.loop import ClosedLoop, LoopConfig
@@ -40,7 +43,8 @@ SPEEDS = (0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)  # stick comma
 POSE_FRACTIONS = (0.1, 0.3, 0.5, 0.7, 0.9)  # of the other axes' strokes
 SPAN = (0.3, 0.7)  # the swept axis moves between these fractions of its stroke, clear of the stops
 SETTLE_S = 0.5
-REST_CYCLES = 80  # 0.8 s: the stick back to centre at the hand's speed, then still
+PERIOD_S = 1.0 / SlaveConfig().rate_hz  # the slave's loop and the simulated machine's, as deployed
+REST_S = 0.8  # the stick back to centre at the hand's speed, then still
 HAND = OperatorConfig()  # the stick moves at the hand's speed (the scripted operator's), never in steps
 MARGIN_N = 100.0  # above the largest excess seen: room for sensor noise the runs have not seen
 
@@ -95,11 +99,12 @@ def _runs(axis: int, law: ControlLawConfig, plant: MachineConfig, seed: int, cur
           model: AxisLaw | None):
     """Every pose, every speed both ways: yields (loop, cycle, steady) per control cycle."""
     stroke = plant.cylinders[axis].geometry.stroke_m
-    dt = LoopConfig().period_s
+    dt = PERIOD_S
     lo, hi = SPAN[0] * stroke, SPAN[1] * stroke
     master = None if model is None else replace(law, **{AXES[axis]: model})  # the law the master would run
     for k, pose in enumerate(poses(axis, plant)):
-        loop = ClosedLoop(LoopConfig(law=law, seed=seed * 101 + k, machine=replace(plant, initial_stroke_m=pose),
+        loop = ClosedLoop(LoopConfig(period_s=dt, law=law, seed=seed * 101 + k,
+                                     machine=replace(plant, initial_stroke_m=pose),
                                      axis=axis, f_pre=curve))
         stick = 0.0
         for level in SPEEDS:
@@ -114,7 +119,7 @@ def _runs(axis: int, law: ControlLawConfig, plant: MachineConfig, seed: int, cur
                     stick = hand_move(stick, target, dt, HAND)
                     cycle = loop.step(stick, sensed)
                     yield loop, cycle, loop.t_s - started > SETTLE_S
-                for _ in range(REST_CYCLES):  # the stick back to centre, a moment at rest before turning
+                for _ in range(round(REST_S / dt)):  # the stick back to centre, a moment at rest before turning
                     stick = hand_move(stick, 0.0, dt, HAND)
                     loop.step(stick, loop.sense())
 

@@ -1,0 +1,122 @@
+"""`teleforce demo --scenario work`: the whole machine felt live.
+
+The simulated machine, the slave and the master as their own processes (with the recorder and
+the display), the simulated operator on every stick: free motion through the workspace gives no
+reaction on any axis; the ground is felt on the boom, the wall on the swing, the lifted block on
+the boom; each axis's T_r is in the reaction messages, the timeline and the display.
+"""
+
+import csv
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from common.axes import AXES
+from conftest import ENV, free_can_port, free_tcp_port, have_browser, start_browser
+
+ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
+FELT = 0.17
+WORK_AXES = ("swing", "boom", "arm")
+
+
+def _watch_work(proc, http_port, profile):
+    """A browser on the display while the demo runs: the largest |T_r| each work gauge showed."""
+    from selenium.webdriver.common.by import By
+
+    peaks = dict.fromkeys(WORK_AXES, 0.0)
+    driver = start_browser(profile)
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            try:
+                driver.get(f"http://127.0.0.1:{http_port}/")
+                break
+            except Exception:
+                time.sleep(0.5)
+        while proc.poll() is None:
+            try:
+                values = {a: abs(float(driver.find_element(By.ID, f"tr-{a}-val").text)) for a in WORK_AXES}
+            except Exception:
+                break  # the display has gone with the demo's end
+            for a, v in values.items():
+                peaks[a] = max(peaks[a], v)
+            if values["boom"] >= FELT and not (ARTIFACTS / "work-display-boom.png").exists():
+                ARTIFACTS.mkdir(parents=True, exist_ok=True)
+                driver.save_screenshot(str(ARTIFACTS / "work-display-boom.png"))
+            time.sleep(0.1)
+    finally:
+        driver.quit()
+    return peaks
+
+
+@pytest.fixture(scope="module")
+def work_demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("work")
+    http_port = free_tcp_port()
+    proc = subprocess.Popen([sys.executable, "-m", "teleforce.cli", "demo", "--scenario", "work", "--out", str(out),
+                             "--port", str(free_tcp_port()), "--can-port", str(free_can_port()),
+                             "--http-port", str(http_port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV)
+    peaks = _watch_work(proc, http_port, out / "chromium") if have_browser() else None
+    stdout, _ = proc.communicate(timeout=240)
+    assert proc.returncode == 0, stdout[-3000:]
+    return json.loads((out / "summary.json").read_text()), out, stdout, peaks
+
+
+def test_free_motion_gives_no_reaction_and_every_contact_is_felt(work_demo):
+    summary, out, stdout, _ = work_demo
+    work = summary["work"]
+    assert work["axes_enabled"] == list(AXES)
+    assert work["free_motion_max_T"] == dict.fromkeys(AXES, 0.0), work
+    contacts = {c["name"]: c for c in work["contacts"]}
+    assert {n: (c["axis"], c["felt"]) for n, c in contacts.items()} == {
+        "ground": ("boom", True), "wall": ("swing", True), "block": ("boom", True)}, contacts
+    assert "T_r g" in stdout and "felt" in stdout  # the per-axis status line, the printed contacts
+
+
+def test_the_timeline_has_every_axis_and_the_ground_pushes_the_boom(work_demo):
+    _, out, _, _ = work_demo
+    with open(out / "timeline.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {f"{a}_T_r" for a in AXES} <= set(rows[0])
+    ground = [float(r["boom_T_r"]) for r in rows if r["phase"] == "ground"]
+    assert ground and max(abs(t) for t in ground) >= FELT
+    free = [r for r in rows if r["phase"] == "free"]
+    assert len(free) > 1000 and all(float(r[f"{a}_T_r"]) == 0.0 for r in free for a in WORK_AXES)
+
+
+def test_the_reaction_messages_carry_every_axis(work_demo):
+    from mcap.reader import make_reader
+
+    _, out, _, _ = work_demo
+    t_r = []
+    with open(out / "run.mcap", "rb") as fh:
+        for _schema, channel, message in make_reader(fh).iter_messages(topics=["teleforce/ex5/reaction"]):
+            t_r.append(json.loads(message.data)["t_r"])
+    assert len(t_r) > 5000 and all(len(t) == len(AXES) for t in t_r)
+    for axis in (AXES.index("swing"), AXES.index("boom")):
+        assert max(abs(t[axis]) for t in t_r) >= FELT
+
+
+def test_the_fail_safe_counts_every_stop_and_nothing_is_rejected(work_demo):
+    """As in the paper's demo: a trip depends on the host's load (a stall of 100 ms trips the
+    command watchdog), so the count is checked against the event log; the operator's letting go
+    at the end is the last stop and not a fail-safe event."""
+    from test_integration_demo import _running_to_stopped
+
+    summary, out, _, _ = work_demo
+    events = (out / "events.log").read_text().splitlines()
+    trips, last = _running_to_stopped(events)
+    assert "enable_released" in last and summary["failsafe_events"] == trips - 1, events
+    assert summary["rejected"] == {"master": {}, "slave": {}}
+
+
+@pytest.mark.skipif(not have_browser(), reason="needs selenium and Debian's chromium and chromium-driver")
+def test_the_display_shows_each_axis_reaction(work_demo):
+    peaks = work_demo[3]
+    assert peaks["boom"] >= FELT and peaks["swing"] >= FELT, peaks
+    assert (ARTIFACTS / "work-display-boom.png").exists()
