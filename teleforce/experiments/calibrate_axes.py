@@ -15,7 +15,7 @@ stick would read the machine's inertia as force) and the loop at the slave's rat
    no gravity term.
 3. Offset: free motion in every pose at every speed is played with the threshold, ``verify_runs``
    times with fresh sensor noise; while T rises above 0, the offset of the branch that tripped is
-   raised past the largest excess of f_s over f_pre seen, by ``margin_n`` for unseen noise.
+   raised past the largest excess of |f_s| over |f_pre| seen, by ``margin_n`` for unseen noise.
 
 Reading ``gravity``: ``"compensated"`` (default) takes the fitted gravity off f_s before Eq. 3;
 ``"none"`` fits f_pre to f_s as it is, over all poses (the offset must then cover gravity's whole
@@ -159,7 +159,10 @@ def fit(axis: int, linkage: BoomArm, v, f, y_boom, y_arm, gravity: str) -> tuple
 
 @dataclass(frozen=True, slots=True)
 class Trips:
-    """Free-motion cycles with T > 0, per direction, and how far f_s went past f_pre there."""
+    """Free-motion cycles with T > 0 per branch of the threshold that was in use (Eq. 4's
+    quadratic for ẏ ≥ 0 or ẏ < 0), and how far |f_s| went past |f_pre| there. Eq. 3 reacts when
+    |f_s| > |f_pre| whatever the sign: lowering the boom with its weight not taken off, f_s is
+    the push that holds it up, beyond the (negative) threshold of the retracting branch."""
 
     expand: int = 0
     contract: int = 0
@@ -178,13 +181,14 @@ def free_motion_trips(axis: int, law: ControlLawConfig, plant: MachineConfig, cu
     over_e = over_c = 0.0
     for _, cycle, _ in _runs(axis, law, plant, seed, curve, model):
         if cycle.reaction.gain > 0.0:
-            excess = cycle.f_s_n - cycle.reaction.f_pre_n
-            if excess > 0.0:
+            excess = abs(cycle.f_s_n) - abs(cycle.reaction.f_pre_n)
+            at_rest = abs(cycle.ydot_s_mps) < law.rest_band_mps  # f_pre_n's rule for the branch
+            if (cycle.f_s_n >= 0.0) if at_rest else (cycle.ydot_s_mps >= 0.0):
                 expand += 1
                 over_e = max(over_e, excess)
             else:
                 contract += 1
-                over_c = max(over_c, -excess)
+                over_c = max(over_c, excess)
     return Trips(expand, contract, over_e, over_c)
 
 
