@@ -64,8 +64,10 @@ class AxisLaw:
 
     - ``gravity``: ``"compensated"`` (default) takes the linkage's gravity, from the pose and the
       fitted mass moments ``q_boom_kgm``/``q_arm_kgm`` (``common.kinematics.gravity_basis``), off
-      f_s before Eq. 3; ``"none"`` uses f_s as measured (the threshold then has to cover
-      gravity's whole spread over the workspace).
+      f_s before Eq. 3; ``"pose"`` leaves f_s as measured and takes the pose into the threshold
+      instead, f_pre(ẏ) + gravity(pose) (Eq. 3 then compares magnitudes against a threshold whose
+      sign gravity can turn); ``"none"`` uses f_s as measured against f_pre(ẏ) alone (the
+      threshold then has to cover gravity's whole spread over the workspace).
     - ``noticeable_torque`` and ``variable_gain``: the glove's T_s step and Eq. 6's k_tm are a
       grasping method; on these axes they are off unless set (the reaction is Eq. 2's).
     """
@@ -74,7 +76,7 @@ class AxisLaw:
     f_pre: FPreCurve = field(default_factory=FPreCurve)
     f_e_max_n: float = 11.7e3
     f_c_max_n: float = -6.8e3
-    gravity: Literal["compensated", "none"] = "compensated"
+    gravity: Literal["compensated", "pose", "none"] = "compensated"
     q_boom_kgm: float = 0.0
     q_arm_kgm: float = 0.0
     noticeable_torque: bool = False
@@ -88,8 +90,8 @@ class AxisLaw:
                 "f_pre at rest must lie between f_c_max_n and f_e_max_n")
 
     def gravity_n(self, linkage: BoomArm, axis: int, strokes) -> float:
-        """What gravity puts on this axis's cylinder in the pose ``strokes`` (0 if not compensated)."""
-        if self.gravity != "compensated" or axis not in (BOOM, ARM):
+        """What gravity puts on this axis's cylinder in the pose ``strokes`` (0 with reading none)."""
+        if self.gravity == "none" or axis not in (BOOM, ARM):
             return 0.0
         b = gravity_basis(linkage, axis, strokes[BOOM], strokes[ARM])
         return self.q_boom_kgm * b[0] + self.q_arm_kgm * b[1]
@@ -159,7 +161,13 @@ class ControlLawConfig:
         """An axis's f_s as its law sees it: with the linkage's gravity for the pose ``strokes``
         taken off where that axis's law compensates it (the glove's f_s as measured)."""
         a = self.axis_law(axis)
-        return f_s_n if a is None else f_s_n - a.gravity_n(self.linkage, axis, strokes)
+        return f_s_n if a is None or a.gravity != "compensated" else f_s_n - a.gravity_n(self.linkage, axis, strokes)
+
+    def threshold_shift_n(self, axis: int, strokes) -> float:
+        """What an axis's threshold moves by in the pose ``strokes``: the linkage's gravity where
+        that axis's law takes the pose into its threshold (reading pose), else 0."""
+        a = self.axis_law(axis)
+        return 0.0 if a is None or a.gravity != "pose" else a.gravity_n(self.linkage, axis, strokes)
 
     def for_axis(self, axis: int) -> ControlLawConfig:
         """This law as it applies to one of the other axes: its threshold and force limits; Eq. 2's

@@ -140,7 +140,8 @@ class MasterCore:
         s = self.state
         for axis, reaction in self.axis_reactions.items():
             f_s = self.cfg.law.work_force_n(axis, s.f_s_n[axis], s.y_s_m)
-            sample = reaction.step(self.state_rx_ns * 1e-9, y_m[axis], s.ydot_s_mps[axis], f_s, s.d_m)
+            sample = reaction.step(self.state_rx_ns * 1e-9, y_m[axis], s.ydot_s_mps[axis], f_s, s.d_m,
+                                   f_pre_shift_n=self.cfg.law.threshold_shift_n(axis, s.y_s_m))
             self.axis_samples[axis] = sample
             self._t_axes[axis] = sample.t_r
         self.t_r = tuple(self._t_axes)

@@ -36,12 +36,14 @@ class AxisReaction:
         self.variable_gain = variable_gain  # off: k_tm = 1 whatever the class (the other axes' default)
 
     def step(self, t_s: float, y_m: float, ydot_s_mps: float, f_s_n: float,
-             d_m: float, classified: Classification | None = None, held: bool = False) -> ReactionSample:
+             d_m: float, classified: Classification | None = None, held: bool = False,
+             f_pre_shift_n: float = 0.0) -> ReactionSample:
         """One cycle. ``y_m`` is the non-dimensional joystick command Y_m. ``classified``: Fig. 5's
         result from elsewhere (mediated: the measured states'), instead of this axis's own; ``held``:
-        see ``GraspClassifier.update``."""
+        see ``GraspClassifier.update``; ``f_pre_shift_n``: added to Eq. 4's threshold (the pose's
+        gravity, ``ControlLawConfig.threshold_shift_n``)."""
         cfg = self.cfg
-        f_pre = float(law.f_pre_n(ydot_s_mps, self.curve, cfg, f_s_n))
+        f_pre = float(law.f_pre_n(ydot_s_mps, self.curve, cfg, f_s_n - f_pre_shift_n)) + f_pre_shift_n
         gain = float(law.overall_gain(f_s_n, f_pre, cfg))
         ydot_s = ydot_s_mps / cfg.ydot_0s_mps
         conv_unit = float(law.reaction_conventional(gain, y_m, ydot_s, f_s_n, 1, cfg))

@@ -367,9 +367,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "geometry in [law.linkage]. Other keys of an existing FILE are kept.")
     fpre.add_argument("--axis", choices=("glove", "swing", "boom", "arm", "all"), default="glove",
                       help="the axis to calibrate (default glove; all: the four in turn)")
-    fpre.add_argument("--gravity", choices=("compensated", "none"), default="compensated",
-                      help="boom and arm: take the fitted gravity off f_s (default), or fit f_pre to f_s "
-                           "as measured over every pose")
+    fpre.add_argument("--gravity", choices=("compensated", "pose", "none"), default="compensated",
+                      help="boom and arm: take the fitted gravity off f_s (default); pose: leave f_s as "
+                           "measured and add the pose's fitted gravity to the threshold; none: fit f_pre to "
+                           "f_s as measured over every pose")
     fpre.add_argument("--out", type=Path, required=True, metavar="FILE", help="TOML config to write or update")
     fpre.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table to start from")
     fpre.add_argument("--offset-step-n", type=float, default=20.0, metavar="N",

@@ -77,10 +77,11 @@ class ClosedLoop:
         self.strokes = [float(y) for y in stroke]
         return float(stroke[a]), ydot[a], f_s, d
 
-    def step(self, y_m: float, sensed: tuple[float, float, float, float]) -> Cycle:
-        """Apply the stick command to the driven axis for one period; return what the master computed."""
+    def step(self, y_m: float, sensed: tuple[float, float, float, float], f_pre_shift_n: float = 0.0) -> Cycle:
+        """Apply the stick command to the driven axis for one period; return what the master
+        computed (``f_pre_shift_n``: see ``AxisReaction.step``)."""
         y_s, ydot_s, f_s, d = sensed
-        sample = self.reaction.step(self.t_s, y_m, ydot_s, f_s, d)
+        sample = self.reaction.step(self.t_s, y_m, ydot_s, f_s, d, f_pre_shift_n=f_pre_shift_n)
         self._last_t_r = sample.t_r
         commands = [0.0] * len(AXES)
         commands[self.cfg.axis] = y_m

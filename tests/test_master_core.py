@@ -60,3 +60,33 @@ def test_the_other_axes_react_only_once_their_law_is_on_and_gravity_is_taken_off
     core.on_state(2, _state(2, (0.0, 5000.0, weight + 4000.0, 5000.0), y_s=pose))  # pressing on the ground
     core.react_axes(stick)
     assert core.t_r[BOOM] > 0.0 and core.axis_samples[BOOM].k_tm == 1
+
+
+def test_the_pose_reading_moves_the_threshold_instead_of_f_s():
+    """gravity = "pose": f_s reaches Eq. 3 as measured and the threshold is f_pre(ẏ) + gravity(pose);
+    at the same state the compensated reading sees f_s − gravity against f_pre(ẏ)."""
+    from dataclasses import replace
+
+    from common.axes import ARM, BOOM
+    from common.kinematics import BoomArm, gravity_basis
+    from common.law_config import AxisLaw, ControlLawConfig, FPreCurve
+
+    curve = FPreCurve(expand_n=(0.0, 0.0, 1000.0), contract_n=(0.0, 0.0, -1000.0))
+    pose = (0.0, 0.125, 0.175, 0.15)
+    b = gravity_basis(BoomArm(), BOOM, pose[BOOM], pose[ARM])
+    weight = 200.0 * b[0] + 36.0 * b[1]
+    samples = {}
+    for reading in ("compensated", "pose"):
+        boom = AxisLaw(enabled=True, f_pre=curve, f_e_max_n=26e3, f_c_max_n=-17e3, gravity=reading,
+                       q_boom_kgm=200.0, q_arm_kgm=36.0)
+        law = replace(ControlLawConfig(), boom=boom, linkage=BoomArm())
+        assert law.threshold_shift_n(BOOM, pose) == pytest.approx(weight if reading == "pose" else 0.0)
+        core = MasterCore(MasterConfig(law=law))
+        core.on_state(1, _state(1, (0.0, 0.0, weight + 4000.0, 0.0), y_s=pose))
+        core.react_axes((0.0, 0.0, 0.5, 0.0))
+        samples[reading] = core.axis_samples[BOOM]
+    assert samples["compensated"].f_pre_n == pytest.approx(1000.0)
+    assert samples["pose"].f_pre_n == pytest.approx(1000.0 + weight)
+    # Eq. 3: the same 3 kN excess, over the room left to the force limit above each threshold
+    assert samples["compensated"].gain == pytest.approx(3000.0 / (26e3 - 1000.0))
+    assert samples["pose"].gain == pytest.approx(3000.0 / (26e3 - 1000.0 - weight))

@@ -18,10 +18,12 @@ stick would read the machine's inertia as force) and the loop at the slave's rat
    raised past the largest excess of |f_s| over |f_pre| seen, by ``margin_n`` for unseen noise.
 
 Reading ``gravity``: ``"compensated"`` (default) takes the fitted gravity off f_s before Eq. 3;
-``"none"`` fits f_pre to f_s as it is, over all poses (the offset must then cover gravity's whole
-spread). For T = 0 in free motion, ``"compensated"`` is the same test as a threshold that takes
-the pose in, f_pre(ẏ, pose) = f_pre(ẏ) + gravity(pose); the two differ only in Eq. 3's
-denominator once T > 0.
+``"pose"`` fits the same and adds gravity(pose) to the threshold instead, leaving f_s as
+measured; ``"none"`` fits f_pre to f_s as it is, over all poses (the offset must then cover
+gravity's whole spread). Eq. 3 keeps T at 0 while |f_s| ≤ |f_pre|, a test of magnitudes: with the
+threshold moved by gravity, the retracting boom's f_s and threshold lie near each other on
+either side of zero depending on the pose, and no offset keeps the one beyond the other
+everywhere, so ``"pose"`` does not settle (``calibrate_axis`` says so).
 """
 
 from __future__ import annotations
@@ -97,7 +99,8 @@ def poses(axis: int, plant: MachineConfig) -> list[tuple[float, ...]]:
 
 def _runs(axis: int, law: ControlLawConfig, plant: MachineConfig, seed: int, curve: FPreCurve | None,
           model: AxisLaw | None):
-    """Every pose, every speed both ways: yields (loop, cycle, steady) per control cycle."""
+    """Every pose, every speed both ways: yields (loop, cycle, steady, the threshold's shift) per
+    control cycle."""
     stroke = plant.cylinders[axis].geometry.stroke_m
     dt = PERIOD_S
     lo, hi = SPAN[0] * stroke, SPAN[1] * stroke
@@ -114,11 +117,13 @@ def _runs(axis: int, law: ControlLawConfig, plant: MachineConfig, seed: int, cur
                     sensed = loop.sense()
                     if done(sensed[0]) or loop.t_s - started > 60.0:
                         break
-                    if master is not None:  # the master's view: gravity off f_s
+                    shift = 0.0
+                    if master is not None:  # the master's view: gravity off f_s, or into the threshold
                         sensed = (sensed[0], sensed[1], master.work_force_n(axis, sensed[2], loop.strokes), sensed[3])
+                        shift = master.threshold_shift_n(axis, loop.strokes)
                     stick = hand_move(stick, target, dt, HAND)
-                    cycle = loop.step(stick, sensed)
-                    yield loop, cycle, loop.t_s - started > SETTLE_S
+                    cycle = loop.step(stick, sensed, shift)
+                    yield loop, cycle, loop.t_s - started > SETTLE_S, shift
                 for _ in range(round(REST_S / dt)):  # the stick back to centre, a moment at rest before turning
                     stick = hand_move(stick, 0.0, dt, HAND)
                     loop.step(stick, loop.sense())
@@ -127,7 +132,7 @@ def _runs(axis: int, law: ControlLawConfig, plant: MachineConfig, seed: int, cur
 def sweep(axis: int, law: ControlLawConfig, plant: MachineConfig, seed: int = 0):
     """Steady samples: velocities, forces and the (boom, arm) strokes at each."""
     v, f, yb, ya = [], [], [], []
-    for loop, cycle, steady in _runs(axis, law, plant, seed, None, None):
+    for loop, cycle, steady, _ in _runs(axis, law, plant, seed, None, None):
         if steady:
             v.append(cycle.ydot_s_mps)
             f.append(cycle.f_s_n)
@@ -143,7 +148,7 @@ def fit(axis: int, linkage: BoomArm, v, f, y_boom, y_arm, gravity: str) -> tuple
         raise ValueError(f"too few free-motion samples of the {AXES[axis]} in one direction to fit f_pre")
     cols = [v * v * up, v * up, up, v * v * down, v * down, down]
     names_q: list[str] = []
-    if gravity == "compensated" and axis in (BOOM, ARM):
+    if gravity in ("compensated", "pose") and axis in (BOOM, ARM):
         b = np.array([gravity_basis(linkage, axis, p, q) for p, q in zip(y_boom, y_arm)])
         cols += [b[:, 0]] if axis == BOOM else []
         cols += [b[:, 1]]
@@ -179,11 +184,11 @@ def free_motion_trips(axis: int, law: ControlLawConfig, plant: MachineConfig, cu
     """T over every pose and speed, with the threshold ``curve`` (and gravity taken off with ``model``)."""
     expand = contract = 0
     over_e = over_c = 0.0
-    for _, cycle, _ in _runs(axis, law, plant, seed, curve, model):
+    for _, cycle, _, shift in _runs(axis, law, plant, seed, curve, model):
         if cycle.reaction.gain > 0.0:
             excess = abs(cycle.f_s_n) - abs(cycle.reaction.f_pre_n)
             at_rest = abs(cycle.ydot_s_mps) < law.rest_band_mps  # f_pre_n's rule for the branch
-            if (cycle.f_s_n >= 0.0) if at_rest else (cycle.ydot_s_mps >= 0.0):
+            if (cycle.f_s_n - shift >= 0.0) if at_rest else (cycle.ydot_s_mps >= 0.0):
                 expand += 1
                 over_e = max(over_e, excess)
             else:
@@ -197,8 +202,8 @@ def calibrate_axis(axis: int, law: ControlLawConfig, plant: MachineConfig | None
                    max_iterations: int = 10) -> AxisCalibration:
     if axis not in (SWING, BOOM, ARM):
         raise ValueError("calibrate_axis takes swing, boom or arm (the glove: calibrate.calibrate)")
-    if gravity not in ("compensated", "none"):
-        raise ValueError(f"gravity must be compensated or none, got {gravity!r}")
+    if gravity not in ("compensated", "pose", "none"):
+        raise ValueError(f"gravity must be compensated, pose or none, got {gravity!r}")
     plant = in_free_space(plant or default_plant())
     law = axis_law(law, plant, axis)
     v, f, yb, ya = sweep(axis, law, plant, seed)
@@ -207,7 +212,7 @@ def calibrate_axis(axis: int, law: ControlLawConfig, plant: MachineConfig | None
     # choices, kept as ``law`` has them.
     result = replace(law.axis_law(axis), enabled=True, f_pre=fitted, f_e_max_n=law.f_e_max_n,
                      f_c_max_n=law.f_c_max_n, gravity=gravity, q_boom_kgm=q_boom, q_arm_kgm=q_arm)
-    use_model = result if gravity == "compensated" and axis in (BOOM, ARM) else None
+    use_model = result if gravity in ("compensated", "pose") and axis in (BOOM, ARM) else None
     curve, trips = fitted, []
     for _ in range(max_iterations):
         runs = [free_motion_trips(axis, law, plant, curve, use_model, seed + 1 + k) for k in range(verify_runs)]
@@ -221,4 +226,5 @@ def calibrate_axis(axis: int, law: ControlLawConfig, plant: MachineConfig | None
         e, c = curve.expand_n, curve.contract_n
         curve = FPreCurve(expand_n=(e[0], e[1], e[2] + (up + margin_n if up else 0.0)),
                           contract_n=(c[0], c[1], c[2] - (down + margin_n if down else 0.0)))
-    raise RuntimeError(f"{AXES[axis]}: T did not settle at 0 in free motion after {max_iterations} offset steps")
+    raise RuntimeError(f"{AXES[axis]}: T did not settle at 0 in free motion after {max_iterations} offset steps "
+                       f"(cycles with T > 0 per step: {', '.join(map(str, trips))})")

@@ -54,7 +54,8 @@ class WorkLoop:
                                         strokes)
             reaction = self.reactions.get(axis)
             if reaction is not None:
-                s = reaction.step(self.t_s, y_m[axis], ydot[axis], f_s, d)
+                s = reaction.step(self.t_s, y_m[axis], ydot[axis], f_s, d,
+                                  f_pre_shift_n=self.law.threshold_shift_n(axis, strokes))
                 self.t_r[axis], gain = s.t_r, s.gain
             else:
                 self.t_r[axis], gain = 0.0, 0.0
