@@ -193,6 +193,20 @@ def start_browser(profile_dir):
     return webdriver.Chrome(service=Service(executable_path=CHROMEDRIVER), options=opts)
 
 
+def open_page(driver, url: str, timeout_s: float = 20.0) -> bool:
+    """Load ``url``, retrying while the server behind it is still starting; False if it never came."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            driver.get(url)
+            return True
+        except Exception:
+            time.sleep(0.5)
+    return False
+
+
 def plain_zenoh_config(endpoint: str, listen: bool = False):
     """A zenoh-python config written from the protocol document alone: peer, explicit endpoint."""
     import zenoh

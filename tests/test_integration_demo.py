@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ENV, free_can_port, free_tcp_port, have_browser, start_browser
+from conftest import ENV, free_can_port, free_tcp_port, have_browser, open_page, start_browser
 from master.scenario import TIMELINE_COLUMNS
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
@@ -27,13 +27,7 @@ def _watch_display(proc, http_port, profile, shots):
     seen = []
     driver = start_browser(profile)
     try:
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
-            try:
-                driver.get(f"http://127.0.0.1:{http_port}/")
-                break
-            except Exception:
-                time.sleep(0.5)
+        open_page(driver, f"http://127.0.0.1:{http_port}/")
         while proc.poll() is None:
             try:
                 cls = driver.find_element(By.ID, "object").get_attribute("data-object-class")

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from common.axes import AXES
-from conftest import ENV, free_can_port, free_tcp_port, have_browser, start_browser
+from conftest import ENV, free_can_port, free_tcp_port, have_browser, open_page, start_browser
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
 FELT = 0.17
@@ -30,13 +30,7 @@ def _watch_work(proc, http_port, profile):
     peaks = dict.fromkeys(WORK_AXES, 0.0)
     driver = start_browser(profile)
     try:
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
-            try:
-                driver.get(f"http://127.0.0.1:{http_port}/")
-                break
-            except Exception:
-                time.sleep(0.5)
+        open_page(driver, f"http://127.0.0.1:{http_port}/")
         while proc.poll() is None:
             try:
                 values = {a: abs(float(driver.find_element(By.ID, f"tr-{a}-val").text)) for a in WORK_AXES}

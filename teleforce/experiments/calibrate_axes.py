@@ -20,10 +20,10 @@ stick would read the machine's inertia as force) and the loop at the slave's rat
 Reading ``gravity``: ``"compensated"`` (default) takes the fitted gravity off f_s before Eq. 3;
 ``"pose"`` fits the same and adds gravity(pose) to the threshold instead, leaving f_s as
 measured; ``"none"`` fits f_pre to f_s as it is, over all poses (the offset must then cover
-gravity's whole spread). Eq. 3 keeps T at 0 while |f_s| ≤ |f_pre|, a test of magnitudes: with the
-threshold moved by gravity, the retracting boom's f_s and threshold lie near each other on
-either side of zero depending on the pose, and no offset keeps the one beyond the other
-everywhere, so ``"pose"`` does not settle (``calibrate_axis`` says so).
+gravity's whole spread). Eq. 3 keeps T at 0 while |f_s| ≤ |f_pre|, a test of magnitudes: with
+the threshold moved by gravity, the retracting boom's f_s lies on either side of zero depending
+on the pose, and the retracting offset settles only far enough down to lie beyond it everywhere
+(on the default plant −13.3 kN, against −2.2 compensated).
 """
 
 from __future__ import annotations
