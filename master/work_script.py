@@ -75,7 +75,12 @@ def work_scenario() -> list[Segment]:
 
 
 class WorkScript:
-    """Plays the segments: ``command`` once per cycle with the time and each axis's T_r."""
+    """Plays the segments: ``command`` once per cycle with the time and each axis's T_r.
+
+    A segment that lasts until its axis is felt ends once |T_r| has stayed at the perception
+    threshold for ``FELT_FOR_S``: the hand answers a push, not a blip of a few cycles."""
+
+    FELT_FOR_S = 0.05
 
     def __init__(self, segments: list[Segment] | None = None, cfg: OperatorConfig | None = None) -> None:
         self.segments = segments if segments is not None else work_scenario()
@@ -83,6 +88,7 @@ class WorkScript:
         self.index = 0
         self.sticks: Sticks = _axes()
         self._started_s: float | None = None
+        self._felt_since_s: float | None = None
         self._t_s: float | None = None
 
     @property
@@ -105,8 +111,12 @@ class WorkScript:
         while not self.done:
             seg = self.segments[self.index]
             if self._started_s is None:
-                self._started_s = t_s
-            felt = seg.until_felt is not None and abs(t_r[seg.until_felt]) >= self.cfg.perception_threshold
+                self._started_s, self._felt_since_s = t_s, None
+            if seg.until_felt is not None and abs(t_r[seg.until_felt]) >= self.cfg.perception_threshold:
+                self._felt_since_s = t_s if self._felt_since_s is None else self._felt_since_s
+            else:
+                self._felt_since_s = None
+            felt = self._felt_since_s is not None and t_s - self._felt_since_s >= self.FELT_FOR_S - 1e-9
             if t_s - self._started_s < seg.duration_s - 1e-9 and not felt:
                 break
             self.index += 1
