@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from teleforce.soak.probes import Sample, growth_per_hour
-from teleforce.soak.report import checks_failed, rtt_windows, trips
+from teleforce.soak.report import checks_failed, gap_runs, rtt_windows, trips
 from teleforce.soak.run import Injection, parse_duration
 
 
@@ -45,6 +45,11 @@ def test_the_soaks_own_shutdown_is_no_faults_trip():
               (180.003, "stopped", "released")]
     t = trips(events, [Injection("master_freeze", 179.5, 179.8)], end_s=180.0)
     assert t[0]["injected"] == "master_freeze" and t[1]["injected"] is None and t[1]["at_end"]
+
+
+def test_missing_states_are_listed_as_runs():
+    assert gap_runs([]) == []
+    assert gap_runs([3, 4, 5, 9, 11, 12]) == [[3, 5], [9, 9], [11, 12]]
 
 
 def test_rtt_windows():

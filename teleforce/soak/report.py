@@ -88,6 +88,17 @@ def read_states(path: Path, topic: str) -> tuple[set[int], bool]:
     return seqs, True
 
 
+def gap_runs(missing: list[int]) -> list[list[int]]:
+    """Sorted missing seqs as [first, last] runs: [3, 4, 5, 9] → [[3, 5], [9, 9]]."""
+    runs: list[list[int]] = []
+    for seq in missing:
+        if runs and seq == runs[-1][1] + 1:
+            runs[-1][1] = seq
+        else:
+            runs.append([seq, seq])
+    return runs
+
+
 def recording(paths: list[Path], published: int, topic: str, recorder_died: bool = False) -> dict:
     """The states in the recording's files against the seqs the slave sent while the recorder
     listened: from the first it recorded (the states before its subscription reached the slave,
@@ -102,12 +113,7 @@ def recording(paths: list[Path], published: int, topic: str, recorder_died: bool
     first = min(seqs, default=published + 1)
     last = max(seqs, default=0) if recorder_died else published
     missing = sorted(set(range(first, last + 1)) - seqs)
-    gaps, start = [], None
-    for a, b in zip([None, *missing], [*missing, None]):
-        if b is not None and (a is None or b != a + 1):
-            start = b
-        if a is not None and (b is None or b != a + 1):
-            gaps.append([start, a])
+    gaps = gap_runs(missing)
     return {"states_published": published, "before_the_recorder_listened": first - 1,
             "after_the_recorder_died": published - last,
             "states_recorded": len(seqs & set(range(first, last + 1))),
