@@ -19,9 +19,7 @@ from evdev import ecodes, ff
 from common.axes import AXES
 from common.config import require
 from master.operator import LinkStatus, OperatorInput
-from master.sticks import placements
-
-FULL = 32767
+from master.sticks import FULL, motor_level, placements, shaped
 DIRECTION = {0: 0x4000, 1: 0x0000}  # evdev directions: 0x4000 points along x (left/right), 0 along y
 
 
@@ -32,8 +30,9 @@ class EvdevAxis:
     device: int = 0  # 0: the first event device; 1: the second (the right stick as its own joystick)
 
 
-# a stick's (x, y) ABS codes: both sticks on one device (a gamepad), or each stick its own
-ONE_DEVICE = ((ecodes.ABS_X, ecodes.ABS_Y), (ecodes.ABS_RX, ecodes.ABS_RY))
+# the ABS code of each device axis index (``Placement.device_axis``): both sticks on one device
+# (a gamepad: left x, y, right x, y), or each stick its own (x, y)
+ONE_DEVICE = (ecodes.ABS_X, ecodes.ABS_Y, ecodes.ABS_RX, ecodes.ABS_RY)
 OWN_DEVICE = (ecodes.ABS_X, ecodes.ABS_Y)
 X_CODES = {ecodes.ABS_X, ecodes.ABS_RX, ecodes.ABS_HAT0X}  # side to side: the motor pushes along x
 
@@ -61,12 +60,9 @@ class EvdevConfig:
         if self.axes:
             require(all(a.device < devices for a in self.axes), "an axis on device 1 needs a second event device")
             return self.axes
-        out = []
-        for p in placements(self.pattern):
-            k = 0 if p.axis == "x" else 1
-            code = ONE_DEVICE[p.stick][k] if devices == 1 else OWN_DEVICE[k]
-            out.append(EvdevAxis(code, p.inverted, 0 if devices == 1 else p.stick))
-        return tuple(out)
+        codes = ONE_DEVICE if devices == 1 else OWN_DEVICE
+        return tuple(EvdevAxis(codes[index], p.inverted, device) for p in placements(self.pattern)
+                     for device, index in (p.device_axis(devices == 1),))
 
 
 def open_device(path: str) -> evdev.InputDevice:
@@ -118,9 +114,7 @@ class EvdevJoystick:
         y = []
         for a, raw in zip(self._map, values):
             v = self._normalise(a, raw)
-            v = -v if a.inverted else v
-            dz = self.cfg.dead_zone
-            y.append(0.0 if abs(v) < dz else (v - dz * (1 if v > 0 else -1)) / (1.0 - dz))
+            y.append(shaped(-v if a.inverted else v, self.cfg.dead_zone))
         return OperatorInput(tuple(y), enable=self.cfg.enable_button in keys, estop=self.cfg.estop_button in keys)
 
     def feedback(self, now_s: float, t_r: tuple[float, ...], status: LinkStatus) -> None:
@@ -129,9 +123,8 @@ class EvdevJoystick:
             return
         stale = bool(status.alarm)
         for i, (a, t) in enumerate(zip(self._map, t_r)):
-            level = 0 if stale else int(round(max(-1.0, min(1.0, t)) * FULL))
             dev = self.devs[a.device]
-            effect = constant_effect(-level if a.inverted else level, a.code, self._effects.get(i, -1))
+            effect = constant_effect(motor_level(t, a.inverted, stale), a.code, self._effects.get(i, -1))
             try:
                 effect_id = dev.upload_effect(effect)
                 if i not in self._effects:

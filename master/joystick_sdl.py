@@ -25,9 +25,7 @@ import sdl2  # noqa: E402
 from common.axes import AXES  # noqa: E402
 from common.config import require  # noqa: E402
 from master.operator import LinkStatus, OperatorInput  # noqa: E402
-from master.sticks import placements  # noqa: E402
-
-FULL = 32767
+from master.sticks import FULL, motor_level, placements, shaped  # noqa: E402
 
 
 @dataclass(frozen=True, slots=True)
@@ -202,9 +200,7 @@ class SdlJoystick:
         y = []
         for m in self._map:
             v = sdl2.SDL_JoystickGetAxis(self._js[m.device], m.device_axis) / FULL
-            v = max(-1.0, min(1.0, -v if m.inverted else v))
-            dz = self.cfg.dead_zone
-            y.append(0.0 if abs(v) < dz else (v - dz * (1 if v > 0 else -1)) / (1.0 - dz))
+            y.append(shaped(-v if m.inverted else v, self.cfg.dead_zone))
         button = lambda i: bool(sdl2.SDL_JoystickGetButton(self._js[0], i))  # noqa: E731
         return OperatorInput(tuple(y), enable=button(self.cfg.enable_button), estop=button(self.cfg.estop_button))
 
@@ -216,8 +212,7 @@ class SdlJoystick:
         state is stale or a stick is gone."""
         stale = bool(status.alarm) or self.unplugged
         for m, t in zip(self._map, t_r):
-            level = 0 if stale else int(round(max(-1.0, min(1.0, t)) * FULL))
-            self.haptics[m.device].set_constant(m.device_axis, -level if m.inverted else level)
+            self.haptics[m.device].set_constant(m.device_axis, motor_level(t, m.inverted, stale))
 
     def close(self) -> None:
         for haptics in self.haptics:

@@ -47,6 +47,21 @@ PATTERNS: dict[str, tuple[Placement, ...]] = {
 }
 
 
+FULL = 32767  # a device axis's and a force-feedback motor's full scale, both backends
+
+
+def shaped(v: float, dead_zone: float) -> float:
+    """A device axis reading in [−1, 1] as Y_m: 0 inside the dead zone, rescaled to ±1 beyond it."""
+    v = max(-1.0, min(1.0, v))
+    return 0.0 if abs(v) < dead_zone else (v - (dead_zone if v > 0 else -dead_zone)) / (1.0 - dead_zone)
+
+
+def motor_level(t_r: float, inverted: bool, stale: bool) -> int:
+    """T_r (±1 = the motor's limit) as a motor level in ±FULL along the device axis; 0 when stale."""
+    level = 0 if stale else int(round(max(-1.0, min(1.0, t_r)) * FULL))
+    return -level if inverted else level
+
+
 def placements(pattern: str) -> tuple[Placement, ...]:
     require(pattern in PATTERNS, f"unknown stick pattern {pattern!r}: use one of {', '.join(PATTERNS)}")
     return PATTERNS[pattern]

@@ -87,6 +87,7 @@ class WorkScript:
         self.cfg = cfg or OperatorConfig()
         self.index = 0
         self.sticks: Sticks = _axes()
+        self._first_grip = next((k for k, s in enumerate(self.segments) if s.phase == "grip"), len(self.segments))
         self._started_s: float | None = None
         self._felt_since_s: float | None = None
         self._t_s: float | None = None
@@ -102,8 +103,7 @@ class WorkScript:
     @property
     def wanted_object(self) -> str | None:
         """The concrete block between the forks from the grip on (the machine places it)."""
-        first_grip = next((k for k, s in enumerate(self.segments) if s.phase == "grip"), len(self.segments))
-        return "concrete" if self.index >= first_grip else None
+        return "concrete" if self.index >= self._first_grip else None
 
     def command(self, t_s: float, t_r: tuple[float, ...]) -> Sticks:
         dt = 0.0 if self._t_s is None else t_s - self._t_s
