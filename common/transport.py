@@ -202,10 +202,25 @@ class Session:
         self._keep.append(self._z.declare_subscriber(key, box))
         return box
 
-    def subscribe(self, key: str, callback: Callable[[str, bytes], None]) -> None:
-        """Call back on a Zenoh thread for every sample (keep it short)."""
-        sub = self._z.declare_subscriber(key, lambda s: callback(str(s.key_expr), s.payload.to_bytes()))
+    def subscribe(self, key: str, callback: Callable[[str, bytes], None], backlog: int | None = None) -> None:
+        """Call back on a thread of the subscriber's for every sample (keep it short).
+
+        Zenoh hands samples to that thread through a FIFO of 256 and waits when it is full, so a
+        subscriber held off the CPU for longer than 256 samples backs up into the publisher, whose
+        real-time queue then drops (the likeliest way a two-hour soak's recording lost 26 states). ``backlog``
+        sizes that FIFO for a subscriber that must keep everything though it runs at low priority.
+        """
+        if backlog is None:
+            self._keep.append(self._z.declare_subscriber(key, lambda s: callback(str(s.key_expr), s.payload.to_bytes())))
+            return
+        sub = self._z.declare_subscriber(key, zenoh.handlers.FifoChannel(backlog))
         self._keep.append(sub)
+
+        def drain() -> None:
+            for s in sub:  # ends when the subscriber is undeclared
+                callback(str(s.key_expr), s.payload.to_bytes())
+
+        threading.Thread(target=drain, name=f"subscriber {key}", daemon=True).start()
 
     def put(self, key: str, payload: bytes) -> None:
         self._z.put(key, payload)

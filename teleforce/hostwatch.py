@@ -16,10 +16,10 @@ import threading
 import time
 from dataclasses import dataclass
 
-from teleforce.launch import NICE, niced
+from teleforce.launch import at_priority
 
 PERIOD_S = 0.002
-FREEZE_MS = 25.0  # a sleeper at nice −10 that wakes this late was not scheduled: the host froze
+FREEZE_MS = 25.0  # a sleeper at the slave's priority that wakes this late was not scheduled: the host froze
 
 
 @dataclass(frozen=True, slots=True)
@@ -32,7 +32,7 @@ class HostWatch:
     """Starts the sleeper; ``worst_since(t)`` is the longest freeze that ended after ``t``."""
 
     def __init__(self, freeze_ms: float = FREEZE_MS) -> None:
-        argv = niced([sys.executable, "-m", "teleforce.hostwatch", str(freeze_ms)], NICE["slave"])
+        argv = at_priority([sys.executable, "-m", "teleforce.hostwatch", str(freeze_ms)], "slave")
         self._proc = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
         self.freezes: list[Freeze] = []
         self._lock = threading.Lock()

@@ -1,10 +1,14 @@
 """The command line that starts a role as its own process, at the role's priority.
 
-The machine's loops (the slave, and the simulated machine that plays its CAN devices) run at
-nice −10, as the systemd units start the slave (``Nice=-10``): on a busy host a loop held off the
-CPU for more than the valve drivers' 50 ms is a stop, rightly, so the loops must not queue
-behind tools. Observers (recorder, display) run at +10: they only watch. Raising a priority
-needs root or an RLIMIT_NICE that allows it; without either a role runs at the normal priority.
+The loops (the slave, the simulated machine that plays its CAN devices, and the master) run
+under SCHED_FIFO (``chrt``), as the systemd units start them (``CPUSchedulingPolicy=fifo``): on a
+busy host a loop held off the CPU for more than the valve drivers' 50 ms is a stop, rightly, so
+the loops must not queue behind tools, and the round trip must not grow with what else runs (a
+150 s soak beside a busy process: RTT p99 1.04–1.07 ms per window under SCHED_FIFO, 2.1–3.2 ms at
+nice −10). The slave and the machine outrank the master: on one host the machine's side comes
+first. Where SCHED_FIFO is not permitted (no root, no RLIMIT_RTPRIO) or ``TELEFORCE_REALTIME=0``
+is set, the loops run at nice −10 where permitted (root or RLIMIT_NICE), else at the normal
+priority. Observers (recorder, display) run at nice +10: they only watch.
 """
 
 from __future__ import annotations
@@ -16,7 +20,8 @@ import sys
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 CLI = [sys.executable, "-m", "teleforce.cli"]
-NICE = {"slave": -10, "sim": -10, "record": 10, "display": 10}
+NICE = {"slave": -10, "sim": -10, "master": -10, "record": 10, "display": 10}
+REALTIME = {"slave": 20, "sim": 20, "master": 10}  # SCHED_FIFO priorities (1–99)
 
 
 def may_raise_priority(nice: int) -> bool:
@@ -46,6 +51,30 @@ def sigterm_interrupts() -> None:
     signal.signal(signal.SIGTERM, _interrupt)
 
 
+def realtime(argv: list[str], priority: int) -> list[str]:
+    """``argv`` under SCHED_FIFO at ``priority`` where permitted (``chrt``), else as it is."""
+    if not priority or not shutil.which("chrt") or not may_realtime(priority):
+        return argv
+    return ["chrt", "--fifo", str(priority), *argv]
+
+
+def may_realtime(priority: int) -> bool:
+    """Whether this process may start a child under SCHED_FIFO at ``priority`` (root, or RLIMIT_RTPRIO)."""
+    if os.environ.get("TELEFORCE_REALTIME", "1") == "0":
+        return False
+    if os.geteuid() == 0:
+        return True
+    soft, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    return soft == resource.RLIM_INFINITY or priority <= soft
+
+
+def at_priority(argv: list[str], role: str) -> list[str]:
+    """``argv`` at ``role``'s priority: SCHED_FIFO where permitted, else its nice level where permitted."""
+    if role in REALTIME and may_realtime(REALTIME[role]):
+        return realtime(argv, REALTIME[role])
+    return niced(argv, NICE.get(role, 0))
+
+
 def role_argv(role: str, *args: str) -> list[str]:
-    """``teleforce ROLE ARGS`` as a command line, niced as the role asks where permitted."""
-    return niced([*CLI, role, *args], NICE.get(role, 0))
+    """``teleforce ROLE ARGS`` as a command line at the role's priority."""
+    return at_priority([*CLI, role, *args], role)

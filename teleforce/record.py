@@ -31,6 +31,7 @@ TYPES = {"estop": m.EStop, "cmd": m.Command, "state": m.State, "event": m.Event,
          "latency": m.LatencyReport, "sim": m.SimObject}
 
 
+BACKLOG = 1 << 15  # samples Zenoh holds for a recorder held off the CPU (about 50 s of a machine's traffic)
 MESSAGE_OVERHEAD = 31  # an MCAP message record's bytes besides its data (before compression)
 
 
@@ -176,7 +177,7 @@ def record(path: Path, keys: Keys, zenoh_cfg: ZenohConfig, stop: threading.Event
         with open_session(zenoh_cfg) as session:
             session.token(keys.alive("record", recorder_id))
             events = session.publisher(keys.event, real_time=False)
-            session.subscribe(keys.everything, recorder.add)
+            session.subscribe(keys.everything, recorder.add, backlog=BACKLOG)
             while not stop.is_set() and (duration_s is None or time.monotonic() - started < duration_s):
                 time.sleep(0.05)
                 try:

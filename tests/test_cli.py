@@ -55,10 +55,13 @@ def test_bad_endpoint_is_a_clear_error():
     assert proc.returncode == 2 and "expected PROTOCOL/ADDRESS:PORT" in proc.stderr
 
 
-def test_roles_start_at_their_priority():
-    from teleforce.launch import CLI, may_raise_priority, role_argv
+def test_roles_start_at_their_priority(monkeypatch):
+    from teleforce.launch import CLI, may_raise_priority, may_realtime, role_argv
 
-    assert role_argv("master", "--x") == [*CLI, "master", "--x"]
-    assert role_argv("record")[:3] == ["nice", "-n", "10"]
+    assert role_argv("record", "--x") == ["nice", "-n", "10", *CLI, "record", "--x"]
+    for role, fifo in (("slave", "20"), ("sim", "20"), ("master", "10")):
+        expected = ["chrt", "--fifo", fifo] if may_realtime(int(fifo)) else []
+        assert role_argv(role)[:len(expected)] == expected and role_argv(role)[-1] == role
+    monkeypatch.setenv("TELEFORCE_REALTIME", "0")  # the opt-out: nice −10 where permitted
     expected = ["nice", "-n", "-10"] if may_raise_priority(-10) else []
     assert role_argv("slave")[:len(expected)] == expected and role_argv("slave")[-1] == "slave"
