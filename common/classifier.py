@@ -108,6 +108,17 @@ class GraspClassifier:
                 self._k_tm = 1
         return self._result()
 
+    def anchor(self, d_star_m: float) -> Classification:
+        """d* from a better witness while Fig. 5 has not decided: under mediated control, the
+        slave's grasp guard's, from every cycle's undelayed data. The master sees the states late
+        and sparse (a jittered link reorders them and only the newest counts), and its last state
+        with T = 0 can lie a centimetre before the contact: Fig. 5 then called the foam soft a
+        centimetre early, at a fraction of the T_r,conv of a squeeze without delay (k_tm 7 and
+        12 where it is 3)."""
+        if self._class is ObjectClass.UNDETERMINED:
+            self._d_star_m = d_star_m
+        return self._result()
+
     def _remember_conv(self, t_s: float, t_r_conv_unit: float) -> None:
         self._conv.append((t_s, t_r_conv_unit))
         while self._conv[0][0] <= t_s - self._cfg.eq6_average_s and len(self._conv) > 1:

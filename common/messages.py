@@ -14,7 +14,7 @@ from typing import Any, ClassVar
 
 import msgpack
 
-VERSION = 4
+VERSION = 5
 N_AXES = 4
 MAX_ID_LEN = 64
 MAX_PAYLOAD = 4096
@@ -180,6 +180,7 @@ class State(Message):
     owner: str = ""  # the master that owns the machine ("": none)
     cmd_master: str = ""  # the master whose command is echoed ("": none yet)
     guard_holding: bool = False  # the grasp guard holds the glove on a contact the master has not seen
+    contact_d_m: float = -1.0  # d* of the contact the grasp guard has seen, from every cycle (−1: none)
 
     SPEC: ClassVar = {"seq": _int(0, U63), "slave": _str(), "stamp_ns": _int(0, U63),
                       "cmd_seq": _int(-1, U63), "cmd_stamp_ns": _int(0, U63), "cmd_rx_ns": _int(0, U63),
@@ -187,7 +188,7 @@ class State(Message):
                       "p_c_pa": _floats(0.0, 1e9), "p_r_pa": _floats(0.0, 1e9), "f_s_n": _floats(-1e7, 1e7),
                       "d_m": _float(-10.0, 10.0), "spool": _floats(-1.0, 1.0), "safety": _str(),
                       "faults": _strs(), "owner": _str(), "cmd_master": _str(),
-                      "guard_holding": _bool}
+                      "guard_holding": _bool, "contact_d_m": _float(-1.0, 10.0)}
 
 
 @dataclass(frozen=True, slots=True)

@@ -9,7 +9,9 @@ Two halves, each on the data it can trust:
   command its echo shows applied: Y_m − Ẏ_s and f_s then belong to the same instant, as they
   do at the slave. The prediction cannot classify: while the slave's guard holds the glove, the
   object has not been squeezed, its stiffness is unknown, and a k_tm from the predicted force
-  would be a guess.
+  would be a guess. Fig. 5's d* is the slave's (``State.contact_d_m``): it sees every cycle
+  without delay, where the master, over a jittered link, keeps only the newest of the states that
+  arrive, and its last one with T = 0 can lie a centimetre before the contact.
 
 While the model holds an object, the measured grasp lasts and the class it reached stays with it:
 held still by the guard, the object's force falls below f_pre, and that must neither end the
@@ -40,13 +42,16 @@ class MediatedReaction:
         self.model.on_command(seq, y_m, dt_s)
 
     def on_state(self, rx_s: float, stamp_s: float, cmd_seq: int, d_m: float, f_s_n: float, ydot_s_mps: float,
-                 guard_holding: bool, y_m_now: float) -> None:
-        """A new measured state (``cmd_seq`` −1 when its echo is not of this master's commands)."""
+                 guard_holding: bool, y_m_now: float, contact_d_m: float = -1.0) -> None:
+        """A new measured state (``cmd_seq`` −1 when its echo is not of this master's commands;
+        ``contact_d_m`` the slave's d* of the contact its guard has seen, −1: none)."""
         self.model.on_state(rx_s, stamp_s, cmd_seq, d_m, f_s_n, ydot_s_mps, guard_holding)
         y_applied = self.model.applied_y_m
         s = self._measured.step(rx_s, y_m_now if y_applied is None else y_applied, ydot_s_mps, f_s_n, d_m,
                                 held=self.model.object is not None)
         self._latest = Classification(s.k_tm, s.object_class, s.d_star_m, s.f_s_star_n)
+        if contact_d_m > -1.0:
+            self._latest = self._measured.classifier.anchor(contact_d_m)
 
     def step(self, now_s: float, dt_s: float, y_m: float) -> ReactionSample | None:
         """This cycle's reaction from the prediction (None before the first state)."""

@@ -287,7 +287,8 @@ class SlaveCore:
             y_s_m=tuple(stroke), ydot_s_mps=ydot, p_c_pa=tuple(p_c), p_r_pa=tuple(p_r), f_s_n=f_s,
             d_m=self.cfg.glove.finger_distance_m(stroke[GLOVE]), spool=self.spools,
             safety=self.latch.state, faults=self.faults, owner=self.owner or "",
-            cmd_master=cmd.master if cmd else "", guard_holding=self.guard.holding)
+            cmd_master=cmd.master if cmd else "", guard_holding=self.guard.holding,
+            contact_d_m=self.guard.d_star_m if self.guard.contact_seq is not None else -1.0)
 
     def stats(self) -> dict:
         return {"commands": self.commands.summary(), "commands_applied": self.applied,

@@ -100,3 +100,17 @@ def test_contracting_grasp_measures_force_rise_along_f_s():
     c.update(0.0, 0.0, 0.3, -900.0, 0.0)
     r = c.update(0.01, 0.3, 0.3, -3000.0, -0.1)  # 2.1 kN more pull
     assert r.object_class is ObjectClass.HARD
+
+
+def test_anchor_counts_the_closing_from_a_better_witness_until_fig5_decides():
+    c = GraspClassifier(CFG)
+    c.update(0.00, 0.0, 0.410, 1000.0, 0.0)  # the last state the master saw with T = 0: 1 cm early
+    c.update(0.05, 0.05, 0.395, 1500.0, 0.004)
+    r = c.anchor(0.400)  # the slave's d*, from every cycle
+    assert r.object_class is ObjectClass.UNDETERMINED and r.d_star_m == 0.400
+    r = c.update(0.06, 0.05, 0.385, 1600.0, 0.005)  # 2.5 cm past the master's d*, 1.5 cm past the slave's
+    assert r.object_class is ObjectClass.UNDETERMINED
+    r = c.update(0.07, 0.06, 0.379, 1800.0, 0.006)
+    assert r.object_class is ObjectClass.SOFT
+    assert c.anchor(0.300).d_star_m == 0.400  # decided: d* stays with the grasp
+    assert GraspClassifier(CFG).anchor(0.3).object_class is ObjectClass.NONE  # no grasp: nothing to anchor

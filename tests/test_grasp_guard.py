@@ -175,7 +175,7 @@ def test_the_slave_with_the_guard_applies_a_spool_between_neutral_and_the_comman
 
 def test_the_slave_holds_a_closing_on_an_unseen_contact_until_a_command_saw_it():
     core = _running_core()
-    stroke, held = 0.15, []
+    stroke, held, contacts = 0.15, [], []
     for k in range(2, 60):  # closing at Y_m 0.5; from cycle 20 the glove pushes on something hard
         now = 5 * k * MS
         stroke += 0.0005
@@ -184,9 +184,12 @@ def test_the_slave_holds_a_closing_on_an_unseen_contact_until_a_command_saw_it()
         core.on_command(now, _cmd(k, 0.5, 5, others=(0.0, 0.0, 0.0)).encode())  # the master is still on state 5
         spools, _ = core.step(now + MS, 0.005)
         held.append(spools[0] == 0.0 and core.commanded_spools[0] > 0.0)
-        core.state(now + 2 * MS)
+        contacts.append(core.state(now + 2 * MS).contact_d_m)
     assert not any(held[:18]) and any(held)  # free closing passes; the unseen contact is held
-    assert core.state(60 * 5 * MS).guard_holding  # and the state says so
+    assert contacts[:17] == [-1.0] * 17  # no contact yet: none reported
+    state = core.state(60 * 5 * MS)
+    assert state.guard_holding  # and the state says so, with the contact's d* from the slave's own cycles
+    assert state.contact_d_m == core.guard.d_star_m > 0.0
     seen, glove = core.guard.contact_seq, []
     for k in range(61, 121):  # commands that saw it: the closing goes through, rising over 0.25 s
         _frames(core, k * 5 * MS, stroke, 8e6, 0.3e6)

@@ -129,9 +129,9 @@ def test_mediated_control_feels_the_foam_as_early_at_600_ms_as_improved_at_none(
     assert all(r["failsafe_trips"] == "0" and r["completed"] == "True" for r in rows)
 
 
-@pytest.mark.xfail(strict=True, reason="k_tm 5 at 600 ms against 3 at 0 ms (trials 0-1: 3 and 7): the squeeze that "
-                                       "classifies the foam arrives after the guard's hold, as the operator already "
-                                       "lets the stick go, and Eq. 6 divides by a smaller T_r,conv")
 def test_mediated_control_keeps_the_foam_k_tm_within_one_of_its_value_without_delay(delay_sweep):
+    """Fig. 5 counts the closing from the slave's d* (``State.contact_d_m``): from the master's own
+    last state with T = 0, a centimetre early over the jittered link, k_tm was 7 and 12 in trials
+    where it is 3 without delay."""
     for d in (300.0, 600.0):
         assert abs(_mean(delay_sweep, "mediated", d, "foam_k_tm") - _mean(delay_sweep, "mediated", 0.0, "foam_k_tm")) <= 1.0

@@ -81,6 +81,7 @@ class _State:
     d_m: float
     running: bool
     guard_holding: bool = False
+    contact_d_m: float = -1.0
 
 
 def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None = None,
@@ -162,7 +163,8 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             spool = servo.update(cmd.y_m, ydot, PERIOD_S)
         machine.command([spool] + [0.0] * (len(AXES) - 1))
         s = _State(seq, t, cmd.seq if cmd else -1, cmd.stamp_s if cmd else 0.0, cmd_rx_s, ydot, f_s, d, running,
-                   guard is not None and guard.holding)
+                   guard is not None and guard.holding,
+                   guard.d_star_m if guard is not None and guard.contact_seq is not None else -1.0)
         arrival = down.decide(t, 400)
         if arrival is not None:
             heapq.heappush(down_q, (arrival, seq, s))
@@ -179,7 +181,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         if mmt is not None:
             if new_state is not None:
                 mmt.on_state(state_rx_s, new_state.stamp_s, new_state.cmd_seq, new_state.d_m, new_state.f_s_n,
-                                  new_state.ydot_s_mps, new_state.guard_holding, cmd_y)
+                                  new_state.ydot_s_mps, new_state.guard_holding, cmd_y, new_state.contact_d_m)
             sample = mmt.step(t, PERIOD_S, cmd_y)
             if sample is not None:
                 pred = mmt.prediction
