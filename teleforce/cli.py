@@ -1,22 +1,28 @@
-"""The ``teleforce`` command: experiments, calibrations and benchmarks (more roles to come)."""
+"""The ``teleforce`` command: every group's subcommands under one parser, and ``demo``.
+
+Each group keeps its own command line beside its code: the roles (``roles``), the experiments
+and calibrations (``experiments.cli``), the benchmarks (``bench.cli``), the lab and its faults
+(``lab.cli``), the tools (``tools.cli``), identification, the safety case and the soak."""
 
 from __future__ import annotations
 
 import argparse
-import itertools
-import json
 import sys
 from pathlib import Path
 
-from common.config import ConfigError, dump_toml, from_mapping, load_toml, to_mapping
-from common.law_config import ControlLawConfig
+from common.config import ConfigError
 from master.controls import CONTROL_HELP, CONTROLS
-from teleforce.configs import COMMAND_TABLES, apply_command_options, law_config, merge_file_lists
+from teleforce.bench.cli import add_parser as add_bench_parser
+from teleforce.configs import COMMAND_TABLES, apply_command_options, merge_file_lists
+from teleforce.experiments.cli import add_parsers as add_experiment_parsers
+from teleforce.experiments.cli import print_work
 from teleforce.identify.cli import add_parsers as add_identify_parsers
-from teleforce.identify.cli import add_plant_flag, add_scenario_flag, scenario_config
-from teleforce.roles import add_role_parsers
+from teleforce.identify.cli import add_plant_flag
+from teleforce.lab.cli import add_faults_parser, add_relay_parser
+from teleforce.roles import add_role_parsers, add_router_parser
 from teleforce.safety.cli import add_parsers as add_safety_parsers
 from teleforce.soak.cli import add_parsers as add_soak_parsers
+from teleforce.tools.cli import add_canlog_parser, add_certs_parser, add_display_parser, add_record_parsers
 
 DESCRIPTION = """\
 teleforce: force-feedback teleoperation for hydraulic construction robots.
@@ -25,227 +31,6 @@ The operator's joystick commands piston velocity; cylinder pressures come back a
 stick, by the improved variable-gain velocity control of Yamada and co-workers: a noticeable
 torque step when a grasp begins, and a torque gain that grows the softer the object.
 Run `teleforce COMMAND --help` for each command."""
-
-
-def _cmd_experiment_paper(args: argparse.Namespace) -> int:
-    from teleforce.experiments.paper import run
-
-    law = law_config(args.config)
-    controls = ["conventional", "improved"] if args.control == "both" else [args.control]
-    summary = run(args.out, controls, law, seed=args.seed, plot=not args.no_plots, plant=_plant(args),
-                  scenario=scenario_config(args))
-    print(f"wrote {args.out}/timeline.csv, summary.json" + ("" if args.no_plots else " and figures"))
-    print(f"{'control':13} {'object':14} {'felt at t_s':>11} {'closing m':>10} {'D':>6} {'f_s kN':>7} "
-          f"{'k_tm':>4}  class")
-    for control in controls:
-        for obj in ("concrete", "tyre", "foam", "foam_stepwise"):
-            entry = summary[control][obj]
-            felt = entry["felt_at"]
-            if felt is None:
-                cols = f"{'not felt':>11} {'':>10} {'':>6} {'':>7}"
-            else:
-                cols = (f"{felt['t_s']:11.2f} {felt['compression_m']:10.4f} {felt['D']:6.3f} "
-                        f"{felt['f_s_n'] / 1e3:7.2f}")
-            print(f"{control:13} {obj:14} {cols} {entry['k_tm']:4d}  {entry['class']}")
-    print(f"simulated {summary['sim_time_s']:.1f} s in {summary['wall_time_s']:.2f} s of wall time "
-          f"({summary['sim_time_s'] / max(summary['wall_time_s'], 1e-9):.0f}x real time)")
-    return 0
-
-
-def _plant(args: argparse.Namespace):
-    from slave.sim.plant import plant_or_default
-
-    return plant_or_default(args.plant)
-
-
-def _floats(text: str) -> list[float]:
-    try:
-        values = [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-    if not values or any(v < 0 for v in values):
-        raise argparse.ArgumentTypeError("expected one or more numbers >= 0")
-    return values
-
-
-def _cmd_experiment_latency(args: argparse.Namespace) -> int:
-    known = tuple(CONTROLS)
-    unknown = [c for c in args.control if c not in known]
-    if unknown or not args.control:
-        raise ConfigError(f"--control: unknown control(s) {', '.join(unknown) or '(none given)'}; "
-                          f"known: {', '.join(known)}")
-    if args.live:
-        from teleforce.experiments.latency_live import run_live_sweep
-
-        results = run_live_sweep(args.out, args.delays, args.control, args.trials, args.jitter_ms, args.loss,
-                                 law_config(args.config), config=args.config, duration_s=args.live_duration_s,
-                                 rtt_budget_ms=args.rtt_budget_ms)
-        print(f"wrote {args.out}/results.csv, report.md and plots ({len(results)} live runs)")
-        return 0
-    from teleforce.experiments.latency import run_sweep
-
-    results = run_sweep(args.out, args.delays, args.control, args.trials, args.jitter_ms, args.loss,
-                        law_config(args.config), rtt_budget_ms=args.rtt_budget_ms, plant=_plant(args),
-                        scenario=scenario_config(args))
-    print(f"wrote {args.out}/results.csv, report.md and plots ({len(results)} runs)")
-    return 0
-
-
-def _cmd_experiment_work(args: argparse.Namespace) -> int:
-    from teleforce.experiments.work import AXES_CONFIG, run_work, write_work
-
-    config = args.config or AXES_CONFIG
-    rows, summary = run_work(law_config(config), plant=_plant(args), seed=args.seed)
-    write_work(args.out, rows, summary, plots=not args.no_plots)
-    print(f"wrote {args.out}/summary.json, timeline.csv" + ("" if args.no_plots else " and work.png")
-          + f" (law: {config})")
-    _print_work(summary)
-    return 0
-
-
-def _print_work(summary: dict) -> None:
-    print("free motion, largest T: " + ", ".join(f"{a} {t:g}" for a, t in summary["free_motion_max_T"].items()))
-    for c in summary["contacts"]:
-        print(f"{c['name']:7} {c['axis']:6} {'felt' if c['felt'] else 'NOT felt':9} |T_r| peak {c['t_r_peak']:.3f}, "
-              f"f_s rose {c['f_s_rise_n'] / 1e3:.2f} kN")
-
-
-def _cmd_calibrate_f_pre(args: argparse.Namespace) -> int:
-    from common.axes import AXES
-    from teleforce.experiments.calibrate import calibrate
-    from teleforce.experiments.calibrate_axes import calibrate_axis
-
-    law = law_config(args.config)
-    plant = _plant(args)
-    data = load_toml(args.out) if args.out.exists() else {}
-    law_table = data.setdefault("law", {})
-
-    def fmt(c: tuple[float, float, float]) -> str:
-        return f"({c[0] / 1e3:8.2f}·ẏ² + {c[1] / 1e3:6.2f}·ẏ + {c[2] / 1e3:6.3f}) kN"
-
-    for name in AXES if args.axis == "all" else (args.axis,):
-        if name == "glove":
-            result = calibrate(law, seed=args.seed, offset_step_n=args.offset_step_n, plant=plant)
-            law_table["f_pre"] = to_mapping(result.curve)
-            rms = f"{result.rms_residual_n[0]:.0f} N (expand), {result.rms_residual_n[1]:.0f} N (contract)"
-            written = "[law.f_pre]"
-        else:
-            result = calibrate_axis(AXES.index(name), law, plant, gravity=args.gravity, seed=args.seed)
-            law_table[name] = to_mapping(result.law)
-            law_table["linkage"] = to_mapping(result.linkage)
-            rms = f"{result.rms_residual_n:.0f} N"
-            written = f"[law.{name}]" + (f", gravity {result.law.gravity}: q_boom {result.law.q_boom_kgm:.1f}, "
-                                         f"q_arm {result.law.q_arm_kgm:.1f} kg·m" if name in ("boom", "arm") else "")
-        print(f"{name}: {result.samples} free-motion samples; fit RMS residual {rms}")
-        print(f"  fit      ẏ ≥ 0: {fmt(result.fitted.expand_n)}   ẏ < 0: {fmt(result.fitted.contract_n)}")
-        print(f"  f_pre    ẏ ≥ 0: {fmt(result.curve.expand_n)}   ẏ < 0: {fmt(result.curve.contract_n)}")
-        print(f"  free-motion cycles with T > 0 per offset step: {', '.join(map(str, result.trips_per_iteration))}"
-              f"; {written}")
-    from_mapping(ControlLawConfig, law_table, "law")  # what we write must load back
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    header = "# f_pre written by `teleforce calibrate f-pre` (free grasping experiment)\n"
-    if args.out.exists():  # an existing file's opening comment says what it is for: keep it
-        lines = args.out.read_text().splitlines(keepends=True)
-        kept = "".join(itertools.takewhile(lambda line: line.startswith("#"), lines))
-        header = kept or header
-    args.out.write_text(header + dump_toml(data))
-    print(f"wrote {args.out}; use it with --config {args.out}")
-    return 0
-
-
-def _cmd_calibrate_perception(args: argparse.Namespace) -> int:
-    from master.perception import PerceptionConfig, SimulatedFeeler, calibrate_simulated
-
-    cfg = PerceptionConfig(step=args.step, step_s=args.step_s, runs=args.runs)
-    if args.simulated:
-        stairs = calibrate_simulated(cfg, SimulatedFeeler(threshold=args.operator_threshold, seed=args.seed))
-    else:
-        import time
-
-        from master.joystick_sdl import SdlJoystick
-        from master.operator import LinkStatus
-        from master.perception import calibrate_device
-        from teleforce.configs import joystick_config
-
-        try:
-            stick = SdlJoystick(joystick_config(args.config, args.joystick_index))
-        except RuntimeError as exc:
-            print(f"teleforce calibrate perception: {exc} (or use --simulated)", file=sys.stderr)
-            return 2
-        print(f"{stick.name}: move the sticks; press button {args.button} the moment you feel the push "
-              f"(axis {args.axis}, {cfg.runs} runs)", flush=True)
-        live = LinkStatus("", False, "ok", False, "running", ())
-        stairs = calibrate_device(cfg, stick, args.axis, args.button, time.monotonic, time.sleep, live)
-        stick.close()
-    t_s = round(stairs.t_s, 4)
-    print(f"readings: {', '.join(f'{r:.2f}' for r in stairs.readings)}; mean T_s = {t_s:.4f} "
-          f"(the simulated operator's threshold: {args.operator_threshold:g}, step {cfg.step:g})")
-    if args.out is not None:
-        data = load_toml(args.out) if args.out.exists() else {}
-        data.setdefault("law", {})["t_s"] = t_s
-        from_mapping(ControlLawConfig, data["law"], "law")
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text("# t_s written by `teleforce calibrate perception`\n" + dump_toml(data))
-        print(f"wrote {args.out} ([law] t_s)")
-    return 0
-
-
-def _cmd_bench(args: argparse.Namespace) -> int:
-    if args.what == "rtt":
-        from teleforce.bench.rtt import run as run_rtt
-
-        result = run_rtt(quick=args.quick)
-    elif args.what == "cpu":
-        from teleforce.bench import cpu as bench_cpu
-
-        result = bench_cpu.run(args.against, args.rounds, 5.0 if args.quick else 20.0,
-                               progress=lambda line: print(f"bench cpu: {line}", file=sys.stderr))
-    else:
-        from teleforce.bench import run_bench
-
-        _plant(args)  # a bad plant file stops here
-        result = run_bench(quick=args.quick, progress=lambda line: print(f"bench: {line}", file=sys.stderr),
-                           plant_path=args.plant)
-    text = json.dumps(result, indent=2)
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text + "\n")
-    print(text)
-    return 0
-
-
-def _cmd_certs(args: argparse.Namespace) -> int:
-    from teleforce.certs import ROLES, HostCert, make_site
-
-    try:
-        hosts = [HostCert.parse(spec) for spec in (args.host or [f"{role}=localhost,127.0.0.1" for role in ROLES])]
-        written = make_site(args.out, args.site, hosts, days=args.days)
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
-    for path in written:
-        print(path)
-    print(f"copy each {args.out}/<host>/ directory to that host's /etc/teleforce/pki; keep ca-key.pem off the hosts")
-    return 0
-
-
-def _cmd_faults(args: argparse.Namespace) -> int:
-    from teleforce.faults import FAULTS, run_campaign
-    from teleforce.lab import can_create_namespaces
-
-    ok, why = can_create_namespaces()
-    if not ok:
-        print(f"teleforce faults: needs network namespaces ({why})", file=sys.stderr)
-        return 2
-    kinds = args.only.split(",") if args.only else None
-    unknown = sorted(set(kinds or ()) - {f.name for f in FAULTS})
-    if unknown:
-        print(f"teleforce faults: unknown fault(s) {', '.join(unknown)}; known: "
-              f"{', '.join(f.name for f in FAULTS)}", file=sys.stderr)
-        return 2
-    _plant(args)  # a bad plant file stops here
-    body = run_campaign(args.out, args.trials, kinds, plant=args.plant, control=args.control)
-    print(f"wrote {args.out}/faults.json and faults.md")
-    return 0 if body["all_passed"] else 1
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -264,7 +49,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     rtt = summary["rtt_ms"]
     print(f"wrote {args.out}/summary.json and timeline.csv (logs: {args.out}/*.log)")
     if args.scenario == "work":
-        _print_work(summary["work"])
+        print_work(summary["work"])
     for obj in ("concrete", "tyre", "foam", "foam_stepwise") if args.scenario == "paper" else ():
         entry = summary[args.control][obj]
         felt = entry["felt_at"]
@@ -284,142 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    exp = sub.add_parser("experiment", help="run experiments on the simulated machine",
-                         description="Experiments on the simulated machine, in simulated time.")
-    exp_sub = exp.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
-    paper = exp_sub.add_parser(
-        "paper", help="re-run the paper's grasping experiment (concrete, tyre, foam)",
-        description="Re-run the paper's experiment on the simulated machine: free motion (A), closing "
-                    "(B), grasping concrete, tyre and foam until the reaction is felt (C1-C3), a "
-                    "stepwise squeeze of the foam (C4), release (D), under conventional and/or improved "
-                    "control, with a simulated operator who feels |T_r| >= T_s. Writes timeline.csv "
-                    "(one row per control cycle), summary.json (when each grasp was felt, k_tm, class) "
-                    "and fig-<control>.png laid out like the paper's Figs. 9 and 10.")
-    paper.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
-    paper.add_argument("--control", choices=("conventional", "improved", "both"), default="both",
-                       help="which control law to run (default: both)")
-    paper.add_argument("--config", type=Path, metavar="FILE",
-                       help="TOML file whose [law] table overrides the paper's parameters "
-                            "(for instance one written by `teleforce calibrate f-pre`)")
-    paper.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
-    paper.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    add_plant_flag(paper)
-    add_scenario_flag(paper)
-    paper.set_defaults(func=_cmd_experiment_paper)
-
-    work = exp_sub.add_parser(
-        "work", help="the whole machine felt: free motion, the ground, the wall, lifting a block",
-        description="A work scenario on the simulated machine, every axis under the reaction law: swing, "
-                    "boom and arm swept through free space, the glove pressed into the ground, the swing "
-                    "pushed against a wall, the boom lifting without a load and then with the concrete "
-                    "block gripped. Writes summary.json (free_motion_max_T per axis; contacts, each with "
-                    "felt, t_r_peak and f_s_rise_n), timeline.csv and work.png.")
-    work.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
-    work.add_argument("--config", type=Path, metavar="FILE",
-                      help="TOML file with the [law] table and its [law.swing], [law.boom], [law.arm] tables "
-                           "(default: teleforce/experiments/axes.toml, written by `teleforce calibrate f-pre "
-                           "--axis` on the default plant)")
-    work.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
-    work.add_argument("--no-plots", action="store_true", help="skip the PNG figure")
-    add_plant_flag(work)
-    work.set_defaults(func=_cmd_experiment_work)
-
-    lat = exp_sub.add_parser(
-        "latency", help="sweep network delay, jitter and loss; report what the operator feels",
-        description="Run the paper's scenario with the operator's hand-stick model under added network "
-                    "delay (round trip, split between the directions), jitter and loss, for each control "
-                    "and trial. --simulated (default) models the network inside one process in simulated "
-                    "time: fast and seeded. --live runs the real processes on two network-namespace hosts "
-                    "with `teleforce relay` in the Zenoh link, in real time (about a minute per condition; "
-                    "root). Writes results.csv, report.md and plots.")
-    lat.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
-    lat.add_argument("--delays", type=_floats, default=[0, 50, 100, 150, 200, 250, 300], metavar="MS,MS,...",
-                     help="added round-trip delays in ms (default 0,50,...,300)")
-    lat.add_argument("--jitter-ms", type=float, default=0.0, help="jitter, σ per direction, ms (default 0)")
-    lat.add_argument("--loss", type=float, default=0.0, help="message loss per direction, %% (default 0)")
-    lat.add_argument("--control", type=lambda t: [c for c in t.split(",") if c], default=["conventional", "improved"],
-                     metavar="LIST", help=f"controls, comma-separated, of {', '.join(CONTROLS)} ({CONTROL_HELP}; "
-                                          "default conventional,improved)")
-    lat.add_argument("--trials", type=int, default=1, help="trials per condition (default 1)")
-    lat.add_argument("--rtt-budget-ms", type=float, default=250.0, help="the slave's RTT stop budget (default 250)")
-    lat.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table")
-    add_plant_flag(lat)
-    add_scenario_flag(lat)
-    mode = lat.add_mutually_exclusive_group()
-    mode.add_argument("--simulated", action="store_true", help="simulated time, one process (default)")
-    mode.add_argument("--live", action="store_true", help="real processes through the relay, in real time (root)")
-    lat.add_argument("--live-duration-s", type=float, metavar="S",
-                     help="--live: stop each condition after S seconds (default: the whole scenario)")
-    lat.set_defaults(func=_cmd_experiment_latency)
-
-    cal = sub.add_parser("calibrate", help="calibrations from the paper",
-                         description="Calibrations from the paper.")
-    cal_sub = cal.add_subparsers(dest="calibration", metavar="CALIBRATION", required=True)
-    fpre = cal_sub.add_parser(
-        "f-pre", help="fit the free-motion threshold f_pre on the simulated machine",
-        description="The paper's free grasping experiment on the simulated machine: an axis is "
-                    "driven through free space at many velocities and poses, a quadratic is fitted per "
-                    "direction, and its offset raised until T stays 0 over free motion. The glove's "
-                    "coefficients go to FILE's [law.f_pre] table. Swing, boom and arm are swept in five "
-                    "poses of the others at eleven speeds each way; for boom and arm the fit also finds "
-                    "the linkage's mass moments, so gravity (which depends on the pose) comes off f_s "
-                    "(--gravity compensated), and each axis's law goes to [law.<axis>] with the "
-                    "geometry in [law.linkage]. Other keys of an existing FILE are kept.")
-    fpre.add_argument("--axis", choices=("glove", "swing", "boom", "arm", "all"), default="glove",
-                      help="the axis to calibrate (default glove; all: the four in turn)")
-    fpre.add_argument("--gravity", choices=("compensated", "pose", "none"), default="compensated",
-                      help="boom and arm: take the fitted gravity off f_s (default); pose: leave f_s as "
-                           "measured and add the pose's fitted gravity to the threshold; none: fit f_pre to "
-                           "f_s as measured over every pose")
-    fpre.add_argument("--out", type=Path, required=True, metavar="FILE", help="TOML config to write or update")
-    fpre.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table to start from")
-    fpre.add_argument("--offset-step-n", type=float, default=20.0, metavar="N",
-                      help="glove: offset raised per step, in N (default 20); swing, boom and arm are "
-                           "raised at once past the largest excess seen, plus 100 N")
-    fpre.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
-    add_plant_flag(fpre)
-    fpre.set_defaults(func=_cmd_calibrate_f_pre)
-
-    perc = cal_sub.add_parser(
-        "perception", help="measure the noticeable torque T_s (the paper's staircase, five runs)",
-        description="The paper's measurement of the noticeable torque: the torque on one axis rises in small "
-                    "fixed steps while the operator moves the sticks; the operator presses a button when they "
-                    "feel it; five runs; the mean is T_s, written to FILE's [law] table. Without --simulated it runs "
-                    "on a force-feedback stick through SDL2; --simulated runs it against the simulated operator "
-                    "(a threshold and a reaction time).")
-    perc.add_argument("--simulated", action="store_true", help="against the simulated operator")
-    perc.add_argument("--out", type=Path, metavar="FILE", help="TOML config to write t_s into (other keys kept)")
-    perc.add_argument("--step", type=float, default=0.01, help="torque step, units of τ_0r (default 0.01)")
-    perc.add_argument("--step-s", type=float, default=0.5, help="seconds per step (default 0.5)")
-    perc.add_argument("--runs", type=int, default=5, help="runs (default 5)")
-    perc.add_argument("--operator-threshold", type=float, default=0.17,
-                      help="--simulated: the simulated operator's perception threshold (default 0.17)")
-    perc.add_argument("--seed", type=int, default=0, help="--simulated: reaction-time seed")
-    perc.add_argument("--config", type=Path, metavar="FILE", help="station config with the [joystick] mapping")
-    perc.add_argument("--joystick-index", type=int, metavar="N", help="SDL device index of the stick")
-    perc.add_argument("--axis", type=int, default=0, help="cylinder axis whose stick pushes (0 = glove)")
-    perc.add_argument("--button", type=int, default=2, help="the button the operator presses when felt (default 2)")
-    perc.set_defaults(func=_cmd_calibrate_perception)
-
-    bench = sub.add_parser("bench", help="benchmarks that print figures (JSON)",
-                           description="Benchmarks that print figures as JSON. Without WHAT, every figure: "
-                                       "the full stack's round trip beside bare zenoh-python and raw UDP "
-                                       "ping-pongs (ratios); master and slave loop periods and overruns, CPU per "
-                                       "process and the CAN bus load at the default rates; 1 vs 10 "
-                                       "machine/station pairs on one Zenoh network (RTT p99 ratio, cost per "
-                                       "pair); the simulator's speed. `bench rtt`: the round trips alone. "
-                                       "`bench cpu`: CPU per node, loops and RTT at the default rates, in "
-                                       "alternating rounds beside another revision's code (--against REV).")
-    bench.add_argument("what", nargs="?", choices=("rtt", "cpu"),
-                       help="rtt: the round-trip comparison; cpu: CPU per node, this code beside --against")
-    bench.add_argument("--against", metavar="REV", help="cpu: also run this git revision's code (e.g. a commit "
-                                                        "before a change), round by round beside this code")
-    bench.add_argument("--rounds", type=int, default=3, metavar="N", help="cpu: rounds per side (default 3)")
-    bench.add_argument("--quick", action="store_true", help="shorter runs")
-    bench.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")
-    add_plant_flag(bench)
-    bench.set_defaults(func=_cmd_bench)
-
+    add_experiment_parsers(sub)
+    add_bench_parser(sub)
     demo = sub.add_parser(
         "demo", help="the whole system live: simulated machine, slave and master as three processes",
         description="Start the simulated machine, the slave and the master as three separate processes on "
@@ -445,42 +96,14 @@ def build_parser() -> argparse.ArgumentParser:
     add_plant_flag(demo)
     demo.set_defaults(func=_cmd_demo)
 
-    certs = sub.add_parser(
-        "certs", help="make a site CA and a certificate per host role, for Zenoh's mutual TLS",
-        description="Write OUT/ca.pem and OUT/ca-key.pem (the site CA; an existing one in OUT is reused, so "
-                    "hosts can be added later) and, per --host ROLE[@LABEL]=NAME[,NAME...], a directory "
-                    "OUT/LABEL/ (LABEL defaults to the role) with ca.pem, ROLE.pem and ROLE-key.pem, to copy to "
-                    "that host's /etc/teleforce/pki. The certificate's common name is the role (what "
-                    "deploy/zenoh/access-control.json5 tells apart: master, slave, router, display); its subject "
-                    "alternative names are the host's DNS names and IP addresses (what a TLS client checks). "
-                    "Without --host: the four roles on localhost.")
-    certs.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory for the PEM files")
-    certs.add_argument("--site", default="teleforce site", help="organisation name in the certificates")
-    certs.add_argument("--host", action="append", metavar="ROLE[@LABEL]=NAME[,NAME...]",
-                       help="a host's role and names, e.g. slave=ex5.site.lan,10.0.0.2 or router@north=gw.north.lan "
-                            "(repeatable)")
-    certs.add_argument("--days", type=int, default=825, help="validity of the host certificates (default 825)")
-    certs.set_defaults(func=_cmd_certs)
-
-    faults = sub.add_parser(
-        "faults", help="the fault-injection campaign on real processes and namespace hosts (needs root)",
-        description="Each fault kind N times on real processes (a fresh namespace lab per kind), measured on "
-                    "the CAN bus by an independent listener: master kill and freeze, slave kill and freeze, "
-                    "link cut (veth down), router restart, 20 %% loss, a delay spike beyond the stop budget, "
-                    "sensor silence, valve-driver power loss (time to neutral against a bound, and whether the "
-                    "machine stayed stopped until re-enabled at centre); malformed payloads, replayed "
-                    "commands, a second master (no effect allowed). Crashes must be 0. Writes "
-                    "DIR/faults.json and DIR/faults.md; exits 1 when any bound is missed.")
-    faults.add_argument("--trials", type=int, default=3, help="trials per fault kind (default 3)")
-    faults.add_argument("--out", type=Path, default=Path("out/faults"), metavar="DIR",
-                        help="output directory (default out/faults)")
-    faults.add_argument("--only", metavar="KIND,...", help="run only these fault kinds")
-    faults.add_argument("--control", choices=CONTROLS, default="improved",
-                        help=f"the masters' control (default improved; {CONTROL_HELP})")
-    add_plant_flag(faults)
-    faults.set_defaults(func=_cmd_faults)
-
+    add_certs_parser(sub)
+    add_faults_parser(sub)
     add_role_parsers(sub)
+    add_relay_parser(sub)
+    add_record_parsers(sub)
+    add_router_parser(sub)
+    add_display_parser(sub)
+    add_canlog_parser(sub)
     add_identify_parsers(sub)
     add_safety_parsers(sub)
     add_soak_parsers(sub)

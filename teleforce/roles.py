@@ -85,14 +85,14 @@ def can_config(args: argparse.Namespace):
     return CanConfig(interface=args.can_interface, channel=channel, port=args.can_port, bitrate=args.can_bitrate)
 
 
-def _stop_on_signals() -> threading.Event:
+def stop_on_signals() -> threading.Event:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     return stop
 
 
-def _logging(args: argparse.Namespace, role: str) -> None:
+def setup_logging(args: argparse.Namespace, role: str) -> None:
     """What every node process sets up first: its log, the interpreter's switch interval and the
     allocator's arenas."""
     # A real-time loop shares the interpreter with Zenoh's callback threads: switch often so a
@@ -121,12 +121,12 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from slave.sim.plant import plant_or_default
     from slave.sim.process import DeviceFaults, run_sim
 
-    _logging(args, "sim")
+    setup_logging(args, "sim")
     zcfg = None if args.no_zenoh else zenoh_config(args, listens=False)
     faults = DeviceFaults()
     signal.signal(signal.SIGUSR1, lambda *_: faults.toggle_sensors())
     signal.signal(signal.SIGUSR2, lambda *_: faults.toggle_drivers())
-    run_sim(can_config(args), zcfg, Keys(args.machine), _stop_on_signals(), rate_hz=args.rate_hz,
+    run_sim(can_config(args), zcfg, Keys(args.machine), stop_on_signals(), rate_hz=args.rate_hz,
             initial_object=args.object or "", seed=args.seed, faults=faults, plant=plant_or_default(args.plant))
     return 0
 
@@ -138,14 +138,14 @@ def cmd_slave(args: argparse.Namespace) -> int:
     from slave.grasp_guard import GuardConfig
     from teleforce.configs import law_config
 
-    _logging(args, "slave")
+    setup_logging(args, "slave")
     cfg = SlaveConfig(slave_id=args.id, rate_hz=args.rate_hz, cmd_timeout_s=args.cmd_timeout_s,
                       rtt_stop_budget_ms=args.rtt_budget_ms, swing_ramp_s=args.swing_ramp_s,
                       owner_timeout_s=args.owner_timeout_s, takeover_by=tuple(args.takeover_by or ()),
                       law=law_config(args.config),
                       guard=GuardConfig(past_contact_m=args.guard_past_contact_m, creep=args.guard_creep,
                                         release_rate_per_s=args.guard_release_rate))
-    run_slave(cfg, zenoh_config(args, listens=True), can_config(args), Keys(args.machine), _stop_on_signals(),
+    run_slave(cfg, zenoh_config(args, listens=True), can_config(args), Keys(args.machine), stop_on_signals(),
               stats_path=args.stats)
     return 0
 
@@ -160,7 +160,7 @@ def cmd_master(args: argparse.Namespace) -> int:
 
     from teleforce.configs import law_config
 
-    _logging(args, "master")
+    setup_logging(args, "master")
     law = law_config(args.config)
     guard = mediated = False
     if args.control:
@@ -204,7 +204,7 @@ def cmd_master(args: argparse.Namespace) -> int:
 
         scenario = partial(paper_scenario, widths)  # a fresh one per run
         device = ScriptedDevice(scenario(), repeat=scenario if args.repeat else None, seed=args.seed)
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     if args.duration_s is not None:
         threading.Timer(args.duration_s, stop.set).start()
     stats = run_master(cfg, zenoh_config(args, listens=False), Keys(args.machine), device, stop,
@@ -329,165 +329,19 @@ def add_role_parsers(sub) -> None:
     master.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
     add_zenoh_flags(master, listens=False, host_config=False)
     master.set_defaults(func=cmd_master)
-    add_relay_parser(sub)
-    add_record_parsers(sub)
-    add_router_parser(sub)
-    add_display_parser(sub)
-    add_canlog_parser(sub)
-
-
-def cmd_relay(args: argparse.Namespace) -> int:
-    import asyncio
-    from dataclasses import replace
-
-    from common.impairment import Impairment, Schedule, load_schedule
-    from teleforce.relay import parse_address, serve
-
-    _logging(args, "relay")
-    if args.schedule is not None:
-        base = load_schedule(args.schedule)
-    else:
-        base = Schedule.constant(Impairment(jitter_ms=args.jitter_ms, loss=args.loss / 100.0,
-                                            bandwidth_kbps=args.bandwidth_kbps))
-    # The added round trip is split between the two directions.
-    one_way = Schedule(tuple(replace(st, impairment=replace(st.impairment, delay_ms=(
-        st.impairment.delay_ms if args.schedule is not None else args.delay_ms) / 2.0)) for st in base.stages))
-    from teleforce.relay import Gate
-
-    stop = _stop_on_signals()
-    gate = Gate(armed=not args.on_signal)
-    if args.on_signal:  # the impairment starts on SIGUSR1 (a fault campaign's injection)
-        signal.signal(signal.SIGUSR1, lambda *_: gate.toggle())
-    try:
-        asyncio.run(_relay_until(serve, parse_address(args.listen), parse_address(args.target), one_way, stop,
-                                 args.seed, gate))
-    except ValueError as exc:
-        print(f"teleforce relay: {exc}", file=sys.stderr)
-        return 2
-    return 0
-
-
-async def _relay_until(serve, listen, target, schedule, stop: threading.Event, seed: int, gate) -> None:
-    import asyncio
-
-    done = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    threading.Thread(target=lambda: (stop.wait(), loop.call_soon_threadsafe(done.set)), daemon=True).start()
-    await serve(listen, target, schedule, schedule, seed=seed, stop=done, gate=gate)
-
-
-def add_relay_parser(sub) -> None:
-    relay = sub.add_parser(
-        "relay", help="a TCP relay that adds delay, jitter, loss and blackouts to a Zenoh link",
-        description="Listen on HOST:PORT and relay every connection to the target HOST:PORT, delaying each "
-                    "direction by half the added round trip, with jitter, loss (on TCP: a retransmission "
-                    "delay), bandwidth cap, or a schedule file of stages ([[stage]] at_s = ..., delay_ms "
-                    "(round trip), jitter_ms, loss, blackout_s, bandwidth_kbps). Point the master's --connect "
-                    "at the relay and the relay's --target at the slave.")
-    relay.add_argument("--listen", required=True, metavar="HOST:PORT")
-    relay.add_argument("--target", required=True, metavar="HOST:PORT")
-    relay.add_argument("--delay-ms", type=float, default=0.0, help="added round-trip delay (default 0)")
-    relay.add_argument("--jitter-ms", type=float, default=0.0, help="jitter σ per direction (default 0)")
-    relay.add_argument("--loss", type=float, default=0.0, help="segment loss, %% (default 0)")
-    relay.add_argument("--bandwidth-kbps", type=float, default=0.0, help="bandwidth cap (default: none)")
-    relay.add_argument("--schedule", type=Path, metavar="FILE", help="TOML schedule of stages (overrides the above)")
-    relay.add_argument("--seed", type=int, default=0)
-    relay.add_argument("--on-signal", action="store_true",
-                       help="relay cleanly until SIGUSR1, then apply the impairment (its schedule starts then); "
-                            "SIGUSR1 again ends it")
-    relay.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
-    relay.set_defaults(func=cmd_relay)
-
-
-def cmd_record(args: argparse.Namespace) -> int:
-    from teleforce.record import record
-
-    _logging(args, "record")
-    if (args.split_mb is not None and args.split_mb <= 0) or (args.split_s is not None and args.split_s <= 0):
-        print("teleforce record: --split-mb and --split-s must be > 0", file=sys.stderr)
-        return 2
-    count = record(args.out, Keys(args.machine), zenoh_config(args, listens=False), _stop_on_signals(),
-                   duration_s=args.duration_s, split_s=args.split_s,
-                   split_bytes=int(args.split_mb * 1e6) if args.split_mb is not None else None)
-    split = args.split_mb is not None or args.split_s is not None
-    print(f"recorded {count} messages to {args.out.with_name(args.out.stem + '-NNNN' + args.out.suffix) if split else args.out}")
-    return 0
-
-
-def cmd_replay(args: argparse.Namespace) -> int:
-    from teleforce.configs import law_config
-    from teleforce.record import replay
-
-    try:
-        result = replay(args.file, law_config(args.config), Keys(args.machine))
-    except (OSError, ValueError) as exc:
-        print(f"teleforce replay: {exc}", file=sys.stderr)
-        return 2
-    print(json.dumps(result, indent=2))
-    same = result["compared"] > 0 and result["max_abs_torque_difference"] <= args.tolerance
-    print("replay reproduces the recorded torques" if same else "replay DIFFERS from the recorded torques")
-    return 0 if same else 1
-
-
-def add_record_parsers(sub) -> None:
-    rec = sub.add_parser(
-        "record", help="record all of a machine's Zenoh traffic to an MCAP file",
-        description="Subscribe to teleforce/<machine>/** and write every message, decoded to JSON with a JSON "
-                    "Schema per message type (one channel per key), to an MCAP file any MCAP viewer opens. "
-                    "Stops on Ctrl-C or after --duration-s. With --split-mb or --split-s it rotates; a write "
-                    "that fails (a full disk) is reported on the event key as an alarm, and the recorder is a "
-                    "liveliness token (alive/record/record) whose loss a watcher sees.")
-    rec.add_argument("--out", type=Path, required=True, metavar="FILE", help="the MCAP file to write")
-    rec.add_argument("--duration-s", type=float, metavar="S", help="stop after S seconds")
-    rec.add_argument("--split-mb", type=float, metavar="MB",
-                     help="rotate: a new file once this one holds MB megabytes of messages (before compression; "
-                          "files FILE-0000.mcap, FILE-0001.mcap, ..., each complete when the next opens)")
-    rec.add_argument("--split-s", type=float, metavar="S", help="rotate: a new file every S seconds")
-    add_zenoh_flags(rec, listens=False)
-    rec.set_defaults(func=cmd_record)
-    rep = sub.add_parser(
-        "replay", help="feed a recording's states through the control law and compare the torques",
-        description="Read an MCAP file written by `teleforce record`, run every recorded state through the "
-                    "master's control law with the stick command and times the master used, and compare with "
-                    "the recorded torques. Exit status 0 when they agree within --tolerance, 1 when not.")
-    rep.add_argument("file", type=Path, help="the MCAP file")
-    rep.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table (the master's)")
-    rep.add_argument("--machine", default=DEFAULT_MACHINE, help=f"machine name in the keys (default {DEFAULT_MACHINE})")
-    rep.add_argument("--tolerance", type=float, default=1e-9, help="largest torque difference accepted")
-    rep.set_defaults(func=cmd_replay)
 
 
 def cmd_router(args: argparse.Namespace) -> int:
     from common.transport import open_session
 
-    _logging(args, "router")
+    setup_logging(args, "router")
     args.mode = "router"
     cfg = zenoh_config(args, listens=True)
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     with open_session(cfg):
         logging.getLogger("teleforce.router").info("Zenoh router listening on %s", ", ".join(cfg.listen))
         stop.wait()
     return 0
-
-
-def cmd_canlog(args: argparse.Namespace) -> int:
-    from teleforce.canlog import run_canlog
-
-    _logging(args, "canlog")
-    run_canlog(can_config(args), args.out, _stop_on_signals())
-    return 0
-
-
-def add_canlog_parser(sub) -> None:
-    canlog = sub.add_parser(
-        "canlog", help="log the valve commands and valve-driver status on the CAN bus (JSON lines)",
-        description="An independent listener: every VALVE_CMD and VALVE_STATUS frame on the bus, decoded with "
-                    "the DBC by cantools, one JSON line each with its receive stamp (wall clock). The fault "
-                    "campaign measures times to neutral with it.")
-    canlog.add_argument("--out", type=Path, required=True, metavar="FILE", help="the JSON-lines file to write")
-    canlog.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
-    add_can_flags(canlog)
-    canlog.set_defaults(func=cmd_canlog)
 
 
 def add_router_parser(sub) -> None:
@@ -499,24 +353,3 @@ def add_router_parser(sub) -> None:
                     "Eclipse's zenohd router from its own packages.")
     add_zenoh_flags(router, listens=True)
     router.set_defaults(func=cmd_router)
-
-
-def cmd_display(args: argparse.Namespace) -> int:
-    from teleforce.display import serve
-
-    _logging(args, "display")
-    serve(Keys(args.machine), zenoh_config(args, listens=False), args.http_host, args.http_port, _stop_on_signals())
-    return 0
-
-
-def add_display_parser(sub) -> None:
-    display = sub.add_parser(
-        "display", help="the virtual space in a browser: machine pose, grasp, gauges, link, e-stop",
-        description="Serve a web page (http://HTTP_HOST:HTTP_PORT/) showing the machine from its piston strokes, "
-                    "the grasped object coloured by the classifier (pink soft, red hard), live T_r with the T_s "
-                    "mark, k_tm, f_s and D, a strip chart, the link's latency, the safety state with an alarm when "
-                    "the fail-safe has tripped, and an e-stop button. It subscribes over Zenoh like any client.")
-    display.add_argument("--http-host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
-    display.add_argument("--http-port", type=int, default=8080, help="port to serve on (default 8080)")
-    add_zenoh_flags(display, listens=False)
-    display.set_defaults(func=cmd_display)

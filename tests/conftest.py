@@ -12,14 +12,14 @@ from pathlib import Path
 
 import pytest
 
-from teleforce.hostwatch import HostWatch
+from teleforce.lab.hostwatch import HostWatch
 from teleforce.launch import ENV, role_argv
 
 DBC = Path(__file__).resolve().parent.parent / "slave" / "teleforce.dbc"
 
 
 class HostFroze(AssertionError):
-    """A test failed while the host itself froze (teleforce.hostwatch): rerun once (pyproject's
+    """A test failed while the host itself froze (teleforce.lab.hostwatch): rerun once (pyproject's
     ``--only-rerun HostFroze``). A second failure, or a failure with no freeze, fails."""
 
 

@@ -18,7 +18,7 @@ import pytest
 
 from common.config import ConfigError
 from common.transport import ZenohConfig, build_config
-from teleforce.certs import ROLES, HostCert, make_site
+from teleforce.tools.certs import ROLES, HostCert, make_site
 from teleforce.cli import _subparser, build_parser
 from teleforce.configs import apply_command_options, merge_file_lists
 

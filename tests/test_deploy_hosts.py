@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 from conftest import engage, finish, say, wait_for
-from teleforce.faults import Bus as CanLog
-from teleforce.lab import Lab, can_create_namespaces
+from teleforce.lab.faults import Bus as CanLog
+from teleforce.lab.hosts import Lab, can_create_namespaces
 
 ok, why = can_create_namespaces()
 pytestmark = [pytest.mark.netns, pytest.mark.skipif(not ok, reason=f"needs network namespaces: {why}")]

@@ -11,8 +11,8 @@ import sys
 
 import pytest
 
-from teleforce.faults import FAULTS
-from teleforce.lab import can_create_namespaces
+from teleforce.lab.faults import FAULTS
+from teleforce.lab.hosts import can_create_namespaces
 
 ok, why = can_create_namespaces()
 pytestmark = [pytest.mark.netns, pytest.mark.skipif(not ok, reason=f"needs network namespaces: {why}")]

@@ -3,7 +3,7 @@
 import signal
 import time
 
-from teleforce.hostwatch import HostWatch
+from teleforce.lab.hostwatch import HostWatch
 
 
 def test_a_held_sleeper_reports_the_freeze():

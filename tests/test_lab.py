@@ -14,7 +14,7 @@ from datetime import datetime
 import pytest
 
 from conftest import engage, finish, say  # noqa: F401
-from teleforce.lab import Lab, can_create_namespaces
+from teleforce.lab.hosts import Lab, can_create_namespaces
 
 ok, why = can_create_namespaces()
 pytestmark = [pytest.mark.netns, pytest.mark.skipif(not ok, reason=f"needs network namespaces: {why}")]

@@ -4,7 +4,7 @@ from mcap.reader import make_reader
 
 from common.keys import Keys
 from common.messages import Event
-from teleforce.record import Recorder
+from teleforce.tools.record import Recorder
 
 KEYS = Keys("ex5")
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from teleforce.faults import FAULTS
+from teleforce.lab.faults import FAULTS
 from teleforce.safety import report
 from teleforce.safety.case import FUNCTIONS, HAZARDS
 

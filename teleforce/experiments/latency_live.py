@@ -1,6 +1,6 @@
 """``teleforce experiment latency --live``: the real processes, two namespace hosts, the relay.
 
-Per condition a fresh two-host lab (``teleforce.lab``): the slave and the simulated machine on
+Per condition a fresh two-host lab (``teleforce.lab.hosts``): the slave and the simulated machine on
 the machine host, the master and ``teleforce relay`` on the operator host; the master's command
 and state link goes through the relay, which adds the condition's delay, jitter and loss; the
 object requests go straight to the simulated machine (they are the experiment's stage hands,
@@ -28,8 +28,8 @@ from common.law_config import ControlLawConfig
 from slave.sim.plant import default_plant
 from teleforce.experiments.latency_sim import STEP_PERIOD_S, STEPS, STEPWISE_LABEL
 from teleforce.experiments.latency import _report, plot_against_delay, progress, write_results
-from teleforce.hostwatch import HostWatch
-from teleforce.lab import Lab, can_create_namespaces
+from teleforce.lab.hostwatch import HostWatch
+from teleforce.lab.hosts import Lab, can_create_namespaces
 
 SLAVE_PORT, SIM_PORT, RELAY_PORT = 7447, 7448, 7000
 
@@ -112,7 +112,7 @@ def _trips(slave_log: str) -> int:
 
 def _machine_states(path: Path) -> list[dict]:
     from common.keys import Keys
-    from teleforce.record import read
+    from teleforce.tools.record import read
 
     return read(path).get(Keys().state, [])
 
@@ -155,7 +155,7 @@ def run_live_sweep(out: Path, delays_ms: list[float], controls: list[str], trial
                         f"{r['host_freezes']} freeze(s)" for r in results)
     _report(out, results, plots, controls, jitter_ms, loss_pct, trials, rtt_budget_ms, time.monotonic() - started,
             mode="live: real processes on two namespace hosts, the Zenoh link through teleforce relay",
-            notes=(f"Freezes of the host itself of {STALL_MS:g} ms or more (`teleforce.hostwatch`; the slave's "
+            notes=(f"Freezes of the host itself of {STALL_MS:g} ms or more (`teleforce.lab.hostwatch`; the slave's "
                    f"loop_stall and the valve drivers' timeout are 50 ms) beside the fail-safe trips, per run: "
                    f"{freezes}.",))
     return results

@@ -148,7 +148,7 @@ FUNCTIONS = (
         "Mutual TLS with the site CA, and an access-control policy: only the master role may put commands.",
         "IEC 62745: protection against unauthorised control (principle); IEC 62443 (security, principle)",
         "—", "no valve follows a peer without a certificate or with another role's",
-        ("teleforce/certs.py::make_site", "common/transport.py::build_config", "deploy/zenoh/access-control.json5"),
+        ("teleforce/tools/certs.py::make_site", "common/transport.py::build_config", "deploy/zenoh/access-control.json5"),
         ("tests/test_deploy_hosts.py::test_mtls_and_access_control_keep_other_peers_from_moving_the_machine",
          "tests/test_deploy.py::test_every_zenoh_config_loads_with_the_site_certificates"),
         ("test:tests/test_deploy_hosts.py::test_mtls_and_access_control_keep_other_peers_from_moving_the_machine",),

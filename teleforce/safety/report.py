@@ -203,8 +203,8 @@ def update_docs(doc: Path, table: str) -> None:
 
 
 def run(out: Path, trials: int, docs: Path | None, progress: Callable[[str], None] = print) -> dict:
-    from teleforce.faults import run_campaign
-    from teleforce.lab import can_create_namespaces
+    from teleforce.lab.faults import run_campaign
+    from teleforce.lab.hosts import can_create_namespaces
 
     out.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()

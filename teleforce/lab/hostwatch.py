@@ -3,7 +3,7 @@
 A control loop held off the CPU longer than the valve drivers' timeout stops the machine, and
 rightly so; but on a shared virtual machine the whole host sometimes freezes for tens of
 milliseconds (seen here: 35 to 166 ms, every half minute or so, idle). A trip then says nothing
-about teleforce. ``HostWatch`` runs ``python -m teleforce.hostwatch`` at the loops' priority and
+about teleforce. ``HostWatch`` runs ``python -m teleforce.lab.hostwatch`` at the loops' priority and
 keeps the freezes it saw, stamped on the system-wide monotonic clock, so a run (or a test) can
 tell a frozen host from a fault of its own.
 """
@@ -32,7 +32,7 @@ class HostWatch:
     """Starts the sleeper; ``worst_since(t)`` is the longest freeze that ended after ``t``."""
 
     def __init__(self, freeze_ms: float = FREEZE_MS) -> None:
-        argv = at_priority([sys.executable, "-m", "teleforce.hostwatch", str(freeze_ms)], "slave")
+        argv = at_priority([sys.executable, "-m", "teleforce.lab.hostwatch", str(freeze_ms)], "slave")
         self._proc = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
         self.freezes: list[Freeze] = []
         self._lock = threading.Lock()

@@ -1,4 +1,4 @@
-"""Bad input on the command key, for the fault campaign (``python -m teleforce.rogue MODE ...``).
+"""Bad input on the command key, for the fault campaign (``python -m teleforce.lab.rogue MODE ...``).
 
 ``garbage ENDPOINT SECONDS``: malformed payloads at about 1 kHz, each asking to close the glove: bytes that are not msgpack, maps
 with missing keys, a NaN stick, an out-of-range stick, a wrong version, an oversized payload.

@@ -1,6 +1,6 @@
 """``teleforce faults``: the fault-injection campaign, on real processes on namespace hosts.
 
-Each fault kind gets a fresh lab (``teleforce.lab``: hosts ``operator``, ``machine``, ``rogue``
+Each fault kind gets a fresh lab (``teleforce.lab.hosts``: hosts ``operator``, ``machine``, ``rogue``
 and ``router`` on one site LAN), the slave, the simulated machine and an independent CAN
 listener (``teleforce canlog``) on the machine host, and the master (``--operator lines``,
 driven through its stdin) on the operator host, directly, through the impairing relay or through
@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from teleforce.lab import Lab
+from teleforce.lab.hosts import Lab
 
 SLAVE_PORT, RELAY_PORT, MASTER_PORT = 7447, 7000, 7448
 STICK = 0.5
@@ -349,7 +349,7 @@ def _inject(rig: Rig, fault: Fault, lab: Lab) -> Callable[[], None]:
 def _bad_input(rig: Rig, fault: Fault, trial: int) -> bool:
     """True when no valve frame followed the bad input (which asks to close the glove)."""
     slave = f"tcp/{rig.addr['machine']}:{SLAVE_PORT}"
-    rogue = [sys.executable, "-m", "teleforce.rogue"]
+    rogue = [sys.executable, "-m", "teleforce.lab.rogue"]
     if fault.name == "malformed_payloads":
         since = time.time()
         proc = rig.lab.spawn("rogue", [*rogue, "garbage", slave, "1.0"], rig.out / f"rogue{trial}.log")

@@ -1,0 +1,56 @@
+"""The command line of the benchmarks: ``teleforce bench`` (all, ``rtt``, ``cpu``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from teleforce.identify.cli import add_plant_flag
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    if args.what == "rtt":
+        from teleforce.bench.rtt import run as run_rtt
+
+        result = run_rtt(quick=args.quick)
+    elif args.what == "cpu":
+        from teleforce.bench import cpu as bench_cpu
+
+        result = bench_cpu.run(args.against, args.rounds, 5.0 if args.quick else 20.0,
+                               progress=lambda line: print(f"bench cpu: {line}", file=sys.stderr))
+    else:
+        from slave.sim.plant import plant_or_default
+        from teleforce.bench import run_bench
+
+        plant_or_default(args.plant)  # a bad plant file stops here
+        result = run_bench(quick=args.quick, progress=lambda line: print(f"bench: {line}", file=sys.stderr),
+                           plant_path=args.plant)
+    text = json.dumps(result, indent=2)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text + "\n")
+    print(text)
+    return 0
+
+
+def add_parser(sub) -> None:
+    bench = sub.add_parser("bench", help="benchmarks that print figures (JSON)",
+                           description="Benchmarks that print figures as JSON. Without WHAT, every figure: "
+                                       "the full stack's round trip beside bare zenoh-python and raw UDP "
+                                       "ping-pongs (ratios); master and slave loop periods and overruns, CPU per "
+                                       "process and the CAN bus load at the default rates; 1 vs 10 "
+                                       "machine/station pairs on one Zenoh network (RTT p99 ratio, cost per "
+                                       "pair); the simulator's speed. `bench rtt`: the round trips alone. "
+                                       "`bench cpu`: CPU per node, loops and RTT at the default rates, in "
+                                       "alternating rounds beside another revision's code (--against REV).")
+    bench.add_argument("what", nargs="?", choices=("rtt", "cpu"),
+                       help="rtt: the round-trip comparison; cpu: CPU per node, this code beside --against")
+    bench.add_argument("--against", metavar="REV", help="cpu: also run this git revision's code (e.g. a commit "
+                                                        "before a change), round by round beside this code")
+    bench.add_argument("--rounds", type=int, default=3, metavar="N", help="cpu: rounds per side (default 3)")
+    bench.add_argument("--quick", action="store_true", help="shorter runs")
+    bench.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")
+    add_plant_flag(bench)
+    bench.set_defaults(func=cmd_bench)
