@@ -16,6 +16,7 @@ from teleforce.bench.cli import add_parser as add_bench_parser
 from teleforce.configs import COMMAND_TABLES, apply_command_options, merge_file_lists
 from teleforce.experiments.cli import add_parsers as add_experiment_parsers
 from teleforce.experiments.cli import print_work
+from teleforce.flags import add_out_dir, command
 from teleforce.identify.cli import add_parsers as add_identify_parsers
 from teleforce.identify.cli import add_plant_flag
 from teleforce.lab.cli import add_faults_parser, add_relay_parser
@@ -71,14 +72,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_experiment_parsers(sub)
     add_bench_parser(sub)
-    demo = sub.add_parser(
-        "demo", help="the whole system live: simulated machine, slave and master as three processes",
+    demo = command(
+        sub, "demo", _cmd_demo, help="the whole system live: simulated machine, slave and master as three processes",
         description="Start the simulated machine, the slave and the master as three separate processes on "
                     "loopback (Zenoh between master and slave, the slave listening on tcp/127.0.0.1:PORT; CAN "
                     "over udp_multicast), run the paper's grasping scenario live in real time (about a minute) "
                     "with a live status line, stop all three cleanly (also on Ctrl-C), and write "
                     "DIR/summary.json and DIR/timeline.csv.")
-    demo.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR", help="output directory (default out/demo)")
+    add_out_dir(demo, "out/demo")
     demo.add_argument("--control", choices=CONTROLS, default="improved",
                       help=f"control law (default improved; {CONTROL_HELP})")
     demo.add_argument("--scenario", choices=("paper", "work"), default="paper",
@@ -94,7 +95,6 @@ def build_parser() -> argparse.ArgumentParser:
                       help="the display's port on 127.0.0.1 (default 8080; another free one if taken)")
     demo.add_argument("--quiet", action="store_true", help="no live status line")
     add_plant_flag(demo)
-    demo.set_defaults(func=_cmd_demo)
 
     add_certs_parser(sub)
     add_faults_parser(sub)

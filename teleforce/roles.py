@@ -20,6 +20,7 @@ from pathlib import Path
 from common.keys import DEFAULT_MACHINE, Keys
 from common.transport import ZenohConfig
 from master.controls import CONTROL_HELP, CONTROLS
+from teleforce.flags import command
 from teleforce.identify.cli import add_plant_flag
 
 DEFAULT_SLAVE_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -217,8 +218,8 @@ def cmd_master(args: argparse.Namespace) -> int:
 def add_role_parsers(sub) -> None:
     from slave.grasp_guard import GuardConfig  # the guard's defaults for the slave's flags
 
-    sim = sub.add_parser(
-        "sim", help="the simulated machine: valve drivers and sensor modules on the CAN bus",
+    sim = command(
+        sub, "sim", cmd_sim, help="the simulated machine: valve drivers and sensor modules on the CAN bus",
         description="The simulated machine as its own process: it reads VALVE_CMD frames (going neutral on "
                     "its own after 50 ms without a fresh, intact command), steps the hydraulics in real time, "
                     "and sends STROKE, PRESSURE_CAP, PRESSURE_ROD and VALVE_STATUS frames. Over Zenoh it takes "
@@ -231,10 +232,9 @@ def add_role_parsers(sub) -> None:
     add_plant_flag(sim)
     add_zenoh_flags(sim, listens=False)
     add_can_flags(sim)
-    sim.set_defaults(func=cmd_sim)
 
-    slave = sub.add_parser(
-        "slave", help="the machine-side node: commands in over Zenoh, valves and sensors over CAN",
+    slave = command(
+        sub, "slave", cmd_slave, help="the machine-side node: commands in over Zenoh, valves and sensors over CAN",
         description="The slave: a fixed-rate loop taking the newest command (stale or malformed ones are "
                     "counted and dropped), a velocity servo per cylinder, valve frames out and sensor frames in "
                     "over CAN, the state published over Zenoh with the echo of the applied command. Valves go "
@@ -270,10 +270,9 @@ def add_role_parsers(sub) -> None:
     slave.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
     add_zenoh_flags(slave, listens=True)
     add_can_flags(slave)
-    slave.set_defaults(func=cmd_slave)
 
-    master = sub.add_parser(
-        "master", help="the operator-station node: operator in, commands out, reaction torque back",
+    master = command(
+        sub, "master", cmd_master, help="the operator-station node: operator in, commands out, reaction torque back",
         description="The master: a fixed-rate loop reading the operator, publishing commands, taking the "
                     "newest state and computing the reaction torque with the control law (zero torque when "
                     "the state is stale). --operator scripted is the simulated operator playing the paper's "
@@ -328,7 +327,6 @@ def add_role_parsers(sub) -> None:
     master.add_argument("--seed", type=int, default=0, help="the scripted operator's pauses (default 0)")
     master.add_argument("--stats", type=Path, metavar="FILE", help="write the final statistics as JSON on exit")
     add_zenoh_flags(master, listens=False, host_config=False)
-    master.set_defaults(func=cmd_master)
 
 
 def cmd_router(args: argparse.Namespace) -> int:
@@ -345,11 +343,10 @@ def cmd_router(args: argparse.Namespace) -> int:
 
 
 def add_router_parser(sub) -> None:
-    router = sub.add_parser(
-        "router", help="a Zenoh router (for tests and small sites; use zenohd in production)",
+    router = command(
+        sub, "router", cmd_router, help="a Zenoh router (for tests and small sites; use zenohd in production)",
         description="A Zenoh router in a Python session (router mode, no plugins), for tests and small sites. "
                     "Across sites, run master and slave in client mode (--mode client --connect tcp/ROUTER:7447): "
                     "two peers that reach each other only through a router exchange nothing. In production use "
                     "Eclipse's zenohd router from its own packages.")
     add_zenoh_flags(router, listens=True)
-    router.set_defaults(func=cmd_router)

@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from teleforce.flags import command
 from teleforce.identify.cli import add_plant_flag
 
 
@@ -36,7 +37,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub) -> None:
-    bench = sub.add_parser("bench", help="benchmarks that print figures (JSON)",
+    bench = command(sub, "bench", cmd_bench, help="benchmarks that print figures (JSON)",
                            description="Benchmarks that print figures as JSON. Without WHAT, every figure: "
                                        "the full stack's round trip beside bare zenoh-python and raw UDP "
                                        "ping-pongs (ratios); master and slave loop periods and overruns, CPU per "
@@ -53,4 +54,3 @@ def add_parser(sub) -> None:
     bench.add_argument("--quick", action="store_true", help="shorter runs")
     bench.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")
     add_plant_flag(bench)
-    bench.set_defaults(func=cmd_bench)

@@ -12,6 +12,7 @@ from common.config import ConfigError, dump_toml, from_mapping, load_toml, to_ma
 from common.law_config import ControlLawConfig
 from master.controls import CONTROL_HELP, CONTROLS
 from teleforce.configs import law_config
+from teleforce.flags import add_out_dir, command
 from teleforce.identify.cli import add_plant_flag, add_scenario_flag, scenario_config
 
 
@@ -182,15 +183,15 @@ def add_parsers(sub) -> None:
     exp = sub.add_parser("experiment", help="run experiments on the simulated machine",
                          description="Experiments on the simulated machine, in simulated time.")
     exp_sub = exp.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
-    paper = exp_sub.add_parser(
-        "paper", help="re-run the paper's grasping experiment (concrete, tyre, foam)",
+    paper = command(
+        exp_sub, "paper", cmd_experiment_paper, help="re-run the paper's grasping experiment (concrete, tyre, foam)",
         description="Re-run the paper's experiment on the simulated machine: free motion (A), closing "
                     "(B), grasping concrete, tyre and foam until the reaction is felt (C1-C3), a "
                     "stepwise squeeze of the foam (C4), release (D), under conventional and/or improved "
                     "control, with a simulated operator who feels |T_r| >= T_s. Writes timeline.csv "
                     "(one row per control cycle), summary.json (when each grasp was felt, k_tm, class) "
                     "and fig-<control>.png laid out like the paper's Figs. 9 and 10.")
-    paper.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
+    add_out_dir(paper)
     paper.add_argument("--control", choices=("conventional", "improved", "both"), default="both",
                        help="which control law to run (default: both)")
     paper.add_argument("--config", type=Path, metavar="FILE",
@@ -200,16 +201,16 @@ def add_parsers(sub) -> None:
     paper.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     add_plant_flag(paper)
     add_scenario_flag(paper)
-    paper.set_defaults(func=cmd_experiment_paper)
 
-    work = exp_sub.add_parser(
-        "work", help="the whole machine felt: free motion, the ground, the wall, lifting a block",
+    work = command(
+        exp_sub, "work", cmd_experiment_work,
+        help="the whole machine felt: free motion, the ground, the wall, lifting a block",
         description="A work scenario on the simulated machine, every axis under the reaction law: swing, "
                     "boom and arm swept through free space, the glove pressed into the ground, the swing "
                     "pushed against a wall, the boom lifting without a load and then with the concrete "
                     "block gripped. Writes summary.json (free_motion_max_T per axis; contacts, each with "
                     "felt, t_r_peak and f_s_rise_n), timeline.csv and work.png.")
-    work.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
+    add_out_dir(work)
     work.add_argument("--config", type=Path, metavar="FILE",
                       help="TOML file with the [law] table and its [law.swing], [law.boom], [law.arm] tables "
                            "(default: teleforce/experiments/axes.toml, written by `teleforce calibrate f-pre "
@@ -217,17 +218,17 @@ def add_parsers(sub) -> None:
     work.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     work.add_argument("--no-plots", action="store_true", help="skip the PNG figure")
     add_plant_flag(work)
-    work.set_defaults(func=cmd_experiment_work)
 
-    lat = exp_sub.add_parser(
-        "latency", help="sweep network delay, jitter and loss; report what the operator feels",
+    lat = command(
+        exp_sub, "latency", cmd_experiment_latency,
+        help="sweep network delay, jitter and loss; report what the operator feels",
         description="Run the paper's scenario with the operator's hand-stick model under added network "
                     "delay (round trip, split between the directions), jitter and loss, for each control "
                     "and trial. --simulated (default) models the network inside one process in simulated "
                     "time: fast and seeded. --live runs the real processes on two network-namespace hosts "
                     "with `teleforce relay` in the Zenoh link, in real time (about a minute per condition; "
                     "root). Writes results.csv, report.md and plots.")
-    lat.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
+    add_out_dir(lat)
     lat.add_argument("--delays", type=_floats, default=[0, 50, 100, 150, 200, 250, 300], metavar="MS,MS,...",
                      help="added round-trip delays in ms (default 0,50,...,300)")
     lat.add_argument("--jitter-ms", type=float, default=0.0, help="jitter, σ per direction, ms (default 0)")
@@ -245,13 +246,12 @@ def add_parsers(sub) -> None:
     mode.add_argument("--live", action="store_true", help="real processes through the relay, in real time (root)")
     lat.add_argument("--live-duration-s", type=float, metavar="S",
                      help="--live: stop each condition after S seconds (default: the whole scenario)")
-    lat.set_defaults(func=cmd_experiment_latency)
 
     cal = sub.add_parser("calibrate", help="calibrations from the paper",
                          description="Calibrations from the paper.")
     cal_sub = cal.add_subparsers(dest="calibration", metavar="CALIBRATION", required=True)
-    fpre = cal_sub.add_parser(
-        "f-pre", help="fit the free-motion threshold f_pre on the simulated machine",
+    fpre = command(
+        cal_sub, "f-pre", cmd_calibrate_f_pre, help="fit the free-motion threshold f_pre on the simulated machine",
         description="The paper's free grasping experiment on the simulated machine: an axis is "
                     "driven through free space at many velocities and poses, a quadratic is fitted per "
                     "direction, and its offset raised until T stays 0 over free motion. The glove's "
@@ -273,10 +273,10 @@ def add_parsers(sub) -> None:
                            "raised at once past the largest excess seen, plus 100 N")
     fpre.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     add_plant_flag(fpre)
-    fpre.set_defaults(func=cmd_calibrate_f_pre)
 
-    perc = cal_sub.add_parser(
-        "perception", help="measure the noticeable torque T_s (the paper's staircase, five runs)",
+    perc = command(
+        cal_sub, "perception", cmd_calibrate_perception,
+        help="measure the noticeable torque T_s (the paper's staircase, five runs)",
         description="The paper's measurement of the noticeable torque: the torque on one axis rises in small "
                     "fixed steps while the operator moves the sticks; the operator presses a button when they "
                     "feel it; five runs; the mean is T_s, written to FILE's [law] table. Without --simulated it runs "
@@ -294,4 +294,3 @@ def add_parsers(sub) -> None:
     perc.add_argument("--joystick-index", type=int, metavar="N", help="SDL device index of the stick")
     perc.add_argument("--axis", type=int, default=0, help="cylinder axis whose stick pushes (0 = glove)")
     perc.add_argument("--button", type=int, default=2, help="the button the operator presses when felt (default 2)")
-    perc.set_defaults(func=cmd_calibrate_perception)

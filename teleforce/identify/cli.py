@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from common.config import ConfigError
+from teleforce.flags import add_out_dir, command
 
 
 def add_plant_flag(p: argparse.ArgumentParser, what: str = "the simulated machine") -> None:
@@ -83,16 +84,16 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     plant = sub.add_parser("plant", help="plant files: the simulated machine as data",
                            description="Plant files (TOML) hold every physical parameter of the simulated machine.")
     plant_sub = plant.add_subparsers(dest="plant_command", metavar="ACTION", required=True)
-    show = plant_sub.add_parser("show", help="print the default plant (or check and print FILE)",
+    show = command(plant_sub, "show", _cmd_plant_show, help="print the default plant (or check and print FILE)",
                                 description="Print the default plant file, the paper's machine as identified "
                                             "from the paper's conventional-control figures; with --plant FILE, load "
                                             "and validate FILE and print it in full (slave/sim/textbook.toml is the "
                                             "first wave's machine).")
     show.add_argument("--plant", type=Path, metavar="FILE", help="a plant file to validate and print in full")
-    show.set_defaults(func=_cmd_plant_show)
 
-    ident = sub.add_parser(
-        "identify", help="fit the simulated machine to reported figures or to a machine's recordings",
+    ident = command(
+        sub, "identify", _cmd_identify,
+        help="fit the simulated machine to reported figures or to a machine's recordings",
         description="System identification by bounded least squares (scipy.optimize.least_squares). "
                     "--targets FILE matches reported figures (such as the paper's, "
                     "teleforce/identify/paper-targets.toml) by re-running the paper's scenario in simulated "
@@ -105,7 +106,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--targets", type=Path, metavar="FILE", help="reported figures to match (TOML)")
     src.add_argument("--from", dest="recordings", type=Path, action="append", metavar="RUN.mcap",
                      help="a recording to match (repeatable)")
-    ident.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
+    add_out_dir(ident)
     ident.add_argument("--plant", type=Path, metavar="FILE",
                        help="the prior plant (default: slave/sim/paper-prior.toml for --targets, the default plant "
                             "for --from)")
@@ -120,4 +121,3 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                        help="also try N spread start points (factors 1/5 to 5 of the priors) and descend from the "
                             f"best: reported figures are a staircase with local minima (default {TARGET_STARTS} for "
                             "--targets, 0 for --from)")
-    ident.set_defaults(func=_cmd_identify)

@@ -9,6 +9,7 @@ import threading
 from pathlib import Path
 
 from master.controls import CONTROL_HELP, CONTROLS
+from teleforce.flags import add_out_dir, command
 from teleforce.identify.cli import add_plant_flag
 from teleforce.roles import setup_logging, stop_on_signals
 
@@ -35,8 +36,9 @@ def cmd_faults(args: argparse.Namespace) -> int:
 
 
 def add_faults_parser(sub) -> None:
-    faults = sub.add_parser(
-        "faults", help="the fault-injection campaign on real processes and namespace hosts (needs root)",
+    faults = command(
+        sub, "faults", cmd_faults,
+        help="the fault-injection campaign on real processes and namespace hosts (needs root)",
         description="Each fault kind N times on real processes (a fresh namespace lab per kind), measured on "
                     "the CAN bus by an independent listener: master kill and freeze, slave kill and freeze, "
                     "link cut (veth down), router restart, 20 %% loss, a delay spike beyond the stop budget, "
@@ -45,13 +47,11 @@ def add_faults_parser(sub) -> None:
                     "commands, a second master (no effect allowed). Crashes must be 0. Writes "
                     "DIR/faults.json and DIR/faults.md; exits 1 when any bound is missed.")
     faults.add_argument("--trials", type=int, default=3, help="trials per fault kind (default 3)")
-    faults.add_argument("--out", type=Path, default=Path("out/faults"), metavar="DIR",
-                        help="output directory (default out/faults)")
+    add_out_dir(faults, "out/faults")
     faults.add_argument("--only", metavar="KIND,...", help="run only these fault kinds")
     faults.add_argument("--control", choices=CONTROLS, default="improved",
                         help=f"the masters' control (default improved; {CONTROL_HELP})")
     add_plant_flag(faults)
-    faults.set_defaults(func=cmd_faults)
 
 
 def cmd_relay(args: argparse.Namespace) -> int:
@@ -95,8 +95,8 @@ async def _relay_until(serve, listen, target, schedule, stop: threading.Event, s
 
 
 def add_relay_parser(sub) -> None:
-    relay = sub.add_parser(
-        "relay", help="a TCP relay that adds delay, jitter, loss and blackouts to a Zenoh link",
+    relay = command(
+        sub, "relay", cmd_relay, help="a TCP relay that adds delay, jitter, loss and blackouts to a Zenoh link",
         description="Listen on HOST:PORT and relay every connection to the target HOST:PORT, delaying each "
                     "direction by half the added round trip, with jitter, loss (on TCP: a retransmission "
                     "delay), bandwidth cap, or a schedule file of stages ([[stage]] at_s = ..., delay_ms "
@@ -114,4 +114,3 @@ def add_relay_parser(sub) -> None:
                        help="relay cleanly until SIGUSR1, then apply the impairment (its schedule starts then); "
                             "SIGUSR1 again ends it")
     relay.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
-    relay.set_defaults(func=cmd_relay)

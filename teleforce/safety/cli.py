@@ -5,23 +5,22 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from teleforce.flags import add_out_dir, command
 
 
 def add_parsers(sub) -> None:
-    p = sub.add_parser(
-        "safety-report", help="run the safety evidence and write the traceability table",
+    p = command(
+        sub, "safety-report", _cmd, help="run the safety evidence and write the traceability table",
         description="Run the checks that produce the safety case's figures — the fault campaign (root: network "
                     "namespaces) at --trials per kind, the tests the table names, the paper's experiment and a "
                     "short simulated latency sweep — and write DIR/safety.md and DIR/safety.json: every safety "
                     "function with its tests' outcomes and this run's figures, marked implemented only when both "
                     "are there. About 15 minutes at --trials 3 here.")
-    p.add_argument("--out", type=Path, default=Path("out/safety"), metavar="DIR",
-                   help="output directory (default out/safety)")
+    add_out_dir(p, "out/safety")
     p.add_argument("--trials", type=int, default=3, metavar="N",
                    help="fault-campaign trials per kind, and simulated latency trials (default 3)")
     p.add_argument("--docs", type=Path, metavar="FILE",
                    help="also put the table into FILE between its safety-report markers (docs/safety.md)")
-    p.set_defaults(func=_cmd)
 
 
 def _cmd(args: argparse.Namespace) -> int:

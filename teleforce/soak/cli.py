@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
+from teleforce.flags import add_out_dir, command
 
 
 def add_parsers(sub) -> None:
-    p = sub.add_parser(
-        "soak", help="run the whole system continuously (a shift), with random faults if asked",
+    p = command(
+        sub, "soak", _cmd, help="run the whole system continuously (a shift), with random faults if asked",
         description="The simulated machine, slave, master, recorder and display run as their own processes on "
                     "loopback, never restarted, while the master's simulated operator plays the paper's scenario "
                     "over and over (a pause of 1 to 10 s between runs). Every 5 s each process's resident "
@@ -22,7 +22,7 @@ def add_parsers(sub) -> None:
                     "2 MB/h after warm-up, open file descriptors not flat, the RTT p99 of a window above 1.5x "
                     "the first window's.")
     p.add_argument("--duration", required=True, metavar="D", help="how long: seconds, or 90s, 3m, 2h")
-    p.add_argument("--out", type=Path, default=Path("out/soak"), metavar="DIR", help="output directory")
+    add_out_dir(p, "out/soak")
     p.add_argument("--chaos", action="store_true", help="inject faults at random times")
     p.add_argument("--chaos-every-s", type=float, default=60.0, metavar="S",
                    help="mean time between faults (default 60 s, at least 10 s apart)")
@@ -39,7 +39,6 @@ def add_parsers(sub) -> None:
     p.add_argument("--port", type=int, default=7457, help="the slave's Zenoh port on 127.0.0.1 (default 7457)")
     p.add_argument("--can-port", type=int, default=43131, help="the CAN bus's udp_multicast port (default 43131)")
     p.add_argument("--http-port", type=int, default=8091, help="the display's port (default 8091)")
-    p.set_defaults(func=_cmd)
 
 
 def _cmd(args: argparse.Namespace) -> int:

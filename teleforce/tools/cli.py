@@ -10,6 +10,7 @@ from pathlib import Path
 
 from common.config import ConfigError
 from common.keys import DEFAULT_MACHINE, Keys
+from teleforce.flags import command
 from teleforce.roles import add_can_flags, add_zenoh_flags, can_config, setup_logging, stop_on_signals, zenoh_config
 
 
@@ -44,8 +45,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def add_record_parsers(sub) -> None:
-    rec = sub.add_parser(
-        "record", help="record all of a machine's Zenoh traffic to an MCAP file",
+    rec = command(
+        sub, "record", cmd_record, help="record all of a machine's Zenoh traffic to an MCAP file",
         description="Subscribe to teleforce/<machine>/** and write every message, decoded to JSON with a JSON "
                     "Schema per message type (one channel per key), to an MCAP file any MCAP viewer opens. "
                     "Stops on Ctrl-C or after --duration-s. With --split-mb or --split-s it rotates; a write "
@@ -58,9 +59,8 @@ def add_record_parsers(sub) -> None:
                           "files FILE-0000.mcap, FILE-0001.mcap, ..., each complete when the next opens)")
     rec.add_argument("--split-s", type=float, metavar="S", help="rotate: a new file every S seconds")
     add_zenoh_flags(rec, listens=False)
-    rec.set_defaults(func=cmd_record)
-    rep = sub.add_parser(
-        "replay", help="feed a recording's states through the control law and compare the torques",
+    rep = command(
+        sub, "replay", cmd_replay, help="feed a recording's states through the control law and compare the torques",
         description="Read an MCAP file written by `teleforce record`, run every recorded state through the "
                     "master's control law with the stick command and times the master used, and compare with "
                     "the recorded torques. Exit status 0 when they agree within --tolerance, 1 when not.")
@@ -68,7 +68,6 @@ def add_record_parsers(sub) -> None:
     rep.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [law] table (the master's)")
     rep.add_argument("--machine", default=DEFAULT_MACHINE, help=f"machine name in the keys (default {DEFAULT_MACHINE})")
     rep.add_argument("--tolerance", type=float, default=1e-9, help="largest torque difference accepted")
-    rep.set_defaults(func=cmd_replay)
 
 
 def cmd_canlog(args: argparse.Namespace) -> int:
@@ -80,15 +79,14 @@ def cmd_canlog(args: argparse.Namespace) -> int:
 
 
 def add_canlog_parser(sub) -> None:
-    canlog = sub.add_parser(
-        "canlog", help="log the valve commands and valve-driver status on the CAN bus (JSON lines)",
+    canlog = command(
+        sub, "canlog", cmd_canlog, help="log the valve commands and valve-driver status on the CAN bus (JSON lines)",
         description="An independent listener: every VALVE_CMD and VALVE_STATUS frame on the bus, decoded with "
                     "the DBC by cantools, one JSON line each with its receive stamp (wall clock). The fault "
                     "campaign measures times to neutral with it.")
     canlog.add_argument("--out", type=Path, required=True, metavar="FILE", help="the JSON-lines file to write")
     canlog.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     add_can_flags(canlog)
-    canlog.set_defaults(func=cmd_canlog)
 
 
 def cmd_display(args: argparse.Namespace) -> int:
@@ -100,8 +98,8 @@ def cmd_display(args: argparse.Namespace) -> int:
 
 
 def add_display_parser(sub) -> None:
-    display = sub.add_parser(
-        "display", help="the virtual space in a browser: machine pose, grasp, gauges, link, e-stop",
+    display = command(
+        sub, "display", cmd_display, help="the virtual space in a browser: machine pose, grasp, gauges, link, e-stop",
         description="Serve a web page (http://HTTP_HOST:HTTP_PORT/) showing the machine from its piston strokes, "
                     "the grasped object coloured by the classifier (pink soft, red hard), live T_r with the T_s "
                     "mark, k_tm, f_s and D, a strip chart, the link's latency, the safety state with an alarm when "
@@ -109,7 +107,6 @@ def add_display_parser(sub) -> None:
     display.add_argument("--http-host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     display.add_argument("--http-port", type=int, default=8080, help="port to serve on (default 8080)")
     add_zenoh_flags(display, listens=False)
-    display.set_defaults(func=cmd_display)
 
 
 def cmd_certs(args: argparse.Namespace) -> int:
@@ -127,8 +124,8 @@ def cmd_certs(args: argparse.Namespace) -> int:
 
 
 def add_certs_parser(sub) -> None:
-    certs = sub.add_parser(
-        "certs", help="make a site CA and a certificate per host role, for Zenoh's mutual TLS",
+    certs = command(
+        sub, "certs", cmd_certs, help="make a site CA and a certificate per host role, for Zenoh's mutual TLS",
         description="Write OUT/ca.pem and OUT/ca-key.pem (the site CA; an existing one in OUT is reused, so "
                     "hosts can be added later) and, per --host ROLE[@LABEL]=NAME[,NAME...], a directory "
                     "OUT/LABEL/ (LABEL defaults to the role) with ca.pem, ROLE.pem and ROLE-key.pem, to copy to "
@@ -142,4 +139,3 @@ def add_certs_parser(sub) -> None:
                        help="a host's role and names, e.g. slave=ex5.site.lan,10.0.0.2 or router@north=gw.north.lan "
                             "(repeatable)")
     certs.add_argument("--days", type=int, default=825, help="validity of the host certificates (default 825)")
-    certs.set_defaults(func=cmd_certs)
