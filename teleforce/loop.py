@@ -16,10 +16,13 @@ from common.axes import AXES, GLOVE
 from common.law_config import ControlLawConfig, FPreCurve
 from master.reaction import AxisReaction, ReactionSample
 from common.glove import normalised_distance
+from slave.core import SlaveConfig
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
 from slave.sim.machine import MachineConfig, SimulatedMachine
 from slave.sim.plant import default_plant
 
+
+DEPLOYED_PERIOD_S = 1.0 / SlaveConfig().rate_hz  # the slave's loop and the simulated machine's, as deployed
 
 @dataclass(frozen=True, slots=True)
 class LoopConfig:

@@ -36,16 +36,15 @@ from common.axes import ARM, AXES, BOOM, GLOVE, SWING
 from common.kinematics import BoomArm, gravity_basis
 from common.law_config import AxisLaw, ControlLawConfig, FPreCurve
 from master.operator_sim import OperatorConfig, hand_move
-from slave.core import SlaveConfig
 from slave.sim.machine import MachineConfig
 from slave.sim.plant import default_plant
-from teleforce.loop import ClosedLoop, LoopConfig
+from teleforce.loop import DEPLOYED_PERIOD_S, ClosedLoop, LoopConfig
 
 SPEEDS = (0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)  # stick commands, each way
 POSE_FRACTIONS = (0.1, 0.3, 0.5, 0.7, 0.9)  # of the other axes' strokes
 SPAN = (0.3, 0.7)  # the swept axis moves between these fractions of its stroke, clear of the stops
 SETTLE_S = 0.5
-PERIOD_S = 1.0 / SlaveConfig().rate_hz  # the slave's loop and the simulated machine's, as deployed
+PERIOD_S = DEPLOYED_PERIOD_S  # the axis calibration runs at the deployed rate
 REST_S = 0.8  # the stick back to centre at the hand's speed, then still
 HAND = OperatorConfig()  # the stick moves at the hand's speed (the scripted operator's), never in steps
 MARGIN_N = 100.0  # above the largest excess seen: room for sensor noise the runs have not seen

@@ -17,12 +17,11 @@ from common.law_config import ControlLawConfig
 from master.reaction import AxisReaction
 from master.scenario import write_timeline
 from master.work_script import WorkScript, summarise, timeline_row
-from slave.core import SlaveConfig
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
 from slave.sim.machine import MachineConfig, SimulatedMachine
 from slave.sim.plant import default_plant
+from teleforce.loop import DEPLOYED_PERIOD_S as PERIOD_S
 
-PERIOD_S = 1.0 / SlaveConfig().rate_hz  # the slave's loop and the simulated machine's, as deployed
 # swing, boom and arm's laws for the default plant, as `teleforce calibrate f-pre --axis` wrote them
 AXES_CONFIG = Path(__file__).with_name("axes.toml")
 
