@@ -30,20 +30,23 @@ def test_quick_bench_json_has_every_figure(tmp_path, capsys):
               f"10 / 1 pairs RTT p99 {scale['ratio_rtt_p99']}, CPU {rates['cpu_percent_of_one_core']}")
 
 
-def test_bench_cpu_beside_another_revision(tmp_path):
-    """`bench cpu --against REV` runs that revision's own code beside this one (its figures are
-    printed, not judged); a name that is no revision is refused with one clear line."""
+def test_bench_cpu_beside_another_revision_and_the_deployed_priorities(tmp_path):
+    """`bench cpu --against REV` runs that revision's own code beside this one, and `--deployed`
+    this code at the roles' deployed priorities (their figures are printed, not judged); a name
+    that is no revision is refused with one clear line."""
     out = tmp_path / "cpu.json"
     proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "bench", "cpu", "--quick", "--rounds", "1",
-                           "--against", "HEAD", "--out", str(out)], capture_output=True, text=True, timeout=600)
+                           "--against", "HEAD", "--deployed", "--out", str(out)], capture_output=True, text=True,
+                          timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     b = json.loads(out.read_text())
     assert len(b["against"]["revision"]) == 40 and b["rounds"] == 1
-    for side in (b["this"], b["against"]):
+    assert set(b["deployed"]["priorities"]) == {"slave", "sim", "master"}
+    for side in (b["this"], b["against"], b["deployed"]):
         assert set(side["cpu_percent_of_one_core"]) == {"slave", "sim", "master"}
         assert all(v > 0 for v in side["cpu_percent_of_one_core"].values())
         assert side["slave_period_p99_ms"] > 0 and side["rtt_p50_ms"] > 0
-    assert set(b["cpu_ratio_this_over_against"]) == {"slave", "sim", "master"}
+    assert set(b["cpu_ratio_this_over_against"]) == set(b["cpu_ratio_deployed_over_this"]) == {"slave", "sim", "master"}
     bad = subprocess.run([sys.executable, "-m", "teleforce.cli", "bench", "cpu", "--against", "no-such-revision"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "not a revision" in bad.stderr and "Traceback" not in bad.stderr

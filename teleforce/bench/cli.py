@@ -20,7 +20,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from teleforce.bench import cpu as bench_cpu
 
         result = bench_cpu.run(args.against, args.rounds, 5.0 if args.quick else 20.0,
-                               progress=lambda line: print(f"bench cpu: {line}", file=sys.stderr))
+                               progress=lambda line: print(f"bench cpu: {line}", file=sys.stderr),
+                               deployed=args.deployed)
     else:
         from slave.sim.plant import plant_or_default
         from teleforce.bench import run_bench
@@ -50,6 +51,10 @@ def add_parser(sub) -> None:
                        help="rtt: the round-trip comparison; cpu: CPU per node, this code beside --against")
     bench.add_argument("--against", metavar="REV", help="cpu: also run this git revision's code (e.g. a commit "
                                                         "before a change), round by round beside this code")
+    bench.add_argument("--deployed", action="store_true",
+                       help="cpu: also run this code with each role at its deployed priority (SCHED_FIFO where "
+                            "permitted, as teleforce demo, soak and the systemd units start them), round by round "
+                            "beside it at this process's priority")
     bench.add_argument("--rounds", type=int, default=3, metavar="N", help="cpu: rounds per side (default 3)")
     bench.add_argument("--quick", action="store_true", help="shorter runs")
     bench.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")

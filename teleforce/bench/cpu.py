@@ -2,8 +2,9 @@
 
 Each round runs sim + slave + master (``rates.default_rates``) once with this code and, with
 ``against``, once with the source tree of that git revision (``git archive`` into a temporary
-directory, run with the same interpreter and libraries), alternating, so both see the same machine
-in the same minutes. The figures are the medians over the rounds: CPU per process (% of one
+directory, run with the same interpreter and libraries), and with ``deployed``, once with this
+code at the roles' deployed priorities (SCHED_FIFO where permitted), alternating, so every side
+sees the same machine in the same minutes. The figures are the medians over the rounds: CPU per process (% of one
 core), the loops' period p99 and overruns per 1 000 cycles, and the master's round trip.
 """
 
@@ -19,6 +20,7 @@ from io import BytesIO
 from pathlib import Path
 
 from teleforce.bench import rates, rtt
+from teleforce.launch import at_priority
 
 ROOT = Path(__file__).resolve().parents[2]  # the checkout: teleforce/bench/cpu.py
 
@@ -72,20 +74,24 @@ def _median(rounds: list[dict]) -> dict:
     return out
 
 
-def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, progress=lambda line: None) -> dict:
+def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, progress=lambda line: None,
+        deployed: bool = False) -> dict:
     if rounds < 1 or duration_s <= 0.0:
         raise ValueError("rounds must be at least 1 and the duration > 0")
     with tempfile.TemporaryDirectory(prefix="teleforce-bench-") as tmp:
         old_dir, old_rev = (Path(tmp), export_revision(against, Path(tmp))) if against else (None, None)
         if old_dir is not None:
             _check_runs_there(old_dir)
-        sides: dict[str, list[dict]] = {"this": [], **({"against": []} if against else {})}
+        sides: dict[str, list[dict]] = {"this": [], **({"against": []} if against else {}),
+                                        **({"deployed": []} if deployed else {})}
+        label = {"this": "this code", "against": (old_rev or "")[:10], "deployed": "this code, deployed priorities"}
         for k in range(rounds):
-            for side in sides:
-                progress(f"round {k + 1}/{rounds}: {'this code' if side == 'this' else old_rev[:10]}")
-                can_port = 40000 + (os.getpid() + 2 * k + len(sides[side])) % 20000  # a bus of its own per run
+            for n, side in enumerate(sides):
+                progress(f"round {k + 1}/{rounds}: {label[side]}")
+                can_port = 40000 + (os.getpid() + len(sides) * k + n) % 20000  # a bus of its own per run
                 figures = rates.default_rates(duration_s, rtt.free_port, can_port,
-                                                    code_dir=old_dir if side == "against" else None)
+                                              code_dir=old_dir if side == "against" else None,
+                                              deployed=side == "deployed")
                 sides[side].append(_figures(figures))
     result = {"rounds": rounds, "duration_s_per_round": duration_s,
               "note": "medians over the rounds; CPU from /proc/<pid>/stat after start-up, % of one core",
@@ -94,4 +100,9 @@ def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, p
         result["against"] = {"revision": old_rev, **_median(sides["against"])}
         this, old = result["this"]["cpu_percent_of_one_core"], result["against"]["cpu_percent_of_one_core"]
         result["cpu_ratio_this_over_against"] = {n: round(this[n] / old[n], 3) for n in this if old.get(n)}
+    if deployed:
+        result["deployed"] = {"priorities": {role: " ".join(at_priority([], role)) or "as this process"
+                                             for role in ("sim", "slave", "master")}, **_median(sides["deployed"])}
+        this, dep = result["this"]["cpu_percent_of_one_core"], result["deployed"]["cpu_percent_of_one_core"]
+        result["cpu_ratio_deployed_over_this"] = {n: round(dep[n] / this[n], 3) for n in dep if this.get(n)}
     return result

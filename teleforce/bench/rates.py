@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from teleforce.launch import at_priority
+
 ROLE_ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 BASE = [sys.executable, "-m", "teleforce.cli"]
 TICK = os.sysconf("SC_CLK_TCK")
@@ -37,16 +39,22 @@ def cpu_seconds(pid: int) -> float:
 
 class Processes:
     """Named child processes, stopped (SIGINT, then kill) on exit. ``code_dir``: run the teleforce
-    found there (another revision's source tree) instead of the installed one."""
+    found there (another revision's source tree) instead of the installed one. ``deployed``: each
+    role at its deployed priority (``teleforce.launch``: SCHED_FIFO where permitted), else all at
+    this process's."""
 
-    def __init__(self, code_dir: Path | None = None) -> None:
+    def __init__(self, code_dir: Path | None = None, deployed: bool = False) -> None:
         self.procs: dict[str, subprocess.Popen] = {}
+        self.deployed = deployed
         # ``python -m`` puts the working directory first on the path: run there, not just PYTHONPATH
         self.cwd = code_dir
         self.env = ROLE_ENV if code_dir is None else {**ROLE_ENV, "PYTHONPATH": str(code_dir)}
 
     def start(self, name: str, args: list[str]) -> None:
-        self.procs[name] = subprocess.Popen([*BASE, *args, "--log-level", "WARNING"], env=self.env, cwd=self.cwd,
+        argv = [*BASE, *args, "--log-level", "WARNING"]
+        if self.deployed:
+            argv = at_priority(argv, args[0])
+        self.procs[name] = subprocess.Popen(argv, env=self.env, cwd=self.cwd,
                                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
     def cpu_percent(self, window_s: float) -> dict[str, float]:
@@ -76,12 +84,12 @@ class Processes:
 
 
 def default_rates(duration_s: float, free_port, can_port: int, plant: Path | None = None,
-                  code_dir: Path | None = None) -> dict:
+                  code_dir: Path | None = None, deployed: bool = False) -> dict:
     """sim + slave + master at their default rates (200 Hz sim and slave, 500 Hz master): the
     loops' period statistics and overruns, CPU per process, the CAN bus load, the master's RTT."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     can = ["--can-port", str(can_port)]
-    with tempfile.TemporaryDirectory() as tmp, Processes(code_dir) as ps:
+    with tempfile.TemporaryDirectory() as tmp, Processes(code_dir, deployed) as ps:
         stats = {role: Path(tmp) / f"{role}.json" for role in ("slave", "master")}
         ps.start("slave", ["slave", "--listen", endpoint, *can, "--stats", str(stats["slave"])])
         plant_flag = ["--plant", str(plant)] if plant is not None else []
