@@ -54,7 +54,34 @@ def test_missing_states_are_listed_as_runs():
 
 def test_rtt_windows():
     w = rtt_windows([(1.0, 0.5, 1.0), (2.0, 0.6, 2.0), (11.0, 0.5, 1.5)], 10.0)
-    assert [(x["from_s"], x["p99_ms"]) for x in w] == [(0.0, 2.0), (10.0, 1.5)]
+    assert [(x["from_s"], x["p99_ms"], x["source"]) for x in w] == [(0.0, 2.0, "reports"), (10.0, 1.5, "reports")]
+
+
+def test_round_trips_read_back_from_states_and_reactions_make_each_windows_p99():
+    """(t4 − t1) − (t3 − t2) per state the master used; a state never used or echoing another
+    master's command is none; a host stall of a few samples sets the largest 5 s p99, not the
+    window's p99; the round trips of an injected fault are left out."""
+    from types import SimpleNamespace
+
+    from teleforce.soak.report import RoundTrips
+
+    rt = RoundTrips()
+    t0_s, ms = 100.0, 1_000_000
+    for seq in range(1, 1991):  # 10 s at 200 Hz: the command left 1 ms before the slave got it, state 0.2 ms after
+        t1 = int((t0_s + seq * 0.005) * 1e9)
+        stall = 9 * ms if seq in (700, 701) else 0  # two round trips delayed by a host stall
+        rt.on_state({"seq": seq, "cmd_seq": seq, "cmd_stamp_ns": t1, "cmd_rx_ns": t1 + ms,
+                     "stamp_ns": t1 + ms + ms // 5, "cmd_master": "m" if seq != 5 else "other"})
+        if seq % 400 != 3:  # some states superseded before the master used them
+            rt.on_reaction({"state_seq": seq, "master": "m", "state_rx_ns": t1 + 2 * ms + ms // 5 + stall})
+    assert len(rt.rtt_ms) == 1990 - 5 - 1 and min(rt.rtt_ms) == pytest.approx(2.0) and max(rt.rtt_ms) == pytest.approx(11.0)
+    reports = [(t, 1.0, 11.0 if 3.0 <= t <= 8.0 else 2.0) for t in (1.0, 3.0, 6.0, 9.0)]
+    w = rtt_windows(reports, 10.0, recorded=rt, t0_s=t0_s)
+    assert len(w) == 1 and w[0]["source"] == "recorded round trips" and w[0]["round_trips"] == len(rt.rtt_ms)
+    assert w[0]["p99_ms"] == pytest.approx(2.0) and w[0]["worst_5s_p99_ms"] == 11.0
+    fault = SimpleNamespace(t_s=3.0, restored_s=3.3)  # 3.0 to 5.3 s of the soak: states 600 to 1059, 803 unused
+    w = rtt_windows(reports, 10.0, [fault], recorded=rt, t0_s=t0_s)
+    assert w[0]["round_trips_left_out"] == 459 and w[0]["round_trips"] == len(rt.rtt_ms) - 459
 
 
 def test_a_three_minute_soak_under_faults_meets_every_bound(tmp_path):
@@ -70,6 +97,8 @@ def test_a_three_minute_soak_under_faults_meets_every_bound(tmp_path):
                if x["injected"])
     assert summary["recording"]["states_published"] > 150 * 200  # the slave ran all along, at 200 Hz
     assert set(summary["processes"]) == {"record", "slave", "sim", "display", "master"}
+    windows = summary["rtt_windows"]  # p99 of every recorded round trip, each 200 Hz state's (one a fault's)
+    assert all(w["source"] == "recorded round trips" and w["round_trips"] > 50 * 200 for w in windows)
     assert (out / "soak.md").read_text().count("|") > 20 and (out / "soak.png").read_bytes()[:4] == b"\x89PNG"
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+
 from teleforce.flags import add_out_dir, command
 
 
@@ -21,7 +23,7 @@ def add_parsers(sub) -> None:
                     "unrecovered or unlatched, a state missing from the recording, memory growing more than "
                     "2 MB/h after warm-up, open file descriptors not flat, the RTT p99 of a window above 1.5x "
                     "the first window's.")
-    p.add_argument("--duration", required=True, metavar="D", help="how long: seconds, or 90s, 3m, 2h")
+    p.add_argument("--duration", metavar="D", help="how long: seconds, or 90s, 3m, 2h (required unless --reread)")
     add_out_dir(p, "out/soak")
     p.add_argument("--chaos", action="store_true", help="inject faults at random times")
     p.add_argument("--chaos-every-s", type=float, default=60.0, metavar="S",
@@ -36,6 +38,10 @@ def add_parsers(sub) -> None:
     p.add_argument("--kill-recorder-at-s", type=float, metavar="S",
                    help="SIGKILL the recorder at S seconds: the machine's loops must keep their rate, the soak "
                         "reports when it saw the recorder's liveliness go, and the files so far must read")
+    p.add_argument("--reread", type=Path, metavar="DIR",
+                   help="run no soak: recompute DIR/soak.json's RTT windows from DIR's recording (every round "
+                        "trip the master measured), rewrite soak.md and check the bounds again (a soak written "
+                        "by a version that judged each window by its largest 5 s p99)")
     p.add_argument("--port", type=int, default=7457, help="the slave's Zenoh port on 127.0.0.1 (default 7457)")
     p.add_argument("--can-port", type=int, default=43131, help="the CAN bus's udp_multicast port (default 43131)")
     p.add_argument("--http-port", type=int, default=8091, help="the display's port (default 8091)")
@@ -43,10 +49,21 @@ def add_parsers(sub) -> None:
 
 def _cmd(args: argparse.Namespace) -> int:
     from common.keys import Keys
-    from teleforce.soak.report import checks_failed, summarise
     from teleforce.launch import sigterm_interrupts
+    from teleforce.soak.report import reread, summarise
     from teleforce.soak.run import SoakConfig, parse_duration, run_soak
 
+    if args.reread is not None:
+        keys = Keys()
+        try:
+            summary = reread(args.reread, keys.state, keys.reaction, keys.event)
+        except (OSError, ValueError, KeyError) as exc:
+            print(f"teleforce soak --reread: {exc}", file=sys.stderr)
+            return 2
+        return _verdict(summary, args.reread)
+    if args.duration is None:
+        print("teleforce soak: --duration is required (or --reread DIR)", file=sys.stderr)
+        return 2
     try:
         duration_s = parse_duration(args.duration)
     except ValueError as exc:
@@ -62,11 +79,18 @@ def _cmd(args: argparse.Namespace) -> int:
     sigterm_interrupts()
     raw = run_soak(args.out, cfg, progress=_progress)
     sys.stderr.write("\n")
-    summary = summarise(raw, args.out, Keys(cfg.machine).state)
+    keys = Keys(cfg.machine)
+    return _verdict(summarise(raw, args.out, keys.state, keys.reaction), args.out)
+
+
+def _verdict(summary: dict, out) -> int:
+    from teleforce.soak.report import checks_failed
+
     bad = checks_failed(summary)
     print(f"soak {summary['duration_s']:.0f} s: {len(summary['trips'])} trip(s), unrecovered "
           f"{summary['unrecovered_trips']}, unlatched {summary['unlatched_trips']}, missing states "
-          f"{summary['missing_states']}; wrote {args.out}/soak.json and soak.md")
+          f"{summary['missing_states']}; RTT p99 per window up to {summary['rtt_p99_worst_over_first']}x the "
+          f"first's; wrote {out}/soak.json and soak.md")
     for line in bad:
         print(f"  bound missed: {line}")
     return 1 if bad else 0

@@ -10,8 +10,10 @@ operator's re-enable at centre follows, as the simulated operator does after any
 
 It watches the slave's events (every trip, its cause, its time to neutral from the injection,
 whether it stayed latched until the fault was gone and whether the machine ran again), the
-master's latency reports (RTT percentiles) and the states themselves; at the end it reads the
-recording back and lists every published state missing from it.
+master's latency reports (RTT percentiles), the states themselves, and the host: a sleeper at
+the slave's priority notes every stall of 5 ms or more, which no process of ours can help. At the
+end it reads the recording back, lists every published state missing from it, and takes every
+round trip the master measured from the recorded states and reactions (``teleforce.soak.report``).
 """
 
 from __future__ import annotations
@@ -28,12 +30,14 @@ from pathlib import Path
 from common.keys import Keys
 from common.messages import Event, LatencyReport, State
 from common.transport import ZenohConfig, open_session
+from teleforce.lab.hostwatch import HostWatch
 from teleforce.launch import ENV, role_argv
 from teleforce.soak.probes import Sample, sample
 
 PROCESSES = ("record", "slave", "sim", "display", "master")
 CHAOS = ("master_freeze", "slave_freeze", "sensor_silence", "valve_driver_loss")  # processes stay alive
 FAULT_S = 0.3  # how long an injected fault lasts (the fault campaign's)
+HOST_STALL_MS = 5.0  # a sleeper at the slave's priority, woken every 2 ms, that saw a gap this long: the host stalled
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,6 +146,7 @@ def run_soak(out: Path, cfg: SoakConfig, progress=None) -> dict:
     injections: list[Injection] = []
     watch = Watch(time.monotonic_ns())
     t0 = watch.t0_ns * 1e-9  # the soak's clock: seconds since this, on the monotonic clock all processes share
+    host = HostWatch(HOST_STALL_MS)  # stalls of the host itself, which no process of ours can help
     try:
         with open_session(ZenohConfig(connect=(endpoint,), listen=("tcp/127.0.0.1:0",))) as session:
             keys = Keys(cfg.machine)
@@ -191,7 +196,9 @@ def run_soak(out: Path, cfg: SoakConfig, progress=None) -> dict:
                 p.wait()
         for fh in logs.values():
             fh.close()
+        host.close()
     return {"config": cfg, "samples": samples, "injections": injections, "end_s": end_s, "t0_monotonic_s": t0,
+            "host_stalls": [(f.end_s - t0, f.gap_ms) for f in host.freezes],
             "events": list(watch.events), "rtt": list(watch.rtt), "states_seen": watch.states_seen,
             "loops": list(watch.loops), "recorder": list(watch.recorder), "recorder_killed_s": killed,
             "last_seq": watch.last_seq, "returncodes": {n: p.returncode for n, p in procs.items()}}
