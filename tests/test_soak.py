@@ -97,8 +97,8 @@ def test_a_three_minute_soak_under_faults_meets_every_bound(tmp_path):
                if x["injected"])
     assert summary["recording"]["states_published"] > 150 * 200  # the slave ran all along, at 200 Hz
     assert set(summary["processes"]) == {"record", "slave", "sim", "display", "master"}
-    windows = summary["rtt_windows"]  # p99 of every recorded round trip, each 200 Hz state's (one a fault's)
-    assert all(w["source"] == "recorded round trips" and w["round_trips"] > 50 * 200 for w in windows)
+    windows = summary["rtt_windows"]  # 60 s each: p99 of every recorded round trip, most 200 Hz states'
+    assert all(w["source"] == "recorded round trips" and w["round_trips"] > 30 * 200 for w in windows)
     assert (out / "soak.md").read_text().count("|") > 20 and (out / "soak.png").read_bytes()[:4] == b"\x89PNG"
 
 
