@@ -207,8 +207,8 @@ class Session:
 
         Zenoh hands samples to that thread through a FIFO of 256 and waits when it is full, so a
         subscriber held off the CPU for longer than 256 samples backs up into the publisher, whose
-        real-time queue then drops (the likeliest way a two-hour soak's recording lost 26 states). ``backlog``
-        sizes that FIFO for a subscriber that must keep everything though it runs at low priority.
+        real-time queue then drops. ``backlog`` sizes that FIFO for a subscriber that must keep
+        everything though it runs at low priority (the recorder).
         """
         if backlog is None:
             self._keep.append(self._z.declare_subscriber(key, lambda s: callback(str(s.key_expr), s.payload.to_bytes())))
