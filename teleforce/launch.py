@@ -70,9 +70,8 @@ def may_realtime(priority: int) -> bool:
 
 def at_priority(argv: list[str], role: str) -> list[str]:
     """``argv`` at ``role``'s priority: SCHED_FIFO where permitted, else its nice level where permitted."""
-    if role in REALTIME and may_realtime(REALTIME[role]) and shutil.which("chrt"):
-        return realtime(argv, REALTIME[role])
-    return niced(argv, NICE.get(role, 0))
+    fifo = realtime(argv, REALTIME.get(role, 0))
+    return fifo if fifo is not argv else niced(argv, NICE.get(role, 0))
 
 
 def role_argv(role: str, *args: str) -> list[str]:

@@ -128,7 +128,7 @@ class RoundTrips:
     def on_reaction(self, d: dict) -> None:
         s = self._states.pop(d["state_seq"], None)
         if s is not None and s[0] == d["master"]:
-            master, t1, t2, t3 = s
+            _, t1, t2, t3 = s
             self.arrival_ns.append(d["state_rx_ns"])
             self.rtt_ms.append(((d["state_rx_ns"] - t1) - (t3 - t2)) * 1e-6)
 
