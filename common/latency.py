@@ -100,10 +100,15 @@ class Histogram:
 
 
 class SequenceTracker:
-    """Loss, reordering and duplicates of a stream by sequence number; ``accept`` says newest."""
+    """Loss, reordering and duplicates of a stream by sequence number; ``accept`` says newest.
+
+    Loss counts over the tracker's whole life; duplicates are recognised among the last
+    ``memory`` sequence numbers.
+    """
 
     def __init__(self, memory: int = 1024) -> None:
         self.highest: int | None = None
+        self.lowest: int | None = None
         self.received = self.duplicates = self.reordered = 0
         self._seen: deque[int] = deque(maxlen=memory)
         self._seen_set: set[int] = set()
@@ -118,6 +123,7 @@ class SequenceTracker:
         self._seen.append(seq)
         self._seen_set.add(seq)
         self.received += 1
+        self.lowest = seq if self.lowest is None else min(self.lowest, seq)
         if self.highest is not None and seq < self.highest:
             self.reordered += 1
             return False
@@ -127,10 +133,9 @@ class SequenceTracker:
     @property
     def lost(self) -> int:
         """Sequence numbers never seen between the first and the highest (reordered ones count as seen)."""
-        if self.highest is None:
+        if self.highest is None or self.lowest is None:
             return 0
-        first = min(self._seen) if self._seen else self.highest
-        return max(0, (self.highest - first + 1) - len(self._seen))
+        return max(0, (self.highest - self.lowest + 1) - self.received)
 
     def summary(self) -> dict:
         expected = self.received + self.lost

@@ -23,6 +23,13 @@ def test_sequence_tracker_loss_reorder_duplicates():
     assert (t.received, t.reordered, t.duplicates, t.lost) == (5, 1, 1, 2)  # 5 and 6 never came
 
 
+def test_sequence_tracker_counts_loss_over_its_whole_life():
+    t = SequenceTracker(memory=8)
+    for seq in (*range(1, 10), *range(11, 5000)):  # 10 lost, then far more than the memory holds
+        t.accept(seq)
+    assert t.lost == 1 and t.summary()["lost"] == 1
+
+
 def test_clock_offset_takes_the_minimum_rtt_sample():
     c = ClockOffset()
     # remote clock = local + 100 s; symmetric 1 ms path, then an asymmetric slow sample
