@@ -84,37 +84,32 @@ def test_round_trips_read_back_from_states_and_reactions_make_each_windows_p99()
     assert w[0]["round_trips_left_out"] == 459 and w[0]["round_trips"] == len(rt.rtt_ms) - 459
 
 
-def test_a_three_minute_soak_under_faults_meets_every_bound(tmp_path):
+def test_a_three_minute_soak_under_faults_meets_every_bound_and_outlives_its_recorder(tmp_path):
+    """CI's soak: three minutes with a fault every 20 s on average, the recording split every 5 MB,
+    and the recorder killed at 160 s (as the OOM killer would): every bound holds on what it
+    recorded, and the machine's loops do not notice it going."""
     out = tmp_path / "soak"
     proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "soak", "--duration", "3m", "--chaos",
-                           "--chaos-every-s", "20", "--out", str(out), "--port", "7477", "--can-port", "43151",
-                           "--http-port", "8099"], capture_output=True, text=True, timeout=400)
+                           "--chaos-every-s", "20", "--split-mb", "5", "--kill-recorder-at-s", "160",
+                           "--out", str(out), "--port", "7477", "--can-port", "43151", "--http-port", "8099"],
+                          capture_output=True, text=True, timeout=400)
     summary = json.loads((out / "soak.json").read_text())
     assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
     assert summary["unrecovered_trips"] == summary["unlatched_trips"] == summary["missing_states"] == 0
     assert len(summary["injections"]) >= 4 and len(summary["trips"]) >= 4  # the faults were there, and tripped
     assert all(x["to_neutral_ms"] is not None and x["to_neutral_ms"] < 150.0 for x in summary["trips"]
                if x["injected"])
-    assert summary["recording"]["states_published"] > 150 * 200  # the slave ran all along, at 200 Hz
     assert set(summary["processes"]) == {"record", "slave", "sim", "display", "master"}
     windows = summary["rtt_windows"]  # 60 s each: p99 of every recorded round trip, most 200 Hz states'
-    assert all(w["source"] == "recorded round trips" and w["round_trips"] > 30 * 200 for w in windows)
+    assert len(windows) == 3 and all(w["source"] == "recorded round trips" for w in windows)
+    assert all(w["round_trips"] > 30 * 200 for w in windows[:2]) and windows[2]["round_trips"] > 20 * 200  # to 160 s
     assert (out / "soak.md").read_text().count("|") > 20 and (out / "soak.png").read_bytes()[:4] == b"\x89PNG"
-
-
-def test_a_recorder_killed_mid_soak_leaves_the_machine_running_and_its_files_readable(tmp_path):
-    out = tmp_path / "soak"
-    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "soak", "--duration", "60s", "--out", str(out),
-                           "--split-mb", "2", "--kill-recorder-at-s", "30", "--port", "7467", "--can-port", "43141",
-                           "--http-port", "8097"], capture_output=True, text=True, timeout=300)
-    summary = json.loads((out / "soak.json").read_text())
-    # (its exit status also judges the RTT per window, here three of 20 s: what this test asks is below)
-    assert proc.returncode in (0, 1) and "wrote" in proc.stdout, proc.stdout + proc.stderr[-2000:]
-    assert summary["unlatched_trips"] == summary["missing_states"] == 0
-    assert summary["recorder_alarm_s"] is not None and 30.0 <= summary["recorder_alarm_s"] <= 35.0  # seen going
+    # The recorder: seen going within seconds, its files complete but the one it was writing, and
+    # every state in them from its first to its last; the slave went on at 200 Hz, at its rate.
+    assert summary["recorder_alarm_s"] is not None and 160.0 <= summary["recorder_alarm_s"] <= 165.0
     rec = summary["recording"]
     assert len(rec["files"]) >= 2 and all(rec["files_complete"][:-1]) and rec["missing_states"] == 0
-    assert rec["after_the_recorder_died"] > 20 * 200  # the slave went on publishing
+    assert rec["states_published"] - rec["after_the_recorder_died"] > 150 * 200  # recorded until it died
+    assert rec["after_the_recorder_died"] > 15 * 200  # the slave went on publishing
     slave = summary["loops"]["slave"]
     assert slave["after_kill"]["period_p99_ms"] <= 2.0 * slave["before_kill"]["period_p99_ms"]
-    assert summary["unrecovered_trips"] == 0 and not summary["trips"][:-1]  # no stop but the end's
