@@ -20,8 +20,10 @@ import sys
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 CLI = [sys.executable, "-m", "teleforce.cli"]
-NICE = {"slave": -10, "sim": -10, "master": -10, "record": 10, "display": 10}
-REALTIME = {"slave": 20, "sim": 20, "master": 10}  # SCHED_FIFO priorities (1–99)
+NICE = {"slave": -10, "sim": -10, "master": -10, "record": 10, "display": 10, "hostwatch": -10}
+# SCHED_FIFO priorities (1–99). The host watch's sleeper sits above every loop: what holds it off
+# is the host, never a loop of ours (teleforce.lab.hostwatch).
+REALTIME = {"slave": 20, "sim": 20, "master": 10, "hostwatch": 30}
 
 
 def may_raise_priority(nice: int) -> bool:

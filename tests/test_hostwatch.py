@@ -1,9 +1,16 @@
 """The host watch notes freezes: a sleeper held off the CPU (here by SIGSTOP) reports the gap."""
 
+import os
+import shutil
 import signal
+import subprocess
+import sys
 import time
 
+import pytest
+
 from teleforce.lab.hostwatch import HostWatch
+from teleforce.launch import at_priority, may_realtime
 
 
 def test_a_held_sleeper_reports_the_freeze():
@@ -20,5 +27,24 @@ def test_a_held_sleeper_reports_the_freeze():
         freeze = watch.worst_since(t0)
         assert freeze is not None and 180 <= freeze.gap_ms <= 1000, freeze
         assert watch.worst_since(time.monotonic() + 1) is None
+    finally:
+        watch.close()
+
+
+HOG = "import time\nend = time.monotonic() + 0.3\nwhile time.monotonic() < end: pass\n"
+
+
+@pytest.mark.skipif(not (shutil.which("chrt") and may_realtime(30)), reason="needs SCHED_FIFO (root or RLIMIT_RTPRIO)")
+def test_loops_busy_on_every_core_are_no_freeze_of_the_host():
+    """The sleeper sits above every loop: our own loops, however busy, never pass for a frozen host."""
+    watch = HostWatch(freeze_ms=25.0)
+    try:
+        time.sleep(1.0)
+        t0 = time.monotonic()
+        hogs = [subprocess.Popen(at_priority([sys.executable, "-c", HOG], "slave")) for _ in range(os.cpu_count() or 1)]
+        for h in hogs:
+            h.wait()
+        time.sleep(0.2)
+        assert watch.worst_since(t0) is None, watch.worst_since(t0)
     finally:
         watch.close()

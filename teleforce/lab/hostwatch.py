@@ -3,8 +3,9 @@
 A control loop held off the CPU longer than the valve drivers' timeout stops the machine, and
 rightly so; but on a shared virtual machine the whole host sometimes freezes for tens of
 milliseconds (seen here: 35 to 166 ms, every half minute or so, idle). A trip then says nothing
-about teleforce. ``HostWatch`` runs ``python -m teleforce.lab.hostwatch`` at the loops' priority and
-keeps the freezes it saw, stamped on the system-wide monotonic clock, so a run (or a test) can
+about teleforce. ``HostWatch`` runs ``python -m teleforce.lab.hostwatch`` above every loop's priority
+(SCHED_FIFO 30 where permitted: a loop of ours busy on every core cannot hold it off) and keeps the
+freezes it saw, stamped on the system-wide monotonic clock, so a run (or a test) can
 tell a frozen host from a fault of its own.
 """
 
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 from teleforce.launch import at_priority
 
 PERIOD_S = 0.002
-FREEZE_MS = 25.0  # a sleeper at the slave's priority that wakes this late was not scheduled: the host froze
+FREEZE_MS = 25.0  # a sleeper above the loops' priority that wakes this late was not scheduled: the host froze
 
 
 @dataclass(frozen=True, slots=True)
@@ -32,7 +33,7 @@ class HostWatch:
     """Starts the sleeper; ``worst_since(t)`` is the longest freeze that ended after ``t``."""
 
     def __init__(self, freeze_ms: float = FREEZE_MS) -> None:
-        argv = at_priority([sys.executable, "-m", "teleforce.lab.hostwatch", str(freeze_ms)], "slave")
+        argv = at_priority([sys.executable, "-m", "teleforce.lab.hostwatch", str(freeze_ms)], "hostwatch")
         self._proc = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
         self.freezes: list[Freeze] = []
         self._lock = threading.Lock()

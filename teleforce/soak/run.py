@@ -10,8 +10,8 @@ operator's re-enable at centre follows, as the simulated operator does after any
 
 It watches the slave's events (every trip, its cause, its time to neutral from the injection,
 whether it stayed latched until the fault was gone and whether the machine ran again), the
-master's latency reports (RTT percentiles), the states themselves, and the host: a sleeper at
-the slave's priority notes every stall of 5 ms or more, which no process of ours can help. At the
+master's latency reports (RTT percentiles), the states themselves, and the host: a sleeper above
+every loop's priority notes every stall of 5 ms or more, which no process of ours can cause. At the
 end it reads the recording back, lists every published state missing from it, and takes every
 round trip the master measured from the recorded states and reactions (``teleforce.soak.report``).
 """
@@ -37,7 +37,7 @@ from teleforce.soak.probes import Sample, sample
 PROCESSES = ("record", "slave", "sim", "display", "master")
 CHAOS = ("master_freeze", "slave_freeze", "sensor_silence", "valve_driver_loss")  # processes stay alive
 FAULT_S = 0.3  # how long an injected fault lasts (the fault campaign's)
-HOST_STALL_MS = 5.0  # a sleeper at the slave's priority, woken every 2 ms, that saw a gap this long: the host stalled
+HOST_STALL_MS = 5.0  # a sleeper above every loop's priority, woken every 2 ms, that saw a gap this long: the host stalled
 
 
 @dataclass(frozen=True, slots=True)
