@@ -102,16 +102,25 @@ class Histogram:
 class SequenceTracker:
     """Loss, reordering and duplicates of a stream by sequence number; ``accept`` says newest.
 
-    Loss counts over the tracker's whole life; duplicates are recognised among the last
-    ``memory`` sequence numbers.
+    Loss counts over the tracker's whole life, across ``restart``s of the source; duplicates are
+    recognised among the last ``memory`` sequence numbers.
     """
 
     def __init__(self, memory: int = 1024) -> None:
         self.highest: int | None = None
         self.lowest: int | None = None
-        self.received = self.duplicates = self.reordered = 0
+        self.received = self.duplicates = self.reordered = self.restarts = 0
         self._seen: deque[int] = deque(maxlen=memory)
         self._seen_set: set[int] = set()
+        self._lost_before = self._received_before = 0  # of the runs before the last restart
+
+    def restart(self) -> None:
+        """The source started again, numbering from the start: forget its numbers, keep the counts."""
+        self._lost_before, self._received_before = self.lost, self.received
+        self.highest = self.lowest = None
+        self._seen.clear()
+        self._seen_set.clear()
+        self.restarts += 1
 
     def accept(self, seq: int) -> bool:
         """Record seq; True only if it is newer than everything before (the one to apply)."""
@@ -134,13 +143,13 @@ class SequenceTracker:
     def lost(self) -> int:
         """Sequence numbers never seen between the first and the highest (reordered ones count as seen)."""
         if self.highest is None or self.lowest is None:
-            return 0
-        return max(0, (self.highest - self.lowest + 1) - self.received)
+            return self._lost_before
+        return self._lost_before + max(0, (self.highest - self.lowest + 1) - (self.received - self._received_before))
 
     def summary(self) -> dict:
         expected = self.received + self.lost
         return {"received": self.received, "lost": self.lost, "reordered": self.reordered,
-                "duplicates": self.duplicates, "loss_ratio": round(self.lost / expected, 6) if expected else 0.0}
+                "duplicates": self.duplicates, "restarts": self.restarts, "loss_ratio": round(self.lost / expected, 6) if expected else 0.0}
 
 
 class ClockOffset:

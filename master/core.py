@@ -93,6 +93,11 @@ class MasterCore:
         self._last_switches: tuple[bool, bool] | None = None
         self._last_command_ns: int | None = None
 
+    def slave_gone(self) -> None:
+        """The slave's liveliness token went: a slave that starts again numbers its states from 1,
+        and they must not be refused as older than the last run's."""
+        self.link.states.restart()
+
     def on_state(self, now_ns: int, payload: bytes) -> State | None:
         """Decode and account a state; returns it when it is new (the one to use)."""
         try:

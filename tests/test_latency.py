@@ -99,3 +99,12 @@ def test_clock_offset_is_the_offset_of_the_minimum_round_trip_in_its_window(exch
         got = c.add(0.0, t2, t2, float(rtt_ms))
         seen.append(got)
         assert c.offset_s == min(seen[-window:])[1]
+
+
+def test_sequence_tracker_restart_forgets_the_numbers_and_keeps_the_counts():
+    t = SequenceTracker()
+    for seq in (1, 2, 4):
+        t.accept(seq)
+    t.restart()
+    assert t.accept(1) and t.accept(2) and t.accept(5)
+    assert (t.received, t.lost, t.restarts) == (6, 3, 1)  # 3 of the first run, 3 and 4 of the second

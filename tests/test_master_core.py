@@ -90,3 +90,13 @@ def test_the_pose_reading_moves_the_threshold_instead_of_f_s():
     # Eq. 3: the same 3 kN excess, over the room left to the force limit above each threshold
     assert samples["compensated"].gain == pytest.approx(3000.0 / (26e3 - 1000.0))
     assert samples["pose"].gain == pytest.approx(3000.0 / (26e3 - 1000.0 - weight))
+
+
+def test_a_restarted_slaves_states_are_taken_once_its_liveliness_went():
+    core = MasterCore(MasterConfig())
+    assert core.on_state(1, _state(500, (0.0,) * 4)) and core.on_state(2, _state(501, (0.0,) * 4))
+    assert core.on_state(3, _state(499, (0.0,) * 4)) is None  # older than the newest: refused
+    core.slave_gone()
+    assert core.on_state(4, _state(1, (0.0,) * 4)) is not None and core.on_state(5, _state(3, (0.0,) * 4))
+    states = core.link.states.summary()
+    assert states["restarts"] == 1 and states["lost"] == 1 and states["received"] == 5  # 2 never came

@@ -41,7 +41,7 @@ def add_faults_parser(sub) -> None:
         help="the fault-injection campaign on real processes and namespace hosts (needs root)",
         description="Each fault kind N times on real processes (a fresh namespace lab per kind), measured on "
                     "the CAN bus by an independent listener: master kill and freeze, slave kill and freeze, "
-                    "link cut (veth down), router restart, 20 %% loss, a delay spike beyond the stop budget, "
+                    "link cut (veth down), router restart, 20 % loss, a delay spike beyond the stop budget, "
                     "sensor silence, valve-driver power loss (time to neutral against a bound, and whether the "
                     "machine stayed stopped until re-enabled at centre); malformed payloads, replayed "
                     "commands, a second master (no effect allowed). Crashes must be 0. Writes "
