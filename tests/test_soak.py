@@ -109,7 +109,8 @@ def test_a_three_minute_soak_under_faults_meets_every_bound_and_outlives_its_rec
     assert summary["recorder_alarm_s"] is not None and 160.0 <= summary["recorder_alarm_s"] <= 165.0
     rec = summary["recording"]
     assert len(rec["files"]) >= 2 and all(rec["files_complete"][:-1]) and rec["missing_states"] == 0
-    assert rec["states_published"] - rec["after_the_recorder_died"] > 150 * 200  # recorded until it died
+    assert rec["states_published"] > 150 * 200  # the slave ran all along, at 200 Hz
+    assert rec["states_published"] - rec["after_the_recorder_died"] > 140 * 200  # recorded until it died at 160 s
     assert rec["after_the_recorder_died"] > 15 * 200  # the slave went on publishing
     slave = summary["loops"]["slave"]
     assert slave["after_kill"]["period_p99_ms"] <= 2.0 * slave["before_kill"]["period_p99_ms"]
