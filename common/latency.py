@@ -142,7 +142,7 @@ class SequenceTracker:
     @property
     def lost(self) -> int:
         """Sequence numbers never seen between the first and the highest (reordered ones count as seen)."""
-        if self.highest is None or self.lowest is None:
+        if self.highest is None:  # (lowest is set with it)
             return self._lost_before
         return self._lost_before + max(0, (self.highest - self.lowest + 1) - (self.received - self._received_before))
 

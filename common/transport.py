@@ -235,6 +235,13 @@ class Session:
     def token(self, key: str) -> None:
         self._keep.append(self._z.liveliness().declare_token(key))
 
+    def departures(self, key: str) -> deque[str]:
+        """Keys of liveliness tokens matching ``key`` that disappeared, appended on Zenoh's thread
+        for a loop to take (``popleft``)."""
+        gone: deque[str] = deque()
+        self.watch_alive(key, lambda k, alive: None if alive else gone.append(k))
+        return gone
+
     def watch_alive(self, key: str, callback: Callable[[str, bool], None]) -> None:
         """Liveliness of tokens matching key: callback(key, alive) now for present ones, then on change."""
         sub = self._z.liveliness().declare_subscriber(

@@ -48,8 +48,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
         object_pub = session.publisher(keys.sim_object, real_time=False)
         reaction_pub = session.publisher(keys.reaction, real_time=False)
         session.token(keys.alive("master", cfg.master_id))
-        slaves_gone: list[str] = []  # appended on Zenoh's thread, taken by the loop
-        session.watch_alive(keys.alive_all("slave"), lambda key, alive: None if alive else slaves_gone.append(key))
+        slaves_gone = session.departures(keys.alive_all("slave"))
         published_object: str | None = None
         last_object_put = 0.0
         rate = Rate(1.0 / cfg.rate_hz)
@@ -63,7 +62,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
             now_ns = time.monotonic_ns()
             new_state = None
             while slaves_gone:
-                log.info("slave gone (%s): its next run's states are new", slaves_gone.pop())
+                log.info("slave gone (%s): its next run's states are new", slaves_gone.popleft())
                 core.slave_gone()
             for payload, arrived_ns in state_inbox.take_all():
                 new_state = core.on_state(arrived_ns, payload) or new_state

@@ -11,7 +11,6 @@ import json
 import logging
 import threading
 import time
-from collections import deque
 from pathlib import Path
 
 from common.keys import Keys
@@ -38,8 +37,7 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
         latency_pub = session.publisher(keys.latency("slave"), real_time=False)
         event_pub = session.publisher(keys.event, real_time=False)
         session.token(keys.alive("slave", cfg.slave_id))
-        gone: deque[str] = deque()  # masters whose liveliness token disappeared (Zenoh thread → loop)
-        session.watch_alive(keys.alive_all("master"), lambda key, alive: None if alive else gone.append(key))
+        gone = session.departures(keys.alive_all("master"))  # masters whose liveliness token went
         rate = Rate(1.0 / cfg.rate_hz)
         alive = 0
         last_report = time.monotonic()
