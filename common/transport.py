@@ -3,7 +3,8 @@
 Sessions come from an optional json5 file plus flags (mode, listen, connect). Defaults suit
 teleoperation: multicast scouting off (explicit endpoints), a short lease so a silent peer is
 noticed in well under a second, fast reconnect, a real-time queue of 16 batches per link (Zenoh's
-2 drops samples after a stall of two periods). Publishers are express and real-time priority;
+2 drops samples after a stall of two periods), batches of 8 KiB (Zenoh's 64 KiB ones, each
+received sample holding one, left a burst after a stall resident for good). Publishers are express and real-time priority;
 subscribers stamp samples on arrival into a small inbox, from which a loop applies only the
 newest (it never replays stale data after a stall) and accounts for the rest. Always close the
 session (``with``): a session left open with a Python callback hangs the interpreter at exit.
@@ -49,6 +50,7 @@ class ZenohConfig:
     tls_dir: str = ""  # directory holding the certificate files the config file names
     access_control: str = ""  # json5 file: the access_control section
     real_time_queue: int = 16  # batches a link holds for real-time samples; Zenoh's default is 2, its most 16
+    batch_bytes: int = 8192  # a link's batch, negotiated down to the smaller side's; Zenoh's default 65535
 
     def __post_init__(self) -> None:
         require(self.mode in (None, "peer", "client", "router"), f"mode must be peer, client or router, got {self.mode!r}")
@@ -56,6 +58,7 @@ class ZenohConfig:
             require("/" in ep, f"endpoint {ep!r}: expected PROTOCOL/ADDRESS:PORT, e.g. tcp/127.0.0.1:7447")
         require(self.lease_ms >= 100 and self.keep_alive >= 1, "lease_ms >= 100 and keep_alive >= 1")
         require(1 <= self.real_time_queue <= 16, f"real_time_queue must be 1..16 (Zenoh's bound), got {self.real_time_queue}")
+        require(2048 <= self.batch_bytes <= 65535, f"batch_bytes must be 2048..65535, got {self.batch_bytes}")
 
 
 def _from_file(path: str, what: str) -> str:
@@ -96,6 +99,11 @@ def build_config(cfg: ZenohConfig) -> zenoh.Config:
     # held off for two periods (a host stall, a burst after one) drops the third sample: the
     # recorder lost states so. 16 rides out 80 ms at 200 Hz; a receiver applies the newest anyway.
     conf.insert_json5("transport/link/tx/queue/size/real_time", str(cfg.real_time_queue))
+    # A receiver reads each batch into a buffer of the batch's size, held until the sample is
+    # dropped. After a stall the backlog comes in at once, and its buffers stay in the allocator,
+    # resident: with 64 KiB batches a frozen slave grew 3 MB in one step. Every message here is
+    # under 2 KiB, and a larger one is fragmented.
+    conf.insert_json5("transport/link/tx/batch_size", str(cfg.batch_bytes))
     # Whole section: a single sub-key of this null-default section is refused.
     conf.insert_json5("connect/retry", "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}")
     return conf

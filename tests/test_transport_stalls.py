@@ -46,6 +46,12 @@ def test_sessions_hold_sixteen_real_time_batches_per_link():
         ZenohConfig(real_time_queue=17)
 
 
+def test_sessions_use_small_batches():
+    assert json.loads(build_config(ZenohConfig()).get_json("transport/link/tx/batch_size")) == 8192
+    with pytest.raises(ValueError, match="batch_bytes"):
+        ZenohConfig(batch_bytes=70000)
+
+
 @pytest.mark.skipif(not (shutil.which("chrt") and shutil.which("taskset") and may_realtime(30)),
                     reason="needs SCHED_FIFO (root or RLIMIT_RTPRIO)")
 @pytest.mark.parametrize("queue", [2, 16])
