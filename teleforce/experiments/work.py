@@ -17,10 +17,10 @@ from common.law_config import ControlLawConfig
 from master.reaction import AxisReaction
 from master.scenario import write_timeline
 from master.work_script import WorkScript, summarise, timeline_row
-from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
-from slave.sim.machine import MachineConfig, SimulatedMachine
+from slave.sim.machine import MachineConfig
 from slave.sim.plant import default_plant
 from teleforce.loop import DEPLOYED_PERIOD_S as PERIOD_S
+from teleforce.loop import SlaveSide
 
 # swing, boom and arm's laws for the default plant, as `teleforce calibrate f-pre --axis` wrote them
 AXES_CONFIG = Path(__file__).with_name("axes.toml")
@@ -31,9 +31,8 @@ class WorkLoop:
 
     def __init__(self, law: ControlLawConfig, plant: MachineConfig, seed: int = 0) -> None:
         self.law = law
-        self.machine = SimulatedMachine(plant, seed=seed)
-        self.servos = [VelocityServo(ServoConfig()) for _ in AXES]
-        self.estimators = [VelocityEstimator(EstimatorConfig()) for _ in AXES]
+        self.side = SlaveSide(plant, seed, PERIOD_S)
+        self.machine = self.side.machine
         self.reactions = {GLOVE: AxisReaction(law)}
         for axis in (SWING, BOOM, ARM):
             a = law.axis_law(axis)
@@ -43,9 +42,8 @@ class WorkLoop:
         self.t_r = [0.0] * len(AXES)
 
     def cycle(self, y_m: tuple[float, ...]) -> dict:
-        stroke, p_c, p_r = self.machine.sense()
-        ydot = [est.update(float(y), PERIOD_S) for est, y in zip(self.estimators, stroke)]
-        strokes = [float(y) for y in stroke]
+        p_c, p_r = self.side.sense()
+        strokes, ydot = self.side.strokes, self.side.ydot
         d = self.machine.cfg.linkage.finger_distance_m(strokes[GLOVE])
         f_work, gains = [], []
         for axis, cyl in enumerate(self.machine.cfg.cylinders):
@@ -62,8 +60,7 @@ class WorkLoop:
             gains.append(gain)
         row = timeline_row(self.t_s, y_m, strokes, ydot, f_work, gains, self.t_r)
         row.update(ground_n=self.machine.ground_normal_n, payload_kg=self.machine.payload_kg)
-        self.machine.command([servo.update(y, v, PERIOD_S) for servo, y, v in zip(self.servos, y_m, ydot)])
-        self.machine.advance(PERIOD_S)
+        self.side.drive(y_m)
         self.t_s += PERIOD_S
         return row
 
