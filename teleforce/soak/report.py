@@ -298,8 +298,8 @@ def _markdown(out: Path, s: dict) -> None:
              f" published while the recorder listened; {s['recording']['before_the_recorder_listened']} before its "
              f"subscription reached the slave; recording {s['recording']['size_bytes'] / 1e6:.1f} MB).", "",
              "Memory growth is the least-squares slope after the warm-up ("
-             + ("judged against 2 MB/h." if s["memory_growth_judged"] else
-                "shown, not judged: under 30 min after warm-up it is the allocators' settling, not a rate.") , "",
+             + ("judged against 2 MB/h)." if s["memory_growth_judged"] else
+                "shown, not judged: under 30 min after warm-up it is the allocators' settling, not a rate).") , "",
              "| process | RSS first → last (MB) | growth after warm-up (MB/h) | open fds first → last | CPU (% of a core) |",
              "|---|---:|---:|---:|---:|"]
     for name, p in s["processes"].items():
