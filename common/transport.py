@@ -3,11 +3,12 @@
 Sessions come from an optional json5 file plus flags (mode, listen, connect). Defaults suit
 teleoperation: multicast scouting off (explicit endpoints), a short lease so a silent peer is
 noticed in well under a second, fast reconnect, a real-time queue of 16 batches per link (Zenoh's
-2 drops samples after a stall of two periods), batches of 8 KiB (Zenoh's 64 KiB ones, each
-received sample holding one, left a burst after a stall resident for good). Publishers are express and real-time priority;
-subscribers stamp samples on arrival into a small inbox, from which a loop applies only the
-newest (it never replays stale data after a stall) and accounts for the rest. Always close the
-session (``with``): a session left open with a Python callback hangs the interpreter at exit.
+2 drops samples after a stall of two periods), batches of 8 KiB (with Zenoh's 64 KiB, the
+backlog after a stall left megabytes resident for good). Publishers are express and real-time
+priority; subscribers stamp samples on arrival into a small inbox, from which a loop applies
+only the newest (it never replays stale data after a stall) and accounts for the rest. Always
+close the session (``with``): a session left open with a Python callback hangs the interpreter
+at exit.
 
 Security comes from the json5 file (``deploy/zenoh/*-tls.json5``: TLS endpoints, mutual TLS) plus
 two optional files: ``tls_dir`` replaces the directory of every certificate and key the file
@@ -100,9 +101,9 @@ def build_config(cfg: ZenohConfig) -> zenoh.Config:
     # recorder lost states so. 16 rides out 80 ms at 200 Hz; a receiver applies the newest anyway.
     conf.insert_json5("transport/link/tx/queue/size/real_time", str(cfg.real_time_queue))
     # A receiver reads each batch into a buffer of the batch's size, held until the sample is
-    # dropped. After a stall the backlog comes in at once, and its buffers stay in the allocator,
-    # resident: with 64 KiB batches a frozen slave grew 3 MB in one step. Every message here is
-    # under 2 KiB, and a larger one is fragmented.
+    # dropped; after a stall the backlog comes in at once. With 64 KiB batches a frozen slave
+    # grew 3 MB in one step, in a Zenoh thread's arena, and kept it; with 8 KiB it did not.
+    # Every message here is under 2 KiB, and a larger one is fragmented.
     conf.insert_json5("transport/link/tx/batch_size", str(cfg.batch_bytes))
     # Whole section: a single sub-key of this null-default section is refused.
     conf.insert_json5("connect/retry", "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}")
