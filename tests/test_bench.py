@@ -50,3 +50,27 @@ def test_bench_cpu_beside_another_revision_and_the_deployed_priorities(tmp_path)
     bad = subprocess.run([sys.executable, "-m", "teleforce.cli", "bench", "cpu", "--against", "no-such-revision"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "not a revision" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_udp_ping_waits_for_an_echo_that_binds_late():
+    """The raw-UDP ping-pong starts measuring only once its echo answers (a loaded host starts the
+    echo process late, and a datagram sent before its bind is lost), and pairs each ping with its
+    own echo, never with a retried ping's."""
+    import socket
+    import threading
+    import time
+
+    from teleforce.bench import rtt
+
+    port = rtt.free_port()
+    echo = threading.Thread(target=lambda: (time.sleep(0.7), rtt._udp_echo(port)), daemon=True)
+    echo.start()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        first = rtt._await_udp_echo(s, port, b"x" * 100)
+        assert first > 3  # pings before the bind went unanswered and were retried
+        s.settimeout(1.0)
+        for seq in range(first, first + 50):
+            rtt._udp_ping(s, port, seq, b"x" * 100)
+        s.sendto(b"stop", ("127.0.0.1", port))
+    echo.join(timeout=5)
+    assert not echo.is_alive()

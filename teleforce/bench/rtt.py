@@ -59,25 +59,54 @@ def _udp_echo(port: int) -> None:
             s.sendto(data, addr)
 
 
+def _udp_ping(s: socket.socket, port: int, seq: int, pad: bytes) -> None:
+    """Send ping ``seq`` and read until its own echo: a reply to an earlier, retried ping is
+    skipped, so no sample pairs one ping with another's echo."""
+    tag = seq.to_bytes(8, "big")
+    s.sendto(tag + pad, ("127.0.0.1", port))
+    while s.recvfrom(65535)[0][:8] != tag:
+        pass
+
+
+def _await_udp_echo(s: socket.socket, port: int, pad: bytes, timeout_s: float = 20.0) -> int:
+    """Ping until the echo process answers; returns the next free sequence number. The echo binds
+    only once its interpreter has started, which a loaded host delays past any fixed sleep, and a
+    datagram sent before the bind is gone."""
+    deadline = time.monotonic() + timeout_s
+    s.settimeout(0.2)
+    seq = 0
+    while True:
+        seq += 1
+        try:
+            _udp_ping(s, port, seq, pad)
+            return seq + 1
+        except TimeoutError:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"bench: the UDP echo on port {port} did not answer within {timeout_s:.0f} s") from None
+
+
 def udp_pingpong(n: int, size: int, period_s: float) -> dict:
     port = free_port()
     echo = subprocess.Popen([sys.executable, "-m", "teleforce.bench.rtt", "udp-echo", str(port)], env=ROLE_ENV)
     try:
-        time.sleep(0.5)
         rtts = []
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            pad = b"x" * max(0, size - 8)
+            first = _await_udp_echo(s, port, pad)
             s.settimeout(1.0)
-            payload = b"x" * size
-            for _ in range(n + 20):
+            for seq in range(first, first + n + 20):
                 t0 = time.monotonic_ns()
-                s.sendto(payload, ("127.0.0.1", port))
-                s.recvfrom(65535)
+                _udp_ping(s, port, seq, pad)
                 rtts.append((time.monotonic_ns() - t0) * 1e-9)
                 time.sleep(period_s)
             s.sendto(b"stop", ("127.0.0.1", port))
         return _summary(rtts[20:])
     finally:
-        echo.wait(timeout=5)
+        try:
+            echo.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            echo.kill()
+            echo.wait()
 
 
 # -- bare zenoh-python -------------------------------------------------------------------------
