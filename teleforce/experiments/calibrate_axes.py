@@ -28,7 +28,10 @@ on the pose, and the retracting offset settles only far enough down to lie beyon
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 
@@ -213,17 +216,21 @@ def calibrate_axis(axis: int, law: ControlLawConfig, plant: MachineConfig | None
                      f_c_max_n=law.f_c_max_n, gravity=gravity, q_boom_kgm=q_boom, q_arm_kgm=q_arm)
     use_model = result if gravity in ("compensated", "pose") and axis in (BOOM, ARM) else None
     curve, trips = fitted, []
-    for _ in range(max_iterations):
-        runs = [free_motion_trips(axis, law, plant, curve, use_model, seed + 1 + k) for k in range(verify_runs)]
-        trips.append(sum(r.total for r in runs))
-        if trips[-1] == 0:
-            return AxisCalibration(axis, fitted, replace(result, f_pre=curve), law.linkage, len(v), tuple(trips), rms)
-        # Raise the branch that tripped past the largest excess seen, plus a step: inertia at the
-        # start of a move shows as force, and this reaches the offset in a few runs, not hundreds.
-        up = max(r.excess_expand_n for r in runs)
-        down = max(r.excess_contract_n for r in runs)
-        e, c = curve.expand_n, curve.contract_n
-        curve = FPreCurve(expand_n=(e[0], e[1], e[2] + (up + margin_n if up else 0.0)),
-                          contract_n=(c[0], c[1], c[2] - (down + margin_n if down else 0.0)))
+    seeds = [seed + 1 + k for k in range(verify_runs)]
+    # The verification runs are independent simulations (a seed each): one process per core.
+    with ProcessPoolExecutor(max_workers=min(verify_runs, os.cpu_count() or 1)) as pool:
+        for _ in range(max_iterations):
+            runs = list(pool.map(partial(free_motion_trips, axis, law, plant, curve, use_model), seeds))
+            trips.append(sum(r.total for r in runs))
+            if trips[-1] == 0:
+                return AxisCalibration(axis, fitted, replace(result, f_pre=curve), law.linkage, len(v), tuple(trips),
+                                       rms)
+            # Raise the branch that tripped past the largest excess seen, plus a step: inertia at the
+            # start of a move shows as force, and this reaches the offset in a few runs, not hundreds.
+            up = max(r.excess_expand_n for r in runs)
+            down = max(r.excess_contract_n for r in runs)
+            e, c = curve.expand_n, curve.contract_n
+            curve = FPreCurve(expand_n=(e[0], e[1], e[2] + (up + margin_n if up else 0.0)),
+                              contract_n=(c[0], c[1], c[2] - (down + margin_n if down else 0.0)))
     raise RuntimeError(f"{AXES[axis]}: T did not settle at 0 in free motion after {max_iterations} offset steps "
                        f"(cycles with T > 0 per step: {', '.join(map(str, trips))})")
