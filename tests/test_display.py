@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ENV, CanRecorder, free_can_port, free_tcp_port, have_browser, start_browser, wait_for
+from conftest import (ENV, CanRecorder, free_can_port, free_tcp_port, have_browser, open_page, start_browser,
+                      wait_for)
 
 selenium = pytest.importorskip("selenium", reason="selenium is not installed")
 pytestmark = pytest.mark.skipif(not have_browser(),
@@ -50,7 +51,8 @@ def rig(processes, browser, tmp_path, *master_args):
                                    endpoint, *master_args], stdin=subprocess.PIPE, stdout=log,
                                   stderr=subprocess.STDOUT, text=True, env=ENV)
         time.sleep(2.0)
-        browser.get(f"http://127.0.0.1:{http}/")
+        # The display listens only once its interpreter has started: a loaded host can take longer.
+        assert open_page(browser, f"http://127.0.0.1:{http}/"), "the display's page never loaded"
         body = browser.find_element(By.TAG_NAME, "body")
         wait_for(lambda: body.get_attribute("data-safety") != "no-link", 15, "the page to get the state")
         for line in ("stick 0", "enable 0"):
