@@ -4,7 +4,9 @@ A small state machine, one per axis, fed every control cycle with an injected ti
 
             T = 0: remember d*, f_s*
     NONE ───────────────────────────┐
-      │ T > 0                        │ T = 0 for release_hold_s (release)
+      │ T > 0                        │ T = 0 for release_hold_s (release; a classified
+      │                              │ grasp also needs the glove open past d*, reading
+      │                              │ grasp_end)
       ▼                              │
     UNDETERMINED (k_tm = 1) ─────────┤
       │ d* − d > d_t   → SOFT: k_tm = max(1, round(T_g / mean T_r,conv(k_tm = 1)))
@@ -15,7 +17,9 @@ A small state machine, one per axis, fed every control cycle with an injected ti
 d* and f_s* are the last finger distance and driving force seen while T = 0: the values just
 before a reaction appears. Once classified, k_tm stays fixed: recomputing it every cycle would
 make k_tm and T_r chase each other down and up again and the force would never be amplified.
-The release hold keeps noise at the contact edge from splitting one grasp into many.
+The release hold keeps noise at the contact edge from splitting one grasp into many; under the
+default ``grasp_end`` reading a classified grasp lasts while the glove stays closed past d*
+(a stepwise squeeze's holds, where a soft object's force falls below f_pre, are one grasp).
 T_r,conv in Eq. 6 is its mean over the grasp's last ``eq6_average_s`` (reading in law_config),
 so one noisy cycle does not decide k_tm.
 For a contracting grasp (f_s < 0) the force rise is measured in the direction of f_s.
@@ -64,6 +68,7 @@ class GraspClassifier:
         self._d_star_m = float("nan")
         self._f_star_n = float("nan")
         self._zero_since_s: float | None = None
+        self._closing = True  # the grasp's direction, as it was when last updated in contact
         self._conv: deque[tuple[float, float]] = deque()  # (t_s, T_r,conv) of the grasp's recent cycles
 
     @property
@@ -78,6 +83,7 @@ class GraspClassifier:
         operator holds it still, and a soft object's force falls below f_pre), so T = 0 does not
         end the grasp."""
         if gain <= 0.0:
+            held = held or self._still_on_object(d_m)
             if self._class is not ObjectClass.NONE and held:
                 self._zero_since_s = None
                 return self._result()
@@ -96,6 +102,7 @@ class GraspClassifier:
             self._remember_conv(t_s, t_r_conv_unit)
             if self._d_star_m != self._d_star_m:  # NaN: a reaction from the very first sample
                 self._d_star_m, self._f_star_n = d_m, f_s_n
+            self._closing = f_s_n >= 0.0  # the glove pushes the way it closes (a contracting grasp opens)
             rise_n = (f_s_n - self._f_star_n) * (1.0 if f_s_n >= 0.0 else -1.0)
             if self._d_star_m - d_m > self._cfg.d_t_m:
                 self._class = ObjectClass.SOFT
@@ -107,6 +114,12 @@ class GraspClassifier:
                 self._class = ObjectClass.UNDETERMINED
                 self._k_tm = 1
         return self._result()
+
+    def _still_on_object(self, d_m: float) -> bool:
+        """Reading grasp_end = reopened: a classified grasp whose glove has not gone back past d*."""
+        if self._cfg.grasp_end != "reopened" or not self._class.decided:
+            return False
+        return d_m < self._d_star_m if self._closing else d_m > self._d_star_m
 
     def anchor(self, d_star_m: float) -> Classification:
         """d* from a better witness while Fig. 5 has not decided: under mediated control, the

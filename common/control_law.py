@@ -109,17 +109,22 @@ def reaction_conventional(gain: float, y_m: float, ydot_s: float, f_s_n: float, 
 
 @_elementwise
 def reaction_improved(gain: float, y_m: float, ydot_s: float, f_s_n: float, k_tm: float,
-                      cfg: ControlLawConfig) -> float:
+                      cfg: ControlLawConfig, decided: bool = False) -> float:
     """Unsaturated improved reaction, paper Eq. 5 with the noticeable torque T_s.
 
-    Reading ``step`` (default): T_r = T_r,conv(k_tm) + sign(f_s)·T_s when T > 0, else 0, so the
-    start of a grasp is felt at once. Reading ``literal``: T·{K_p(Y_m − Ẏ_s) + k_tm·F_s + T_s},
-    Eq. 5 as printed, which scales T_s by T and keeps it unnoticeable at the start of a grasp.
+    ``decided``: Fig. 5 has classified the grasp (soft or hard). Where T_s enters is
+    ``cfg.noticeable_torque`` (law_config):
+
+    - ``classified`` (default): T_r,conv(k_tm), plus sign(f_s)·T_s once the grasp is classified;
+    - ``contact``: T_r,conv(k_tm) + sign(f_s)·T_s whenever T > 0, felt at first contact;
+    - ``literal``: T·{K_p(Y_m − Ẏ_s) + k_tm·F_s + T_s}, Eq. 5 as printed.
     """
     conv = reaction_conventional(gain, y_m, ydot_s, f_s_n, k_tm, cfg)
     if cfg.noticeable_torque == "literal":
         return conv + gain * cfg.t_s
-    return conv + _sign(f_s_n) * cfg.t_s if gain > 0.0 else 0.0
+    if gain > 0.0 and (decided or cfg.noticeable_torque == "contact"):
+        return conv + _sign(f_s_n) * cfg.t_s
+    return conv
 
 
 @_elementwise

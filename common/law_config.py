@@ -17,9 +17,32 @@ Every reading of the paper that control-law.md marks as ambiguous is a switch he
   single cycle whose value carries the velocity estimate's noise through K_p·(Y_m − Ẏ_s), so
   k_tm near a rounding boundary changed with the timing of that one cycle. The default takes
   the mean of T_r,conv over the grasp's last 50 ms (at most); 0 uses the single cycle.
-- ``noticeable_torque``: ``"step"`` (default) adds sign(f_s)·T_s whenever T > 0, so the start of
-  a grasp is felt at once; ``"literal"`` is Eq. 5 as printed, τ_s inside the braces, multiplied
-  by T.
+- ``noticeable_torque``, where Eq. 5's τ_s enters. ``"classified"`` (default): sign(f_s)·T_s is
+  added to T_r,conv(k_tm) from the moment Fig. 5 classifies the grasp (soft: d* − d > d_t; hard:
+  f_s − f_s* > f_st), not before. The paper's improved run decides it (Section 5, Fig. 10(c)): the
+  tyre and the foam were both first felt at d* − d = 20 mm, which is d_t, at small forces, and the
+  concrete as in the conventional run; the operator felt the grasp exactly when the glove told
+  soft from hard. ``"contact"``: T_s added whenever T > 0, so a grasp is felt at first contact,
+  about 1 mm of closing, earlier than the paper's operator (teleforce's earlier default, kept as
+  an option beyond the paper; the work axes use it, where no grasp is classified).
+  ``"literal"``: Eq. 5 as printed, T·{K_p(Y_m − Ẏ_s) + k_tm·F_s + T_s}; T is a few hundredths
+  when a soft grasp begins, so T·T_s stays far below T_s and Section 5's early feel cannot follow.
+- ``eq6_reaction``, which T_r Eq. 6 divides T_g by: ``"eq2"`` (default), T_r,conv with k_tm = 1;
+  ``"eq5"``, the improved T_r (the paper computes the improved run's T_r by Eq. 5) with k_tm = 1
+  as it stands before the grasp is classified. Under the default ``classified`` reading the two
+  are the same number. Under ``contact`` Eq. 5's T_r already holds T_s, above T_g = 0.04, so
+  k_tm would always be 1: Section 4's condition T_g ≥ T_r is what rules that pairing out.
+  Section 5's gains follow from Eq. 2's value at the instant of classification with the velocity
+  term small: the tyre's 0.5 kN over f_s* at f_s 2.0 kN gives T·F_s about 0.008, and 0.04 over it
+  5, as reported; the foam's 0.16 kN over an f_s* near 1 kN gives about 0.0015, and 27 (25).
+- ``grasp_end``, when Fig. 5's grasp is over and k_tm resets. ``"reopened"`` (default): T = 0 for
+  ``release_hold_s`` ends an undecided contact, but a classified grasp lasts while the glove stays
+  closed past d*, and ends once it opens back beyond d* (the release, phase D). The paper's
+  stepwise squeeze decides it (Section 5, Fig. 10(d)): C4 is one grasp with one k_tm, 22, though
+  between its squeezes the stick is at centre, the piston at rest, and a sponge held that lightly
+  pushes back less than Eq. 4's rest threshold, so T falls to 0 at every hold. ``"t_zero"``: T = 0
+  for ``release_hold_s`` ends any grasp, Fig. 5 read literally (each step of C4 a new grasp, its
+  d* where the last hold left the glove, its k_tm from a squeeze restarting from rest).
 """
 
 from __future__ import annotations
@@ -123,7 +146,9 @@ class ControlLawConfig:
     rest_band_mps: float = 0.002
     force_term: Literal["normalised", "torque"] = "normalised"
     k_f_nm_per_n: float = 0.57 / 11.7e3  # only for force_term = "torque": τ_0r per f_e_max
-    noticeable_torque: Literal["step", "literal"] = "step"
+    noticeable_torque: Literal["classified", "contact", "literal"] = "classified"
+    eq6_reaction: Literal["eq2", "eq5"] = "eq2"
+    grasp_end: Literal["reopened", "t_zero"] = "reopened"
     # The other axes (the whole machine felt) and the boom–arm geometry their gravity needs
     swing: AxisLaw = field(default_factory=AxisLaw)
     boom: AxisLaw = field(default_factory=AxisLaw)
@@ -136,6 +161,10 @@ class ControlLawConfig:
                      "y_0m_m", "y_0s_m", "ydot_0s_mps", "release_hold_s", "eq6_average_s", "k_f_nm_per_n", "rest_band_mps"):
             finite(getattr(self, name), name)
         require(self.mode in ("conventional", "improved"), f"mode must be conventional or improved, got {self.mode!r}")
+        require(self.noticeable_torque in ("classified", "contact", "literal"),
+                f"noticeable_torque must be classified, contact or literal, got {self.noticeable_torque!r}")
+        require(self.eq6_reaction in ("eq2", "eq5"), f"eq6_reaction must be eq2 or eq5, got {self.eq6_reaction!r}")
+        require(self.grasp_end in ("reopened", "t_zero"), f"grasp_end must be reopened or t_zero, got {self.grasp_end!r}")
         require(self.f_e_max_n > 0.0, "f_e_max_n must be > 0")
         require(self.f_c_max_n < 0.0, "f_c_max_n must be < 0")
         require(self.tau_0r_nm > 0.0, "tau_0r_nm must be > 0")
@@ -171,9 +200,12 @@ class ControlLawConfig:
 
     def for_axis(self, axis: int) -> ControlLawConfig:
         """This law as it applies to one of the other axes: its threshold and force limits; Eq. 2's
-        reaction, with the glove's noticeable torque only where that axis's reading turns it on."""
+        reaction, with the noticeable torque only where that axis's reading turns it on, and then at
+        contact: Fig. 5 is the glove's (these axes feel ground, wall and load, no grasp to classify,
+        and the glove's finger distance says nothing of their contacts)."""
         a = self.axis_law(axis)
         if a is None:
             return self
-        return replace(self, mode="improved" if a.noticeable_torque else "conventional",
+        return replace(self, mode="improved" if a.noticeable_torque else "conventional", noticeable_torque="contact",
+                       grasp_end="t_zero",
                        f_pre=a.f_pre, f_e_max_n=a.f_e_max_n, f_c_max_n=a.f_c_max_n)

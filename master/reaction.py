@@ -19,7 +19,7 @@ class ReactionSample:
     f_pre_n: float
     gain: float  # T
     t_r: float  # saturated reaction torque, units of τ_0r
-    t_r_conv_unit: float  # T_r,conv with k_tm = 1, unsaturated (Eq. 6's denominator)
+    t_r_conv_unit: float  # T_r,conv with k_tm = 1, unsaturated (Eq. 6's divisor under reading eq6_reaction = eq2)
     k_tm: int  # the gain applied this cycle
     object_class: ObjectClass
     d_star_m: float
@@ -47,10 +47,13 @@ class AxisReaction:
         gain = float(law.overall_gain(f_s_n, f_pre, cfg))
         ydot_s = ydot_s_mps / cfg.ydot_0s_mps
         conv_unit = float(law.reaction_conventional(gain, y_m, ydot_s, f_s_n, 1, cfg))
-        c = classified or self.classifier.update(t_s, gain, d_m, f_s_n, conv_unit, held)
+        eq6_unit = conv_unit  # Eq. 6's T_r (reading eq6_reaction): Eq. 2's, or Eq. 5's before classification
+        if cfg.eq6_reaction == "eq5" and cfg.mode == "improved":
+            eq6_unit = float(law.reaction_improved(gain, y_m, ydot_s, f_s_n, 1, cfg))
+        c = classified or self.classifier.update(t_s, gain, d_m, f_s_n, eq6_unit, held)
         if cfg.mode == "improved":
             k_tm = c.k_tm if self.variable_gain else 1
-            raw = law.reaction_improved(gain, y_m, ydot_s, f_s_n, k_tm, cfg)
+            raw = law.reaction_improved(gain, y_m, ydot_s, f_s_n, k_tm, cfg, c.object_class.decided)
         else:
             k_tm = 1
             raw = conv_unit

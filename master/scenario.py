@@ -9,10 +9,10 @@ The operator knows the objects' sizes (they see them): the widths between the fo
 the plant (``MachineConfig.objects``); ``PAPER_OBJECT_WIDTHS_M`` are the default plant's.
 
 One scenario parameter is the operator's, not the machine's: ``grasp_stick``, the stick level
-at which they close on an object until they feel it (C1–C3); the stepwise squeeze (C4) keeps
-its own steps. The paper says only that the grasp was slow; it is the same for both controls. Its default, 0.294,
-is what the identification of the paper's machine from its conventional run found
-(``teleforce identify --targets``, docs/identification/; its prior was 0.3).
+at which they close on an object until they feel it (C1–C3) and squeeze in each step of C4. The
+paper says only that every grasp was slow; it is the same for both controls. Its default is what
+the identification of the paper's machine from both runs found (``teleforce identify
+--targets``, docs/identification/; its prior was 0.3).
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ def paper_scenario(widths_m: dict[str, float] | None = None, cfg: ScenarioConfig
         ]
     steps += [
         Step("foam", MoveTo("C4", 0.6, widths["foam"] + 0.04, label="close on the object")),
-        Step("foam", StepwiseSqueeze("C4")),
+        Step("foam", StepwiseSqueeze("C4", y_m=stick)),
         Step("foam", MoveTo("D", -0.6, OPEN_D_M, label="release")),
         Step("foam", Hold("D", 0.5)),
     ]

@@ -19,6 +19,12 @@ past d* (the object let go), or closes ``pass_through_m`` past the deepest point
 with T = 0 (there was no object there: a brief reaction on the approach, whose hold stopped the
 glove short of the real one); the next reaction is a new contact the master must see.
 
+Under the law's default reading of Eq. 5 (``noticeable_torque = "classified"``) the operator
+first feels a grasp when Fig. 5 classifies it, not at the contact: for a soft object d_t of
+closing past d*. So there the state the master must have seen is the first that shows Fig. 5's
+decision (d* − d > d_t, or f_s − f_s* > f_st), and the glove closes at most ``past_contact_m``
+beyond where it was decided; until then the closing is the operator's, as without a delay.
+
 A held glove restarts smoothly (``guarded_spool``): while held, the valve is neutral and the
 servo is not stepped, so its integrator keeps what the closing needed; once the guard lets the
 closing through, the reference it passes rises at most ``release_rate_per_s`` (Y_m per second)
@@ -62,11 +68,15 @@ class GraspGuard:
         self.cfg = cfg
         self._law = law_cfg
         self.contact_seq: int | None = None  # the first state that showed the current contact
-        self.seen = False  # a command issued after the master received that state has arrived
+        self.seen = False  # a command issued after the master received the awaited state has arrived
         self.d_star_m = float("nan")
+        self._f_star_n = float("nan")
+        self._at_decision = law_cfg.noticeable_torque == "classified"  # the operator feels Fig. 5's decision
+        self._decided: tuple[int, float] | None = None  # (seq, d) of the first state Fig. 5 decided in
         self.held = 0  # cycles the guard held a closing (a figure for reports)
         self._deepest_m = float("nan")  # the smallest d with T > 0 in the contact
         self._d_free_m = float("nan")  # d in the last cycle with T = 0
+        self._f_free_n = float("nan")  # and f_s
         self._ramp: float | None = None  # the closing reference while it rises after a hold
         self._onset: tuple[float, int, float] | None = None  # (t, seq, d*) of a reaction not yet confirmed
         self.holding = False  # this cycle's ``limit`` held the closing
@@ -82,8 +92,12 @@ class GraspGuard:
             self._onset = None  # T back to 0 within ``confirm_s``: a blip on the approach, not a contact
         if touching:
             if self.contact_seq is None and self._onset is None:
-                d_star = self._d_free_m if self._d_free_m == self._d_free_m else d_m  # NaN: from the first sample
-                self._onset = (t_s, state_seq, d_star)
+                free = self._d_free_m == self._d_free_m  # NaN: a reaction from the first sample
+                self._onset = (t_s, state_seq, self._d_free_m if free else d_m)
+                self._f_star_n, self._decided = (self._f_free_n if free else f_s_n), None
+            d_star = self.d_star_m if self.contact_seq is not None else self._onset[2]
+            if self._decided is None and self._fig5_decides(d_star, d_m, f_s_n):
+                self._decided = (state_seq, d_m)
             if self.contact_seq is None and t_s - self._onset[0] >= self.cfg.confirm_s - 1e-9:
                 _, first_seq, d_star = self._onset
                 self.contact_seq, self.seen, self.d_star_m, self._deepest_m = first_seq, False, d_star, d_m
@@ -91,7 +105,23 @@ class GraspGuard:
             if self.contact_seq is not None:
                 self._deepest_m = min(self._deepest_m, d_m)
         else:
-            self._d_free_m = d_m
+            self._d_free_m, self._f_free_n = d_m, f_s_n
+
+    def _fig5_decides(self, d_star_m: float, d_m: float, f_s_n: float) -> bool:
+        """Fig. 5 tells soft from hard: closed d_t past d*, or the force risen f_st past f_s*."""
+        rise_n = (f_s_n - self._f_star_n) * (1.0 if f_s_n >= 0.0 else -1.0)
+        return d_star_m - d_m > self._law.d_t_m or rise_n > self._law.f_st_n
+
+    @property
+    def awaited(self) -> tuple[int, float] | None:
+        """(seq, d) of the state the master must have seen before the closing goes on past d
+        (``past_contact_m`` allowed): the contact's first, or under reading classified the first
+        that showed Fig. 5's decision; None: no such state yet."""
+        if self.contact_seq is None:
+            return None
+        if self._at_decision:
+            return self._decided
+        return self.contact_seq, self.d_star_m
 
     def _ended(self, d_m: float, touching: bool) -> bool:
         if d_m > self.d_star_m + self.cfg.reopen_m:
@@ -100,13 +130,14 @@ class GraspGuard:
 
     def limit(self, y_m: float, cmd_state_seq: int, d_m: float, dt_s: float) -> float:
         """The glove command the servo may follow this cycle: ``y_m`` (closing: y_m > 0), or less."""
-        if self.contact_seq is not None and cmd_state_seq >= self.contact_seq:
+        awaited = self.awaited
+        if awaited is not None and cmd_state_seq >= awaited[0]:
             self.seen = True
         self.holding = False
         if y_m <= 0.0:
             self._ramp = None
             return y_m
-        if self.contact_seq is not None and not self.seen and d_m <= self.d_star_m - self.cfg.past_contact_m:
+        if awaited is not None and not self.seen and d_m <= awaited[1] - self.cfg.past_contact_m:
             self.held += 1
             self.holding = True
             self._ramp = y_m * self.cfg.creep

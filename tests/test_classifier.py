@@ -1,6 +1,7 @@
 """Every path of Fig. 5's classifier: soft, hard, undetermined, latch, release and reset."""
 
 import math
+from dataclasses import replace
 
 from common.classifier import GraspClassifier, ObjectClass
 from common.law_config import ControlLawConfig
@@ -64,7 +65,7 @@ def test_undetermined_while_neither_threshold_is_passed():
 
 
 def test_release_hold_keeps_one_grasp_then_resets():
-    c = GraspClassifier(CFG)
+    c = GraspClassifier(replace(CFG, grasp_end="t_zero"))  # T = 0 alone ends a grasp
     c.update(0.00, 0.0, 0.40, 1000.0, 0.0)
     c.update(0.01, 0.05, 0.37, 1200.0, 0.004)  # soft, k = 10
     r = c.update(0.05, 0.0, 0.37, 900.0, 0.0)  # T back to 0: inside the hold
@@ -79,6 +80,29 @@ def test_release_hold_keeps_one_grasp_then_resets():
     assert (r.d_star_m, r.f_s_star_n) == (0.39, 700.0)
     r = c.update(0.51, 0.3, 0.389, 2900.0, 0.1)  # the next grasp is classified afresh: hard
     assert r.object_class is ObjectClass.HARD
+
+
+def test_a_classified_grasp_lasts_while_the_glove_stays_closed_past_d_star():
+    """Reading grasp_end = reopened (default): a held soft object's T = 0 is not its release."""
+    c = GraspClassifier(CFG)
+    c.update(0.00, 0.0, 0.40, 1000.0, 0.0)
+    c.update(0.01, 0.05, 0.37, 1200.0, 0.004)  # soft, k = 10
+    for k in range(2, 100):  # a second of T = 0, the glove held closed on the object
+        r = c.update(0.01 * k, 0.0, 0.37, 600.0, 0.0)
+    assert r.object_class is ObjectClass.SOFT and r.k_tm == 10
+    r = c.update(1.00, 0.02, 0.36, 1300.0, 0.01)  # the next squeeze: the same grasp, the same k_tm
+    assert r.object_class is ObjectClass.SOFT and r.k_tm == 10
+    c.update(1.01, 0.0, 0.401, 500.0, 0.0)  # opened back past d*: released after the hold
+    assert c.update(1.20, 0.0, 0.41, 500.0, 0.0).object_class is ObjectClass.SOFT
+    assert c.update(1.22, 0.0, 0.42, 500.0, 0.0).object_class is ObjectClass.NONE
+
+
+def test_an_undecided_contact_ends_with_the_release_hold_even_closed():
+    c = GraspClassifier(CFG)
+    c.update(0.00, 0.0, 0.40, 1000.0, 0.0)
+    c.update(0.01, 0.05, 0.395, 1200.0, 0.004)  # undetermined: 5 mm, 200 N
+    c.update(0.02, 0.0, 0.39, 900.0, 0.0)
+    assert c.update(0.22, 0.0, 0.39, 900.0, 0.0).object_class is ObjectClass.NONE
 
 
 def test_zero_hold_releases_at_once():

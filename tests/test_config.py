@@ -12,7 +12,7 @@ def test_defaults_are_the_papers():
         11.7e3, -6.8e3, 0.57, 0.17, 0.04, 0.02, 2000.0)
     assert (c.y_0m_m, c.y_0s_m, c.ydot_0s_mps) == (0.06, 0.3, 0.1)
     assert c.f_pre == FPreCurve((-150e3, 46e3, 680.0), (1.1e3, 38.7e3, -880.0))
-    assert (c.mode, c.noticeable_torque, c.force_term, c.f_pre_velocity) == ("improved", "step", "normalised", "mps")
+    assert (c.mode, c.noticeable_torque, c.force_term, c.f_pre_velocity) == ("improved", "classified", "normalised", "mps")
 
 
 def test_from_mapping_builds_nested_and_converts_ints():

@@ -76,22 +76,30 @@ class TestReaction:
         assert float(law.reaction_conventional(0.5, -0.2, -0.1, -3400.0, 1, cfg)) == approx(
             0.5 * (-0.1 - 3400.0 / 11700.0))
 
-    def test_improved_step_adds_noticeable_torque(self):
-        # 0.2·(0.3 + 3·0.5) + 0.17
-        assert float(law.reaction_improved(0.2, 0.4, 0.1, 5850.0, 3, CFG)) == approx(0.53)
+    def test_improved_adds_noticeable_torque_once_classified(self):
+        # reading classified: 0.2·(0.3 + 3·0.5) + 0.17 once Fig. 5 has decided, Eq. 2's value before
+        assert float(law.reaction_improved(0.2, 0.4, 0.1, 5850.0, 3, CFG, True)) == approx(0.53)
+        assert float(law.reaction_improved(0.2, 0.4, 0.1, 5850.0, 1, CFG, False)) == approx(0.2 * (0.3 + 0.5))
 
-    def test_improved_step_sign_follows_force(self):
-        assert float(law.reaction_improved(0.2, -0.2, -0.1, -3400.0, 1, CFG)) == approx(0.2 * -0.6 - 0.17)
+    def test_improved_contact_reading_adds_noticeable_torque_whenever_grasping(self):
+        cfg = ControlLawConfig(noticeable_torque="contact", k_p=1.0)
+        assert float(law.reaction_improved(0.2, 0.4, 0.1, 5850.0, 3, cfg)) == approx(0.53)
+        assert float(law.reaction_improved(0.2, -0.2, -0.1, -3400.0, 1, cfg)) == approx(0.2 * -0.6 - 0.17)
+
+    def test_improved_noticeable_torque_sign_follows_force(self):
+        assert float(law.reaction_improved(0.2, -0.2, -0.1, -3400.0, 1, CFG, True)) == approx(0.2 * -0.6 - 0.17)
 
     def test_improved_is_zero_without_grasp(self):
-        assert float(law.reaction_improved(0.0, 0.9, 0.1, 3000.0, 5, CFG)) == 0.0
+        for reading in ("classified", "contact", "literal"):
+            cfg = ControlLawConfig(noticeable_torque=reading)
+            assert float(law.reaction_improved(0.0, 0.9, 0.1, 3000.0, 5, cfg, True)) == 0.0
 
     def test_improved_literal_reading_scales_ts_by_t(self):
         cfg = ControlLawConfig(noticeable_torque="literal", k_p=1.0)
         assert float(law.reaction_improved(0.2, 0.4, 0.1, 5850.0, 3, cfg)) == approx(0.2 * (0.3 + 1.5 + 0.17))
 
     def test_saturation(self):
-        assert float(law.saturate(law.reaction_improved(0.5, 0.4, 0.1, 5850.0, 3, CFG))) == 1.0
+        assert float(law.saturate(law.reaction_improved(0.5, 0.4, 0.1, 5850.0, 3, CFG, True))) == 1.0
         assert float(law.saturate(-3.0)) == -1.0
 
 
@@ -104,3 +112,40 @@ class TestSoftGain:
 
 def test_joystick_command_normalised_and_clipped():
     assert law.joystick_command([0.03, -0.09], CFG) == pytest.approx([0.5, -1.0])
+
+
+def _soft_squeeze(cfg):
+    """A glove closing at Ẏ_s = Y_m = 0.1 on a soft object: f_s rises 8 kN per m of closing past
+    f_pre's rest value (680 N at 0.01 m/s is f_pre(0.01) ≈ 1.13 kN), one cycle per 5 ms."""
+    from master.reaction import AxisReaction
+
+    axis, d0, out = AxisReaction(cfg), 0.30, []
+    f_pre = float(law.f_pre_n(0.01, cfg.f_pre, cfg))
+    for k in range(200):
+        d = d0 - 0.0005 * k  # 0.1 m/s of closing
+        f_s = f_pre - 50.0 + 8000.0 * max(0.0, d0 - 0.01 - d)
+        out.append((d0 - d, axis.step(0.005 * k, 0.1, 0.01, f_s, d)))
+    return out
+
+
+class TestReadingsOfEq5AndEq6:
+    def test_classified_reading_felt_when_fig5_decides_soft_at_d_t(self):
+        samples = _soft_squeeze(ControlLawConfig())
+        felt = [(closed, s) for closed, s in samples if s.t_r >= 0.17]
+        first_grasp = next(closed for closed, s in samples if s.gain > 0.0)
+        classified = next(s for _, s in samples if s.object_class.decided)
+        assert felt[0][1] is classified and classified.object_class.value == "soft"
+        assert felt[0][0] - first_grasp == pytest.approx(0.02, abs=0.001)  # d* − d just past d_t
+        assert classified.k_tm > 1
+
+    def test_contact_reading_felt_at_first_contact(self):
+        samples = _soft_squeeze(ControlLawConfig(noticeable_torque="contact"))
+        first = next(s for _, s in samples if s.gain > 0.0)
+        assert first.t_r >= 0.17 and not first.object_class.decided
+
+    def test_eq6_readings_agree_under_the_classified_reading_and_not_under_contact(self):
+        k = {(nt, e6): next(s.k_tm for _, s in _soft_squeeze(ControlLawConfig(noticeable_torque=nt, eq6_reaction=e6))
+                            if s.object_class.decided)
+             for nt in ("classified", "contact") for e6 in ("eq2", "eq5")}
+        assert k[("classified", "eq2")] == k[("classified", "eq5")] > 1
+        assert k[("contact", "eq5")] == 1 < k[("contact", "eq2")]  # T_s alone exceeds T_g: Eq. 6 gives 1

@@ -36,7 +36,7 @@ def test_the_guard_only_ever_passes_less_of_a_closing(cycles):
         else:
             assert 0.0 <= y <= y_m  # a closing: as commanded, slowed, or held
         if guard.holding:
-            assert guard.contact_seq is not None and seen < guard.contact_seq  # only a contact the master has not seen
+            assert guard.awaited is not None and seen < guard.awaited[0]  # only a contact the master has not seen
 
 
 def _contact(guard, forces, d=0.30, step_m=0.002):

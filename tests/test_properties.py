@@ -16,7 +16,8 @@ unit = st.floats(-1.0, 1.0, allow_nan=False)
 gains = st.integers(1, 50)
 readings = st.builds(ControlLawConfig, f_pre_velocity=st.sampled_from(["mps", "normalised"]),
                      force_term=st.sampled_from(["normalised", "torque"]),
-                     noticeable_torque=st.sampled_from(["step", "literal"]),
+                     noticeable_torque=st.sampled_from(["classified", "contact", "literal"]),
+                     eq6_reaction=st.sampled_from(["eq2", "eq5"]),
                      rest_band_mps=st.sampled_from([0.0, 0.002]))
 
 
@@ -30,7 +31,7 @@ def test_gain_in_unit_interval(f_s, v, cfg):
 def test_reaction_saturated(f_s, v, y_m, ydot, k_tm, cfg):
     t = law.overall_gain(f_s, law.f_pre_n(v, cfg.f_pre, cfg, f_s), cfg)
     for raw in (law.reaction_conventional(t, y_m, ydot, f_s, k_tm, cfg),
-                law.reaction_improved(t, y_m, ydot, f_s, k_tm, cfg)):
+                law.reaction_improved(t, y_m, ydot, f_s, k_tm, cfg, True)):
         assert -1.0 <= float(law.saturate(raw)) <= 1.0
 
 

@@ -36,15 +36,16 @@ def from_targets(path: Path, out: Path, prior_path: Path | None, free_names, wor
     result = fit(TargetsObjective(targets, prior, tuple(free)), free, noise_residuals=False, workers=workers,
                  max_iterations=max_iterations, progress=progress, starts=starts)
     fitted = apply(prior, free, list(result.factors))
-    summary, free_t = run_scenario(targets, fitted.plant, fitted.scenario, fitted.law)
-    prior_summary, prior_free_t = run_scenario(targets, prior.plant, prior.scenario, prior.law)
+    runs = run_scenario(targets, fitted.plant, fitted.scenario, fitted.law)
+    prior_runs = run_scenario(targets, prior.plant, prior.scenario, prior.law)
     rows = []
     for t, r in zip(targets.target, result.residuals):
-        sim = simulated(t, summary, free_t)
-        rows.append({"label": t.name, "target": t.value, "prior": simulated(t, prior_summary, prior_free_t),
+        sim = simulated(targets, t, runs)
+        rows.append({"label": t.name, "control": targets.control_of(t), "target": t.value,
+                     "prior": simulated(targets, t, prior_runs),
                      "simulated": sim, "tolerance": t.scale,
                      "residual": float(r), "within": bool(sim is not None and abs(r) <= 1.0 + 1e-9)})
-    body = report.write(out, str(path), result, prior, fitted, rows, {"control": targets.control})
+    body = report.write(out, str(path), result, prior, fitted, rows, {"controls": list(targets.controls)})
     _target_figure(out / "fit.png", rows)
     return body
 

@@ -3,7 +3,7 @@
 A targets file (TOML) lists figures a publication or a test report gives, each the value of one
 metric of one grasp in ``teleforce experiment paper``'s summary, with its tolerance::
 
-    control = "conventional"        # the run the figures come from
+    control = "conventional"        # the run the figures come from (a target may name its own)
     seed = 0                        # sensor-noise seed of the simulated runs
     free = ["fork_stiffness_n_per_m", "foam.e_pa"]   # what to fit unless --free says otherwise
 
@@ -20,7 +20,9 @@ metric of one grasp in ``teleforce experiment paper``'s summary, with its tolera
     metric = "compression_m"        # compression_m, f_s_rise_n, f_s_n, D (free_motion: max_T)
     value = 0.011
     tolerance = 0.25                # relative; or abs_tolerance = 0.05
+    control = "improved"            # optional: this figure is of the other control's run
 
+Each control named is run once per evaluation, the same machine, operator and seed.
 Each residual is (simulated − value) / tolerance, so |r| ≤ 1 is a figure within its tolerance.
 A grasp never felt in the simulation counts as a residual of ``MISSED`` tolerances.
 """
@@ -39,6 +41,8 @@ from slave.sim.machine import ObjectDoesNotFit
 MISSED = 10.0
 GRASP_NAMES = (*GRASPS.values(), "free_motion")
 METRICS = ("compression_m", "f_s_rise_n", "f_s_n", "D", "max_T")
+CONTROLS = ("conventional", "improved")
+Control = Literal["conventional", "improved"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,9 +54,11 @@ class Target:
     at: Literal["peak", "felt_at"] = "felt_at"
     tolerance: float = bounded(0.0, 0.0, 10.0)
     abs_tolerance: float = bounded(0.0, 0.0, 1e9)
+    control: Control | None = None  # None: the targets file's control
 
     def __post_init__(self) -> None:
         check_bounds(self)
+        require(self.control in (None, *CONTROLS), f"control must be one of {', '.join(CONTROLS)}, got {self.control!r}")
         require(self.grasp in GRASP_NAMES, f"grasp must be one of {', '.join(GRASP_NAMES)}, got {self.grasp!r}")
         require(self.metric in METRICS, f"metric must be one of {', '.join(METRICS)}, got {self.metric!r}")
         require((self.metric == "max_T") == (self.grasp == "free_motion"),
@@ -73,7 +79,7 @@ class Target:
 @dataclass(frozen=True, slots=True)
 class TargetSet:
     target: tuple[Target, ...]
-    control: Literal["conventional", "improved"] = "conventional"
+    control: Control = "conventional"
     seed: int = 0
     free: tuple[str, ...] = ()
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
@@ -81,6 +87,15 @@ class TargetSet:
 
     def __post_init__(self) -> None:
         require(len(self.target) > 0, "a targets file needs at least one [[target]]")
+        require(self.control in CONTROLS, f"control must be one of {', '.join(CONTROLS)}, got {self.control!r}")
+
+    def control_of(self, target: Target) -> str:
+        return target.control or self.control
+
+    @property
+    def controls(self) -> tuple[str, ...]:
+        """The runs the targets need, in a fixed order."""
+        return tuple(c for c in CONTROLS if any(self.control_of(t) == c for t in self.target))
 
 
 def load_targets(path: str | Path) -> TargetSet:
@@ -90,29 +105,36 @@ def load_targets(path: str | Path) -> TargetSet:
         raise ConfigError(f"{path}: {exc}") from None
 
 
-def simulated(target: Target, summary: dict, free_motion_max_t: float) -> float | None:
+Runs = dict  # control -> (per-grasp summary, free motion's max T)
+
+
+def simulated(targets: TargetSet, target: Target, runs: Runs) -> float | None:
     """The simulated value of a target's metric (None: the grasp was never felt)."""
+    summary, free_motion_max_t = runs[targets.control_of(target)]
     if target.grasp == "free_motion":
         return free_motion_max_t
     entry = summary[target.grasp].get(target.at)
     return None if entry is None else float(entry[target.metric])
 
 
-def residuals(targets: TargetSet, summary: dict, free_motion_max_t: float) -> list[float]:
+def residuals(targets: TargetSet, runs: Runs) -> list[float]:
     out = []
     for t in targets.target:
-        v = simulated(t, summary, free_motion_max_t)
+        v = simulated(targets, t, runs)
         out.append(MISSED if v is None else (v - t.value) / t.scale)
     return out
 
 
-def run_scenario(targets: TargetSet, plant, scenario: ScenarioConfig, law: ControlLawConfig) -> tuple[dict, float]:
-    """The scenario in simulated time under the targets' control: (summary, free motion's max T)."""
+def run_scenario(targets: TargetSet, plant, scenario: ScenarioConfig, law: ControlLawConfig) -> Runs:
+    """The scenario in simulated time under each control the targets need: control -> (summary, free
+    motion's max T)."""
     from teleforce.experiments.paper import run_control
 
-    rows, summary = run_control(targets.control, law, targets.seed, plant=plant, scenario=scenario)
-    free_t = max((r["T"] for r in rows if r["phase"] == "A"), default=0.0)
-    return summary, free_t
+    runs = {}
+    for control in targets.controls:
+        rows, summary = run_control(control, law, targets.seed, plant=plant, scenario=scenario)
+        runs[control] = summary, max((r["T"] for r in rows if r["phase"] == "A"), default=0.0)
+    return runs
 
 
 @dataclass(frozen=True)
@@ -130,7 +152,7 @@ class TargetsObjective:
 
         try:
             m = apply(self.model, list(self.free), [math.exp(v) for v in x])
-            summary, free_t = run_scenario(self.targets, m.plant, m.scenario, m.law)
+            runs = run_scenario(self.targets, m.plant, m.scenario, m.law)
         except (ConfigError, ObjectDoesNotFit):  # a combination the plant refuses, or an object the glove cannot take
             return [MISSED] * len(self.targets.target)
-        return residuals(self.targets, summary, free_t)
+        return residuals(self.targets, runs)
