@@ -77,13 +77,13 @@ class GraspClassifier:
         return self._zero_since_s
 
     def update(self, t_s: float, gain: float, d_m: float, f_s_n: float,
-               t_r_conv_unit: float, held: bool = False) -> Classification:
+               t_r_conv_unit: float, held: bool = False, at_rest: bool = False) -> Classification:
         """Advance one cycle: ``gain`` is T, ``t_r_conv_unit`` is T_r,conv with k_tm = 1. ``held``:
         the glove is known to be held on the object (mediated control: the slave's guard or the
         operator holds it still, and a soft object's force falls below f_pre), so T = 0 does not
-        end the grasp."""
+        end the grasp. ``at_rest``: the piston is still (reading grasp_end)."""
         if gain <= 0.0:
-            held = held or self._still_on_object(d_m)
+            held = held or self._still_on_object(d_m, at_rest)
             if self._class is not ObjectClass.NONE and held:
                 self._zero_since_s = None
                 return self._result()
@@ -115,9 +115,13 @@ class GraspClassifier:
                 self._k_tm = 1
         return self._result()
 
-    def _still_on_object(self, d_m: float) -> bool:
-        """Reading grasp_end = reopened: a classified grasp whose glove has not gone back past d*."""
-        if self._cfg.grasp_end != "reopened" or not self._class.decided:
+    def _still_on_object(self, d_m: float, at_rest: bool) -> bool:
+        """Reading grasp_end = reopened: the glove has not gone back past d*, and the grasp is
+        classified or the piston is still (a squeeze paused; a contact not yet told soft or hard
+        that the glove moves on from, such as a blip on the approach, ends with the hold)."""
+        if self._cfg.grasp_end != "reopened" or self._class is ObjectClass.NONE:
+            return False
+        if not (self._class.decided or at_rest):
             return False
         return d_m < self._d_star_m if self._closing else d_m > self._d_star_m
 

@@ -132,9 +132,9 @@ class ControlLawConfig:
     t_g: float = 0.04  # target torque of the soft-object gain, Eq. 6
     d_t_m: float = 0.02  # closing beyond d* that marks a soft object
     f_st_n: float = 2000.0  # force rise beyond f_s* that marks a hard object
-    # velocity-error gain K_p (non-dimensional); the paper gives none, so it is identified with the
-    # plant from the conventional run (paper-targets.toml; prior 1)
-    k_p: float = bounded(1.69, 0.0, 20.0)
+    # velocity-error gain K_p (non-dimensional); the paper gives none, and its figures leave it loose
+    # (freed in the identification it wandered from 0.6 to 5.6), so it is 1 (paper-targets.toml)
+    k_p: float = bounded(1.0, 0.0, 20.0)
     y_0m_m: float = 0.06  # standard joystick displacement
     y_0s_m: float = 0.3  # standard piston displacement
     ydot_0s_mps: float = 0.1  # standard piston velocity

@@ -50,7 +50,8 @@ class AxisReaction:
         eq6_unit = conv_unit  # Eq. 6's T_r (reading eq6_reaction): Eq. 2's, or Eq. 5's before classification
         if cfg.eq6_reaction == "eq5" and cfg.mode == "improved":
             eq6_unit = float(law.reaction_improved(gain, y_m, ydot_s, f_s_n, 1, cfg))
-        c = classified or self.classifier.update(t_s, gain, d_m, f_s_n, eq6_unit, held)
+        at_rest = abs(ydot_s_mps) < cfg.rest_band_mps
+        c = classified or self.classifier.update(t_s, gain, d_m, f_s_n, eq6_unit, held, at_rest)
         if cfg.mode == "improved":
             k_tm = c.k_tm if self.variable_gain else 1
             raw = law.reaction_improved(gain, y_m, ydot_s, f_s_n, k_tm, cfg, c.object_class.decided)

@@ -8,11 +8,14 @@ open forks); C4, a stepwise squeeze of the foam until the largest reaction is fe
 The operator knows the objects' sizes (they see them): the widths between the forks come from
 the plant (``MachineConfig.objects``); ``PAPER_OBJECT_WIDTHS_M`` are the default plant's.
 
-One scenario parameter is the operator's, not the machine's: ``grasp_stick``, the stick level
-at which they close on an object until they feel it (C1–C3) and squeeze in each step of C4. The
-paper says only that every grasp was slow; it is the same for both controls. Its default is what
-the identification of the paper's machine from both runs found (``teleforce identify
---targets``, docs/identification/; its prior was 0.3).
+The scenario's parameters are the operator's, not the machine's: the stick level at which they
+close on an object until they feel it (C1–C3) and squeeze in each step of C4. The paper says
+only that every grasp was slow, and its two runs were sessions of their own (they did not even
+place the objects alike), so each run has its stick: ``grasp_stick`` for the conventional run,
+``improved_grasp_stick`` for the improved one (and the controls built on it). The defaults are
+what the identification of the paper's machine from both runs found (``teleforce identify
+--targets``, docs/identification/; the prior was 0.3 for both). ``--grasp-stick Y`` sets both,
+for one operator under both controls.
 """
 
 from __future__ import annotations
@@ -28,14 +31,26 @@ GRASPS = {"C1": "concrete", "C2": "tyre", "C3": "foam", "C4": "foam_stepwise"}
 TIMELINE_COLUMNS = ("control", "object", "phase", "gesture", "t_s", "Y_m", "y_s_m", "ydot_s_mps", "f_s_n", "f_pre_n",
                     "T", "T_r", "k_tm", "d_m", "D", "object_class")
 OPEN_D_M = 0.70  # open enough to swap objects
+APPROACH_M = 0.04  # the stick slows to the grasp stick this far before the object
 
 
 @dataclass(frozen=True, slots=True)
 class ScenarioConfig:
-    grasp_stick: float = bounded(0.294, 0.05, 1.0)  # Y_m while grasping (C1–C3): identified; prior 0.3
+    grasp_stick: float = bounded(0.257, 0.05, 1.0)  # Y_m while grasping, the conventional run: identified
+    improved_grasp_stick: float = bounded(0.132, 0.05, 1.0)  # the same in the improved run: identified
 
     def __post_init__(self) -> None:
         check_bounds(self)
+
+    @classmethod
+    def one_operator(cls, stick: float) -> ScenarioConfig:
+        """Both runs with the same stick: one operator under both controls."""
+        return cls(grasp_stick=stick, improved_grasp_stick=stick)
+
+    def stick(self, mode: str) -> float:
+        """The grasp stick of the run under the law's ``mode`` (conventional, or improved and the
+        controls built on it)."""
+        return self.grasp_stick if mode == "conventional" else self.improved_grasp_stick
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,10 +59,11 @@ class Step:
     gesture: Gesture
 
 
-def paper_scenario(widths_m: dict[str, float] | None = None, cfg: ScenarioConfig | None = None) -> list[Step]:
-    """Object placements and the operator's gestures, phase by phase."""
+def paper_scenario(widths_m: dict[str, float] | None = None, cfg: ScenarioConfig | None = None,
+                   mode: str = "improved") -> list[Step]:
+    """Object placements and the operator's gestures, phase by phase, for the run under ``mode``."""
     widths = widths_m or PAPER_OBJECT_WIDTHS_M
-    stick = (cfg or ScenarioConfig()).grasp_stick
+    stick = (cfg or ScenarioConfig()).stick(mode)
     steps: list[Step] = [  # free motion about mid stroke, clear of the end stops
         Step(None, MoveTo("A", 0.6, 0.5, label="to mid stroke")),
         Step(None, FreeMotion("A")),
@@ -57,14 +73,14 @@ def paper_scenario(widths_m: dict[str, float] | None = None, cfg: ScenarioConfig
     for phase, name in (("C1", "concrete"), ("C2", "tyre"), ("C3", "foam")):
         close_phase = "B" if phase == "C1" else phase
         steps += [
-            Step(name, MoveTo(close_phase, 0.6, widths[name] + 0.04, label="close on the object")),
+            Step(name, MoveTo(close_phase, 0.6, widths[name] + APPROACH_M, label="close on the object")),
             Step(name, GraspUntilFelt(phase, y_m=stick)),
             Step(name, Hold(phase, 0.5)),
             Step(name, MoveTo(phase, -0.6, OPEN_D_M, label="release")),
             Step(name, Hold(phase, 0.3)),
         ]
     steps += [
-        Step("foam", MoveTo("C4", 0.6, widths["foam"] + 0.04, label="close on the object")),
+        Step("foam", MoveTo("C4", 0.6, widths["foam"] + APPROACH_M, label="close on the object")),
         Step("foam", StepwiseSqueeze("C4", y_m=stick)),
         Step("foam", MoveTo("D", -0.6, OPEN_D_M, label="release")),
         Step("foam", Hold("D", 0.5)),
@@ -78,8 +94,9 @@ class GraspRecord:
     The class and k_tm reported are those of the grasp that was felt, as they stood when it
     ended (the classifier back to none); later contacts in the same phase, such as a brief
     reaction while opening the glove, do not overwrite them. A felt contact that ends still
-    undetermined is not an object's grasp (a free-motion reaction on the approach) and is
-    forgotten, so the object's own grasp is the one recorded. The paper's grasps close the glove,
+    undetermined may be a free-motion reaction on the approach: a later felt contact in the phase
+    replaces it, so the object's own grasp is the one recorded (felt at first contact, reading
+    contact, the operator may let go before Fig. 5 decides: then it stands, undetermined). The paper's grasps close the glove,
     so the reaction felt is a positive T_r in a contact that began pushing (f_s > 0): the glove
     run into its open end stop on the way to the next object, and its rebound, are not the
     object's.
@@ -92,35 +109,44 @@ class GraspRecord:
         self._settled: set[str] = set()
         self._contact_pushing: bool | None = None  # how the current contact began
         self.peaks: dict[str, dict] = {}  # per grasp: the largest closing and force rise of its contact
+        # per grasp: a felt contact that ended undecided (None), or set aside (its felt, class, peak)
+        # while a later contact of the phase runs: it stands unless a later one is felt
+        self._provisional: dict[str, tuple | None] = {}
 
     def add(self, phase: str, t_s: float, t_r: float, k_tm: int, object_class: ObjectClass,
             d_star_m: float, f_s_star_n: float, d_m: float, D: float, f_s_n: float,
             object_compression_m: float | None = None) -> None:
+        grasp = GRASPS.get(phase)
         if object_class is ObjectClass.NONE:
             self._contact_pushing = None
         elif self._contact_pushing is None:
             self._contact_pushing = f_s_n > 0.0
-        grasp = GRASPS.get(phase)
-        if grasp is None:
-            return
-        if grasp in self._settled:
+            if grasp in self._provisional and self._provisional[grasp] is None:
+                # a new contact after a felt one that ended undecided: set that one aside
+                self._provisional[grasp] = (self.felt.pop(grasp), self.classes.pop(grasp), self.peaks.pop(grasp, None))
+        if grasp is None or grasp in self._settled:
             return
         if object_class is not ObjectClass.NONE:
             if not (grasp in self.felt and ObjectClass(self.classes.get(grasp, (1, "none"))[1]).decided):
                 self.classes[grasp] = (k_tm, object_class.value)  # a felt grasp keeps the class it reached
             self._update_peak(grasp, d_star_m - d_m, f_s_n - f_s_star_n, D)
-        elif grasp in self.felt:
+        elif grasp in self.felt and grasp not in self._provisional:
             if self.classes.get(grasp, (1, ""))[1] == ObjectClass.UNDETERMINED.value:
-                # Over before Fig. 5 could tell soft from hard: a reaction in free motion (f_s
-                # briefly past f_pre while the piston accelerates), not the object's grasp.
-                del self.felt[grasp], self.classes[grasp]
-                self.peaks.pop(grasp, None)
+                # Over before Fig. 5 could tell soft from hard: a reaction in free motion (f_s briefly
+                # past f_pre while the piston accelerates), unless no later contact is felt.
+                self._provisional[grasp] = None
                 return
             self._settled.add(grasp)  # the felt grasp is over
             return
         else:
             self.peaks.pop(grasp, None)  # a contact that was never felt is not the grasp
+            if self._provisional.get(grasp) is not None:  # the one set aside stands
+                self.felt[grasp], self.classes[grasp], peak = self._provisional[grasp]
+                if peak is not None:
+                    self.peaks[grasp] = peak
+                self._provisional[grasp] = None
         if grasp not in self.felt and t_r >= self.threshold and self._contact_pushing:
+            self._provisional.pop(grasp, None)  # this contact is the object's grasp
             entry = {"t_s": round(t_s, 4), "compression_m": d_star_m - d_m, "D": D, "f_s_n": f_s_n,
                      "f_s_rise_n": f_s_n - f_s_star_n}
             if object_compression_m is not None:

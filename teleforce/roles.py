@@ -203,7 +203,7 @@ def cmd_master(args: argparse.Namespace) -> int:
         widths = {name: obj.width_m for name, obj in plant_or_default(args.plant).objects().items()}
         from functools import partial
 
-        scenario = partial(paper_scenario, widths)  # a fresh one per run
+        scenario = partial(paper_scenario, widths, mode=law.mode)  # a fresh one per run
         device = ScriptedDevice(scenario(), repeat=scenario if args.repeat else None, seed=args.seed)
     stop = stop_on_signals()
     if args.duration_s is not None:

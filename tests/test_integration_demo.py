@@ -2,7 +2,7 @@
 
 Both controls run one after the other (each on its own Zenoh port and CAN bus, so that neither
 loads the other's machine); the live result must agree with the offline experiment's: the foam
-felt far earlier with improved control, and k_tm foam > tyre > concrete = 1.
+felt at far less closing with improved control, and k_tm foam > tyre > concrete = 1.
 """
 
 import csv
@@ -109,16 +109,16 @@ def test_timeline_has_the_offline_columns(demos):
 def test_live_result_agrees_with_the_offline_experiment(demos):
     improved, events = demos["improved"][0]["improved"], demos["improved"][0]["failsafe_events"]
     conventional = demos["conventional"][0]["conventional"]
-    assert improved["foam"]["felt_at"]["compression_m"] < 0.1 * conventional["foam"]["felt_at"]["compression_m"]
+    # Felt where the paper's operator felt it (d* − d = d_t = 20 mm, reading classified), the
+    # conventional run only with the foam almost crushed.
+    assert abs(improved["foam"]["felt_at"]["compression_m"] - 0.02) <= 0.25 * 0.02
+    assert improved["foam"]["felt_at"]["compression_m"] < 0.3 * conventional["foam"]["felt_at"]["compression_m"]
     assert improved["foam"]["felt_at"]["t_s"] < conventional["foam"]["felt_at"]["t_s"]
     assert improved["concrete"]["k_tm"] == 1 and improved["concrete"]["class"] == "hard"
     assert min(improved["foam"]["k_tm"], improved["tyre"]["k_tm"]) > improved["concrete"]["k_tm"], \
         f"k_tm {[improved[o]['k_tm'] for o in ('foam', 'tyre', 'concrete')]}, fail-safe events: {events}"
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "on the identified machine the tyre and the foam get about the same k_tm (offline 4 and 3; "
-    "test_experiment_paper, README): live, either order may come out"))
 def test_live_gain_larger_for_foam_than_tyre(demos):
     improved = demos["improved"][0]["improved"]
     assert improved["foam"]["k_tm"] > improved["tyre"]["k_tm"], [improved[o]["k_tm"] for o in ("foam", "tyre")]
@@ -135,10 +135,11 @@ def test_torque_responds_to_the_grasp(demos):
     spurious = [r for r in rows if r["phase"] == "A" and float(r["T_r"]) != 0.0]
     assert len(spurious) <= 0.01 * len(free), spurious[:10]
     assert max(grasping) > 0.9
-    # Felt from the first cycle of every grasp while the operator closes or holds. Once they pull
-    # the stick open the velocity term K_p·(Y_m − Ẏ_s) is negative and may take T_r under T_s.
-    closing = [float(r["T_r"]) for r in rows if r["phase"] in ("C1", "C2", "C3") and r["object_class"] != "none"
-               and float(r["Y_m"]) >= 0.0]
+    # Felt from the cycle Fig. 5 classifies each grasp on (the default reading of Eq. 5), while the
+    # operator closes or holds. Once they pull the stick open the velocity term K_p·(Y_m − Ẏ_s) is
+    # negative and may take T_r under T_s.
+    closing = [float(r["T_r"]) for r in rows if r["phase"] in ("C1", "C2", "C3")
+               and r["object_class"] in ("soft", "hard") and float(r["Y_m"]) >= 0.0]
     assert min(t for t in closing if t > 0) >= 0.17 - 1e-6
 
 

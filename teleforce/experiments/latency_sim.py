@@ -105,7 +105,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     passivity = PassivityObserver()
     mmt = MediatedReaction(law) if mediated else None  # the master's local model and Fig. 5 on measured states
     tdpa = PassivityController(PassivityConfig(arm_model.cfg.tau_0r_nm, arm_model.cfg.lever_m)) if mediated else None
-    steps = paper_scenario({n: o.width_m for n, o in objects.items()}, scenario)
+    steps = paper_scenario({n: o.width_m for n, o in objects.items()}, scenario, mode)
     op = ScriptedOperator([s.gesture for s in steps])
     record = GraspRecord(op.cfg.perception_threshold)
 

@@ -19,7 +19,12 @@ from slave.sim.machine import MachineConfig
 from slave.sim.plant import default_plant
 from teleforce.loop import ClosedLoop, LoopConfig
 
-__all__ = ["COLUMNS", "run", "run_control"]
+__all__ = ["COLUMNS", "PAPER_K_TM", "paper_rows", "run", "run_control"]
+
+# The gains the paper reports for the improved run (Fig. 10(d), Section 5): the prediction, never a
+# target of the identification.
+PAPER_K_TM = {"concrete": 1, "tyre": 5, "foam": 25, "foam_stepwise": 22}
+TARGETS = Path(__file__).resolve().parent.parent / "identify" / "paper-targets.toml"
 
 
 def run_control(control: str, law: ControlLawConfig, seed: int = 0, operator: OperatorConfig | None = None,
@@ -28,7 +33,7 @@ def run_control(control: str, law: ControlLawConfig, seed: int = 0, operator: Op
     plant = plant or default_plant()
     objects = plant.objects()
     loop = ClosedLoop(LoopConfig(law=replace(law, mode=control), seed=seed, machine=plant))
-    steps = paper_scenario({name: obj.width_m for name, obj in objects.items()}, scenario)
+    steps = paper_scenario({name: obj.width_m for name, obj in objects.items()}, scenario, control)
     op = ScriptedOperator([s.gesture for s in steps], operator)
     record = GraspRecord(op.cfg.perception_threshold)
     rows: list[dict] = []
@@ -75,6 +80,11 @@ def run(out: Path, controls: list[str], law: ControlLawConfig, seed: int = 0, pl
     summary["wall_time_s"] = round(time.perf_counter() - started, 3)
     write_timeline(out / "timeline.csv", all_rows)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if set(controls) == {"conventional", "improved"}:
+        rows = paper_rows(summary, all_rows)
+        lines = ["| run | figure | paper | teleforce |", "|---|---|---:|---:|"]
+        lines += [f"| {r['control']} | {r['figure']} | {r['paper']} | {r['teleforce']} |" for r in rows]
+        (out / "paper.md").write_text("\n".join(lines) + "\n")
     if plot:
         from teleforce.experiments.figures import paper_figure
 
@@ -82,3 +92,42 @@ def run(out: Path, controls: list[str], law: ControlLawConfig, seed: int = 0, pl
             paper_figure([r for r in all_rows if r["control"] == control], control, law,
                          out / f"fig-{control}.png")
     return summary
+
+
+def _fmt(metric: str, value) -> str:
+    if value is None:
+        return "not felt"
+    if metric in ("f_s_rise_n", "f_s_n"):
+        return f"{value / 1e3:.2f} kN"
+    if metric == "compression_m":
+        return f"{value * 1e3:.1f} mm"
+    return f"{value:.3g}"
+
+
+def paper_rows(summary: dict, rows: list[dict]) -> list[dict]:
+    """Every figure the paper reports beside this run's (both controls in ``summary``): the forces
+    and closings of ``paper-targets.toml``, then the improved run's k_tm."""
+    from teleforce.identify.targets import load_targets, simulated
+
+    targets = load_targets(TARGETS)
+    runs = {c: (summary[c], max((float(r["T"]) for r in rows if r["control"] == c and r["phase"] == "A"),
+                                default=0.0)) for c in ("conventional", "improved")}
+    out = [{"control": targets.control_of(t), "figure": t.name.removeprefix("improved, "),
+            "paper": _fmt(t.metric, t.value), "teleforce": _fmt(t.metric, simulated(targets, t, runs))}
+           for t in targets.target]
+    improved = summary["improved"]
+    concrete = improved["concrete"]["peak"] or {}
+    out += [  # reported, and not targets: "the same as Fig. 9(c)", and D, which is each run's placement
+        {"control": "improved", "figure": "concrete, completely grasped: d* - d (as conventional)", "paper": "11.0 mm",
+         "teleforce": _fmt("compression_m", concrete.get("compression_m"))},
+        {"control": "improved", "figure": "concrete, completely grasped: f_s - f_s* (as conventional)",
+         "paper": "8.50 kN", "teleforce": _fmt("f_s_rise_n", concrete.get("f_s_rise_n"))},
+        *({"control": "improved", "figure": f"{obj}, when felt: D (the run's own placement)", "paper": d,
+           "teleforce": _fmt("D", (improved[obj]["felt_at"] or {}).get("D"))} for obj, d in (("tyre", "0.55"),
+                                                                                               ("foam", "0.19"))),
+        {"control": "improved", "figure": "free motion: T stays 0", "paper": "0",
+         "teleforce": _fmt("max_T", runs["improved"][1])}]
+    for obj, k in PAPER_K_TM.items():
+        out.append({"control": "improved", "figure": f"{obj.replace('_', ' ')}: k_tm", "paper": str(k),
+                    "teleforce": str(summary["improved"][obj]["k_tm"])})
+    return out

@@ -18,18 +18,20 @@ def add_plant_flag(p: argparse.ArgumentParser, what: str = "the simulated machin
 
 
 def add_scenario_flag(p: argparse.ArgumentParser) -> None:
-    """``--grasp-stick Y``: the scenario's one operator parameter (``master.scenario.ScenarioConfig``)."""
+    """``--grasp-stick Y``: the scenario's operator parameter (``master.scenario.ScenarioConfig``)."""
     from master.scenario import ScenarioConfig
 
+    s = ScenarioConfig()
     p.add_argument("--grasp-stick", type=float, metavar="Y",
-                   help="the operator's stick level while closing on an object until felt, C1-C3 (default "
-                        f"{ScenarioConfig().grasp_stick}, found by the paper machine's identification)")
+                   help="the operator's stick level while closing on an object until felt (C1-C3) and in each "
+                        "squeeze of C4, the same under every control (default: each run's own, found by the paper "
+                        f"machine's identification: {s.grasp_stick} conventional, {s.improved_grasp_stick} improved)")
 
 
 def scenario_config(args: argparse.Namespace):
     from master.scenario import ScenarioConfig
 
-    return ScenarioConfig() if args.grasp_stick is None else ScenarioConfig(grasp_stick=args.grasp_stick)
+    return ScenarioConfig() if args.grasp_stick is None else ScenarioConfig.one_operator(args.grasp_stick)
 
 
 def _names(text: str) -> list[str]:
@@ -112,7 +114,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                             "for --from)")
     ident.add_argument("--free", type=_names, metavar="NAME,...",
                        help="parameters to fit, as paths into the plant (foam.e_pa, glove.valve_k, glove.friction "
-                            "scales the whole curve), scenario.grasp_stick or law.k_p; the rest stay at the prior (default: "
+                            "scales the whole curve), scenario.grasp_stick, scenario.improved_grasp_stick or law.k_p; the rest stay at the prior (default: "
                             "the targets file's list, or for --from glove.valve_k,glove.friction)")
     ident.add_argument("--workers", type=int, metavar="N", help="parallel simulations (default: one per core)")
     ident.add_argument("--max-iterations", type=int, default=40, metavar="N",

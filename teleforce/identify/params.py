@@ -3,7 +3,7 @@
 A path names a number of ``MachineConfig`` (``foam.e_pa``, ``glove.valve_k``,
 ``fork_stiffness_n_per_m``), one element of a tuple (``glove.friction.expand_n.2``), a whole
 group of numbers (``glove.friction``: every coefficient of the friction curve scaled by one
-factor), the scenario's operator parameter (``scenario.grasp_stick``), or a gain of the
+factor), the scenario's operator parameters (``scenario.grasp_stick``, ``scenario.improved_grasp_stick``), or a gain of the
 conventional law the publication does not give (``law.k_p``). The fit works on the
 factor x = value / prior in log space, so every parameter is searched in relative steps and
 stays positive; its bounds are the field's physical bounds (``common.config.bounded``), for a

@@ -199,18 +199,20 @@ FUNCTIONS = (
          "tests/test_safety.py::test_latency_policy_meets_a_rising_round_trip_ahead_of_it"),
         ("campaign:delay_spike",), _CAMPAIGN),
     SafetyFunction(
-        "SF15", "a grasp is felt at its first contact", ("H9",),
-        "The noticeable torque T_s whenever T > 0, and k_tm magnifying a soft object's reaction (paper Eq. 5–6).",
+        "SF15", "a grasp is felt as soon as Fig. 5 tells soft from hard", ("H9",),
+        "The noticeable torque T_s once the grasp is classified (d_t of closing for a soft object), and k_tm "
+        "magnifying a soft object's reaction (paper Eq. 5–6).",
         "ISO 15817: feedback to the remote operator (principle); the paper's method",
         "—", "foam felt at under a tenth of conventional control's compression",
         ("common/control_law.py::reaction_improved", "common/classifier.py::GraspClassifier"),
         ("tests/test_experiment_paper.py::test_improved_feels_the_foam_with_far_less_compression",
-         "tests/test_control_law.py::TestReaction::test_improved_step_adds_noticeable_torque"),
+         "tests/test_control_law.py::TestReaction::test_improved_adds_noticeable_torque_once_classified"),
         ("paper:foam",), "teleforce experiment paper --out out/paper"),
     SafetyFunction(
         "SF16", "over a delayed link the slave holds a closing the operator has not seen", ("H9", "H10"),
-        "A contact beginning while closing: the glove closes at most 4 mm past it until a command that saw "
-        "the contact arrives; the guard only ever slows or stops a commanded motion.",
+        "A grasp beginning while closing: the glove closes at most 4 mm past where Fig. 5 decides it (the "
+        "contact, under reading contact) until a command that saw that state arrives; the guard only ever slows "
+        "or stops a commanded motion.",
         "ISO 12100: inherently safe design, limiting the consequence of delay (principle)",
         "—", "applied spool between neutral and the commanded one, always; the foam crushed less than without it",
         ("slave/grasp_guard.py::GraspGuard.limit", "slave/grasp_guard.py::guarded_spool", "slave/core.py::SlaveCore.step"),
