@@ -4,9 +4,9 @@ A small state machine, one per axis, fed every control cycle with an injected ti
 
             T = 0: remember d*, f_s*
     NONE ───────────────────────────┐
-      │ T > 0                        │ T = 0 for release_hold_s (release; a classified
-      │                              │ grasp also needs the glove open past d*, reading
-      │                              │ grasp_end)
+      │ T > 0                        │ T = 0 for release_hold_s (release; not counted
+      │                              │ while the piston is still with the glove closed
+      │                              │ past d*, reading grasp_end)
       ▼                              │
     UNDETERMINED (k_tm = 1) ─────────┤
       │ d* − d > d_t   → SOFT: k_tm = max(1, round(T_g / mean T_r,conv(k_tm = 1)))
@@ -18,8 +18,8 @@ d* and f_s* are the last finger distance and driving force seen while T = 0: the
 before a reaction appears. Once classified, k_tm stays fixed: recomputing it every cycle would
 make k_tm and T_r chase each other down and up again and the force would never be amplified.
 The release hold keeps noise at the contact edge from splitting one grasp into many; under the
-default ``grasp_end`` reading a classified grasp lasts while the glove stays closed past d*
-(a stepwise squeeze's holds, where a soft object's force falls below f_pre, are one grasp).
+default ``grasp_end`` reading it does not run while the piston is still with the glove closed
+past d* (a stepwise squeeze's holds, where a soft object's force falls below f_pre, are one grasp).
 T_r,conv in Eq. 6 is its mean over the grasp's last ``eq6_average_s`` (reading in law_config),
 so one noisy cycle does not decide k_tm.
 For a contracting grasp (f_s < 0) the force rise is measured in the direction of f_s.
@@ -116,12 +116,10 @@ class GraspClassifier:
         return self._result()
 
     def _still_on_object(self, d_m: float, at_rest: bool) -> bool:
-        """Reading grasp_end = reopened: the glove has not gone back past d*, and the grasp is
-        classified or the piston is still (a squeeze paused; a contact not yet told soft or hard
-        that the glove moves on from, such as a blip on the approach, ends with the hold)."""
-        if self._cfg.grasp_end != "reopened" or self._class is ObjectClass.NONE:
-            return False
-        if not (self._class.decided or at_rest):
+        """Reading grasp_end = reopened: the piston is still with the glove closed past d* (a
+        squeeze paused). A contact the glove moves on from, such as a reaction on the approach or
+        a release, ends with the hold."""
+        if self._cfg.grasp_end != "reopened" or self._class is ObjectClass.NONE or not at_rest:
             return False
         return d_m < self._d_star_m if self._closing else d_m > self._d_star_m
 

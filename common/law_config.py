@@ -36,13 +36,13 @@ Every reading of the paper that control-law.md marks as ambiguous is a switch he
   term small: the tyre's 0.5 kN over f_s* at f_s 2.0 kN gives T·F_s about 0.008, and 0.04 over it
   5, as reported; the foam's 0.16 kN over an f_s* near 1 kN gives about 0.0015, and 27 (25).
 - ``grasp_end``, when Fig. 5's grasp is over and k_tm resets. ``"reopened"`` (default): T = 0 for
-  ``release_hold_s`` ends an undecided contact, but a classified grasp lasts while the glove stays
-  closed past d*, and ends once it opens back beyond d* (the release, phase D). The paper's
-  stepwise squeeze decides it (Section 5, Fig. 10(d)): C4 is one grasp with one k_tm, 22, though
-  between its squeezes the stick is at centre, the piston at rest, and a sponge held that lightly
-  pushes back less than Eq. 4's rest threshold, so T falls to 0 at every hold. ``"t_zero"``: T = 0
-  for ``release_hold_s`` ends any grasp, Fig. 5 read literally (each step of C4 a new grasp, its
-  d* where the last hold left the glove, its k_tm from a squeeze restarting from rest).
+  ``release_hold_s`` ends it, but the hold does not run while the piston is still with the glove
+  closed past d* (a squeeze paused on the object); a glove that moves on, opening or closing
+  freely, ends it. The paper's stepwise squeeze decides it (Section 5, Fig. 10(d)): C4 is one
+  grasp with one k_tm, 22, though between its squeezes the stick is at centre, the piston at
+  rest, and a sponge held that lightly pushes back less than Eq. 4's rest threshold, so T falls
+  to 0 at every hold. ``"t_zero"``: T = 0 for ``release_hold_s`` ends any grasp, Fig. 5 read
+  literally (each step of C4 a new grasp, its d* where the last hold left the glove).
 """
 
 from __future__ import annotations

@@ -16,7 +16,10 @@ Two halves, each on the data it can trust:
 While the model holds an object, the measured grasp lasts and the class it reached stays with it:
 held still by the guard, the object's force falls below f_pre, and that must neither end the
 grasp (which would move Fig. 5's d* to where the guard stopped the glove) nor undo its class;
-until the measurement classifies the contact, it is undetermined, k_tm = 1.
+until the measurement classifies the contact, it is undetermined, k_tm = 1. Under the law's
+default reading of Eq. 5 the grasp is felt when Fig. 5 decides it; the model's glove passing d_t
+beyond the contact is that moment as the operator makes it, so it is rendered soft then, with
+k_tm 1, until the measured decision brings its k_tm.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ class MediatedReaction:
 
     def __init__(self, law_cfg: ControlLawConfig, model_cfg: ModelConfig | None = None) -> None:
         self.model = GraspModel(law_cfg, model_cfg)
+        self._law = law_cfg
         self._measured = AxisReaction(law_cfg)  # Fig. 5 on the measured states
         self._render = AxisReaction(law_cfg)
         self._latest: Classification | None = None  # the measured states' newest result
@@ -69,5 +73,11 @@ class MediatedReaction:
             return self._kept
         if latest is not None and latest.object_class is not ObjectClass.NONE:
             self._kept = latest
-            return latest
-        return Classification(1, ObjectClass.UNDETERMINED, self.model.object.contact_m, float("nan"))
+        contact_m = self.model.object.contact_m
+        if self._law.noticeable_torque == "classified" and contact_m - p.d_m > self._law.d_t_m:
+            # The model's glove is d_t past the contact: Fig. 5 will call it soft when the state
+            # that shows it arrives, half a round trip on. The operator feels it now, as without a
+            # delay; the measured class and k_tm follow (k_tm = 1 until then).
+            d_star = self._kept.d_star_m if self._kept is not None else contact_m
+            return Classification(1, ObjectClass.SOFT, d_star, float("nan"))
+        return self._kept or Classification(1, ObjectClass.UNDETERMINED, contact_m, float("nan"))

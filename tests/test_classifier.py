@@ -82,27 +82,28 @@ def test_release_hold_keeps_one_grasp_then_resets():
     assert r.object_class is ObjectClass.HARD
 
 
-def test_a_classified_grasp_lasts_while_the_glove_stays_closed_past_d_star():
+def test_a_grasp_lasts_while_the_glove_is_held_still_closed_past_d_star():
     """Reading grasp_end = reopened (default): a held soft object's T = 0 is not its release."""
     c = GraspClassifier(CFG)
     c.update(0.00, 0.0, 0.40, 1000.0, 0.0)
     c.update(0.01, 0.05, 0.37, 1200.0, 0.004)  # soft, k = 10
-    for k in range(2, 100):  # a second of T = 0, the glove held closed on the object
-        r = c.update(0.01 * k, 0.0, 0.37, 600.0, 0.0)
+    for k in range(2, 100):  # a second of T = 0, the glove held still closed on the object
+        r = c.update(0.01 * k, 0.0, 0.37, 600.0, 0.0, at_rest=True)
     assert r.object_class is ObjectClass.SOFT and r.k_tm == 10
     r = c.update(1.00, 0.02, 0.36, 1300.0, 0.01)  # the next squeeze: the same grasp, the same k_tm
     assert r.object_class is ObjectClass.SOFT and r.k_tm == 10
-    c.update(1.01, 0.0, 0.401, 500.0, 0.0)  # opened back past d*: released after the hold
-    assert c.update(1.20, 0.0, 0.41, 500.0, 0.0).object_class is ObjectClass.SOFT
-    assert c.update(1.22, 0.0, 0.42, 500.0, 0.0).object_class is ObjectClass.NONE
+    c.update(1.01, 0.0, 0.39, 500.0, 0.0, at_rest=False)  # the glove moves: released after the hold
+    assert c.update(1.20, 0.0, 0.39, 500.0, 0.0).object_class is ObjectClass.SOFT
+    assert c.update(1.22, 0.0, 0.41, 500.0, 0.0).object_class is ObjectClass.NONE
 
 
-def test_an_undecided_contact_ends_with_the_release_hold_even_closed():
+def test_a_contact_the_glove_moves_on_from_ends_with_the_release_hold():
+    """A reaction on the approach, even one Fig. 5 called hard (a jolt), ends as the glove closes on."""
     c = GraspClassifier(CFG)
-    c.update(0.00, 0.0, 0.40, 1000.0, 0.0)
-    c.update(0.01, 0.05, 0.395, 1200.0, 0.004)  # undetermined: 5 mm, 200 N
-    c.update(0.02, 0.0, 0.39, 900.0, 0.0)
-    assert c.update(0.22, 0.0, 0.39, 900.0, 0.0).object_class is ObjectClass.NONE
+    c.update(0.00, 0.0, 0.70, 1000.0, 0.0)
+    assert c.update(0.01, 0.3, 0.699, 3500.0, 0.1).object_class is ObjectClass.HARD
+    c.update(0.02, 0.0, 0.69, 900.0, 0.0)
+    assert c.update(0.22, 0.0, 0.60, 900.0, 0.0).object_class is ObjectClass.NONE
 
 
 def test_zero_hold_releases_at_once():

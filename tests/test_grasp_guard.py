@@ -199,3 +199,26 @@ def test_the_slave_holds_a_closing_on_an_unseen_contact_until_a_command_saw_it()
     assert not core.state(121 * 5 * MS).guard_holding
     assert all(0.0 <= a <= c for a, c in glove) and any(0.0 < a < c for a, c in glove)  # rising, under the command
     assert glove[-1][0] == glove[-1][1] > 0.0  # then as commanded
+
+
+def test_under_the_classified_reading_the_guard_awaits_fig5s_decision():
+    """A soft object: the operator feels it only once Fig. 5 calls it soft, d_t past d*, so the
+    glove may close that far as commanded, and at most ``past_contact_m`` beyond until a command
+    that saw the deciding state arrives; under reading contact it holds past the contact itself."""
+    cfg = GuardConfig(past_contact_m=0.004)
+    soft = [1500.0] * 10 + [1950.0 + 20.0 * k for k in range(30)]  # past f_pre (1.93 kN), then 10 N per mm
+    classified, contact = GraspGuard(cfg, LAW), GraspGuard(cfg, ControlLawConfig(noticeable_torque="contact"))
+    for guard in (classified, contact):
+        d = 0.30
+        for k, f_s in enumerate(soft):
+            guard.observe(0.01 * k, k, 0.03, f_s, d)
+            d -= 0.002
+    d_star = classified.d_star_m
+    seq, d_decided = classified.awaited
+    assert seq > classified.contact_seq and d_star - d_decided > LAW.d_t_m
+    assert contact.awaited == (contact.contact_seq, d_star)
+    past_contact = d_star - 0.01  # 1 cm in: held under reading contact, free under classified
+    assert contact.limit(0.5, contact.contact_seq - 1, past_contact, 0.01) == 0.0
+    assert classified.limit(0.5, seq - 1, past_contact, 0.01) == 0.5  # saw the contact, not the decision
+    assert classified.limit(0.5, seq - 1, d_decided - 0.005, 0.01) == 0.0 and classified.holding
+    assert classified.limit(0.5, seq, d_decided - 0.005, 0.01) > 0.0  # it saw the decision: through
