@@ -8,7 +8,8 @@ of the glove and of the object between the forks, learnt online from the states:
 - in contact, the predicted finger distance d̂ = d + g·Σ Y_m·dt over the commands the state has
   not seen (at most ``horizon_s`` of them): where the glove will be when the command sent now
   acts. When a contact is first measured, the commands sent before it are dropped from the sum:
-  the master asks for the slave's grasp guard, which holds them at the contact. In free motion
+  the master asks for the slave's grasp guard, which holds them at the contact (under the law's
+  default reading of Eq. 5 the guard holds only past Fig. 5's decision, so they stay). In free motion
   d̂ = d: there is nothing to feel ahead, and Fig. 5's d* must be where the contact began;
 - the object, once ``confirm_states`` states in a row show the contact (a single state past f_pre
   in free motion is noise, rendered as measured and never remembered): where it began, the
@@ -38,6 +39,7 @@ import numpy as np
 
 from common import control_law as law
 from common.config import require
+from common.glove import D_CLOSED_M, D_OPEN_M
 from common.law_config import ControlLawConfig
 
 
@@ -149,7 +151,9 @@ class GraspModel:
         self._rate_ref = None
         if self.object is None:
             self.object = _Object(d_m, d_m, excess_n)
-            self._clear_pending()  # sent before the master saw the contact: the guard holds them
+            if self.law.noticeable_torque != "classified":
+                self._clear_pending()  # sent before the master saw the contact: the guard holds them
+            # (under reading classified the guard lets the glove close on to Fig. 5's decision)
         elif d_m <= self.object.deepest_m:
             self.object.deepest_m, self.object.excess_n = d_m, excess_n
         if self._stiff_ref is None:
@@ -199,6 +203,15 @@ class GraspModel:
         if self._added:  # the model's force stays within what the cylinder can drive
             f_render = float(np.clip(f_render, self.law.f_c_max_n, self.law.f_e_max_n))
         return Prediction(d_hat, f_render, self._added, f, d, now_s - self._meas_rx_s, k, obj is not None)
+
+    def view_d_m(self) -> float | None:
+        """The glove now, as the station draws it: the measured d moved on by the commands the
+        state has not seen (g·ΣY_m·dt), in free motion too, so the operator slows on the approach
+        when the glove is there, not half a round trip later. (Fig. 5's d̂ stays the measurement in
+        free motion; None before the first state.)"""
+        if self._meas is None:
+            return None
+        return min(max(self._meas[1] + self.rate_m_per_s * self._pending_y_s, D_CLOSED_M), D_OPEN_M)
 
     @property
     def applied_y_m(self) -> float | None:

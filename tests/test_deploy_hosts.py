@@ -72,14 +72,15 @@ def run_scenario(lab: Lab, tmp: Path, master_args: list[str]) -> dict:
 
 def check_scenario(summary: dict, tmp: Path) -> None:
     """The whole scenario ran across the hosts and the reaction law worked on it: every grasp
-    felt, the foam within 2 cm of contact and with an amplified gain, the concrete hard. (The
+    felt, the foam where Fig. 5 calls it soft (d_t = 2 cm into the grasp, within 25 %) and with an
+    amplified gain, the concrete hard. (The
     strict k_tm order foam > tyre > concrete is the loopback demo's check: on these busier
     multi-process hosts a late sensor frame now and then lowers the velocity estimate enough
     for f_s to pass f_pre in free motion, and a reaction felt on the tyre's approach is then
     recorded as the tyre's grasp; the message shows it when that happens.)"""
     s = summary["improved"]
     assert all(s[o]["felt_at"] is not None for o in ("concrete", "tyre", "foam", "foam_stepwise")), s
-    assert s["foam"]["felt_at"]["compression_m"] < 0.02, s
+    assert abs(s["foam"]["felt_at"]["compression_m"] - 0.02) <= 0.005, s
     assert s["concrete"]["k_tm"] == 1 and s["concrete"]["class"] == "hard", s["concrete"]
     assert s["foam"]["class"] == "soft" and s["foam"]["k_tm"] > 1, s["foam"]
     assert summary["master"]["rtt_lifetime_ms"]["n"] > 5000

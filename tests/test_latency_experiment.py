@@ -127,7 +127,7 @@ def _mean(rows, control, delay, key):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "with the paper's reading of Eq. 5 the foam is felt d_t into the squeeze: mediated at 2.8-3.0 cm "
+    "with the paper's reading of Eq. 5 the foam is felt d_t into the squeeze: mediated at 2.7-2.8 cm "
     "at 300 and 600 ms against improved's 2.0 cm at 0 ms (README); issue 26 is open on it"))
 def test_mediated_control_feels_the_foam_as_early_at_600_ms_as_improved_at_none(delay_sweep):
     """The foam felt within 0.5 cm of improved's 0 ms compression at every delay, every squeeze of
@@ -145,8 +145,8 @@ def test_mediated_control_feels_the_foam_as_early_at_600_ms_as_improved_at_none(
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "the foam's k_tm is now 13-20 without delay, and the operator who slows a round trip late reaches the "
-    "foam faster at 300 and 600 ms: 1-6 there (README); issue 26 is open on it"))
+    "the foam's k_tm is now 22 and 29 without delay, 18 and 31 at 300 ms, but 9 and 7 at 600 ms "
+    "(README); issue 26 is open on it"))
 def test_mediated_control_keeps_the_foam_k_tm_within_one_of_its_value_without_delay(delay_sweep):
     """Fig. 5 counts the closing from the slave's d* (``State.contact_d_m``): from the master's own
     last state with T = 0, a centimetre early over the jittered link, k_tm was 7 and 12 in trials

@@ -25,7 +25,7 @@ def free_closing(model, rate=-0.3, y=0.5, n=60, d0=0.7, f=2000.0, lag=10):
 
 
 def test_the_closing_rate_is_learnt_and_in_contact_the_unseen_commands_predict_the_glove():
-    model = GraspModel(LAW)
+    model = GraspModel(ControlLawConfig(noticeable_torque="contact"))  # the guard holds at the contact
     d = free_closing(model)
     assert math.isclose(model.rate_m_per_s, -0.3, rel_tol=0.05)
     p = model.predict(0.6, DT)
@@ -36,6 +36,21 @@ def test_the_closing_rate_is_learnt_and_in_contact_the_unseen_commands_predict_t
         model.on_command(seq, 0.5, DT)
     p = model.predict(0.7, DT)
     assert p.contact and math.isclose(d - p.d_m, 0.3 * 0.5 * 0.1, rel_tol=0.1)  # 15 mm further
+
+
+def test_under_the_classified_reading_the_commands_before_the_contact_still_close_the_glove():
+    """The guard lets the glove close on to Fig. 5's decision: what was sent before the master saw
+    the contact still moves it, and the station's view moves on in free motion too."""
+    model = GraspModel(LAW)
+    d = free_closing(model)
+    assert math.isclose(d - model.view_d_m(), 0.3 * 0.5 * 0.1, rel_tol=0.1)  # ten commands unseen
+    for _ in range(ModelConfig().confirm_states):
+        model.on_state(0.6, 0.5, 49, d, 6000.0, -0.05)
+    for seq in range(60, 70):
+        model.on_command(seq, 0.5, DT)
+    p = model.predict(0.7, DT)
+    assert p.contact and math.isclose(d - p.d_m, 0.3 * 0.5 * 0.2, rel_tol=0.1)  # 30 mm: both tens
+    assert math.isclose(model.view_d_m(), p.d_m)
 
 
 def test_a_blip_past_f_pre_is_not_an_object():
