@@ -129,7 +129,9 @@ def test_torque_responds_to_the_grasp(demos):
     with (out / "timeline.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     free = [float(r["T_r"]) for r in rows if r["phase"] == "A"]
-    grasping = [float(r["T_r"]) for r in rows if r["phase"] in ("C1", "C2", "C3") and r["object_class"] != "none"]
+    # The motor's limit is reached in the stepwise squeeze: in C1–C3 the operator lets go as soon as
+    # Fig. 5 decides (the concrete at about 0.35).
+    grasping = [float(r["T_r"]) for r in rows if r["phase"] in ("C1", "C2", "C3", "C4") and r["object_class"] != "none"]
     # Free motion never grasps: exact in simulated time (test_plant), here live on a shared machine
     # where scheduling jitter reaches the velocity estimate, so counted rather than required zero.
     spurious = [r for r in rows if r["phase"] == "A" and float(r["T_r"]) != 0.0]

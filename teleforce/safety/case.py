@@ -203,9 +203,9 @@ FUNCTIONS = (
         "The noticeable torque T_s once the grasp is classified (d_t of closing for a soft object), and k_tm "
         "magnifying a soft object's reaction (paper Eq. 5–6).",
         "ISO 15817: feedback to the remote operator (principle); the paper's method",
-        "—", "foam felt at under a tenth of conventional control's compression",
+        "—", "foam felt at d_t into the grasp (within 25 %), compressed under half of conventional control's",
         ("common/control_law.py::reaction_improved", "common/classifier.py::GraspClassifier"),
-        ("tests/test_experiment_paper.py::test_improved_feels_the_foam_with_far_less_compression",
+        ("tests/test_experiment_paper.py::test_improved_feels_the_soft_objects_where_the_paper_does",
          "tests/test_control_law.py::TestReaction::test_improved_adds_noticeable_torque_once_classified"),
         ("paper:foam",), "teleforce experiment paper --out out/paper"),
     SafetyFunction(

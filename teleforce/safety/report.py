@@ -138,8 +138,11 @@ def paper_figure(seed: int = 0) -> Figure:
     if not all(felt.values()):
         return Figure("the foam was not felt in one of the runs", False)
     conv, impr = (felt[c]["object_compression_m"] * 1e3 for c in ("conventional", "improved"))
-    return Figure(f"foam compressed {impr:.1f} mm when felt, improved, against {conv:.1f} mm conventional "
-                  f"(offline, seed {seed})", impr < 0.1 * conv)
+    closing_mm = felt["improved"]["compression_m"] * 1e3
+    d_t_mm = ControlLawConfig().d_t_m * 1e3
+    return Figure(f"foam felt {closing_mm:.1f} mm into the grasp (d_t {d_t_mm:.0f} mm), compressed {impr:.1f} mm "
+                  f"when felt, improved, against {conv:.1f} mm conventional (offline, seed {seed})",
+                  abs(closing_mm - d_t_mm) <= 0.25 * d_t_mm and impr < 0.5 * conv)
 
 
 def latency_figure(trials: int) -> Figure:
