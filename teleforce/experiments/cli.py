@@ -189,14 +189,16 @@ def add_parsers(sub) -> None:
                     "(B), grasping concrete, tyre and foam until the reaction is felt (C1-C3), a "
                     "stepwise squeeze of the foam (C4), release (D), under conventional and/or improved "
                     "control, with a simulated operator who feels |T_r| >= T_s. Writes timeline.csv "
-                    "(one row per control cycle), summary.json (when each grasp was felt, k_tm, class) "
-                    "and fig-<control>.png laid out like the paper's Figs. 9 and 10.")
+                    "(one row per control cycle), summary.json (when each grasp was felt, k_tm, class), "
+                    "fig-<control>.png laid out like the paper's Figs. 9 and 10 and, with both controls, "
+                    "paper.md: every figure the paper reports beside this run's.")
     add_out_dir(paper)
     paper.add_argument("--control", choices=("conventional", "improved", "both"), default="both",
                        help="which control law to run (default: both)")
     paper.add_argument("--config", type=Path, metavar="FILE",
-                       help="TOML file whose [law] table overrides the paper's parameters "
-                            "(for instance one written by `teleforce calibrate f-pre`)")
+                       help="TOML file whose [law] table overrides the paper's parameters and readings "
+                            "(for instance one written by `teleforce calibrate f-pre`, or noticeable_torque = "
+                            "\"contact\")")
     paper.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     paper.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     add_plant_flag(paper)
