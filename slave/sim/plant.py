@@ -8,7 +8,7 @@ key, wrong type or value out of bounds is a ``ConfigError`` naming the key: a ha
 never runs.
 
 ``paper.toml`` beside this module is the default: the paper's machine as identified by
-``teleforce identify --targets`` from the paper's conventional-control figures, starting from
+``teleforce identify --targets`` from the paper's figures of both runs, starting from
 ``paper-prior.toml`` (the textbook machine with the faces between the forks that the paper's D
 says, and forks of finite stiffness). ``textbook.toml`` is ``MachineConfig()``'s defaults, the
 first wave's machine.

@@ -88,7 +88,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     plant_sub = plant.add_subparsers(dest="plant_command", metavar="ACTION", required=True)
     show = command(plant_sub, "show", _cmd_plant_show, help="print the default plant (or check and print FILE)",
                                 description="Print the default plant file, the paper's machine as identified "
-                                            "from the paper's conventional-control figures; with --plant FILE, load "
+                                            "from the paper's figures of both runs; with --plant FILE, load "
                                             "and validate FILE and print it in full (slave/sim/textbook.toml is the "
                                             "first wave's machine).")
     show.add_argument("--plant", type=Path, metavar="FILE", help="a plant file to validate and print in full")
