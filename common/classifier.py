@@ -47,6 +47,16 @@ class ObjectClass(str, Enum):
         return self in (ObjectClass.SOFT, ObjectClass.HARD)
 
 
+def fig5_decision(d_star_m: float, f_s_star_n: float, d_m: float, f_s_n: float,
+                  cfg: ControlLawConfig) -> ObjectClass:
+    """Fig. 5's test in contact: SOFT once closed d_t past d*, else HARD once the force has risen
+    f_st past f_s* (in the direction of f_s), else UNDETERMINED."""
+    if d_star_m - d_m > cfg.d_t_m:
+        return ObjectClass.SOFT
+    rise_n = (f_s_n - f_s_star_n) * (1.0 if f_s_n >= 0.0 else -1.0)
+    return ObjectClass.HARD if rise_n > cfg.f_st_n else ObjectClass.UNDETERMINED
+
+
 @dataclass(frozen=True, slots=True)
 class Classification:
     k_tm: int
@@ -103,16 +113,10 @@ class GraspClassifier:
             if self._d_star_m != self._d_star_m:  # NaN: a reaction from the very first sample
                 self._d_star_m, self._f_star_n = d_m, f_s_n
             self._closing = f_s_n >= 0.0  # the glove pushes the way it closes (a contracting grasp opens)
-            rise_n = (f_s_n - self._f_star_n) * (1.0 if f_s_n >= 0.0 else -1.0)
-            if self._d_star_m - d_m > self._cfg.d_t_m:
-                self._class = ObjectClass.SOFT
+            self._class = fig5_decision(self._d_star_m, self._f_star_n, d_m, f_s_n, self._cfg)
+            self._k_tm = 1
+            if self._class is ObjectClass.SOFT:
                 self._k_tm = soft_gain(sum(v for _, v in self._conv) / len(self._conv), self._cfg)
-            elif rise_n > self._cfg.f_st_n:
-                self._class = ObjectClass.HARD
-                self._k_tm = 1
-            else:
-                self._class = ObjectClass.UNDETERMINED
-                self._k_tm = 1
         return self._result()
 
     def _still_on_object(self, d_m: float, at_rest: bool) -> bool:

@@ -67,8 +67,9 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
             for payload, arrived_ns in state_inbox.take_all():
                 new_state = core.on_state(arrived_ns, payload) or new_state
             d_m = core.state.d_m if core.state is not None else D_OPEN_M
-            if core.mediated is not None and core.mediated.model.view_d_m() is not None:
-                d_m = core.mediated.model.view_d_m()  # mediated: the station shows the model's glove, now
+            view_d_m = core.mediated.model.view_d_m() if core.mediated is not None else None
+            if view_d_m is not None:
+                d_m = view_d_m  # mediated: the station shows the model's glove, now
             op = device.read(now, d_m)
             if hand is not None:
                 wanted = hand.wanted_object or ""

@@ -43,6 +43,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from common import control_law as law
+from common.classifier import fig5_decision
 from common.config import bounded, check_bounds
 from common.law_config import ControlLawConfig
 from slave.servo import VelocityServo
@@ -96,7 +97,7 @@ class GraspGuard:
                 self._onset = (t_s, state_seq, self._d_free_m if free else d_m)
                 self._f_star_n, self._decided = (self._f_free_n if free else f_s_n), None
             d_star = self.d_star_m if self.contact_seq is not None else self._onset[2]
-            if self._decided is None and self._fig5_decides(d_star, d_m, f_s_n):
+            if self._decided is None and fig5_decision(d_star, self._f_star_n, d_m, f_s_n, self._law).decided:
                 self._decided = (state_seq, d_m)
             if self.contact_seq is None and t_s - self._onset[0] >= self.cfg.confirm_s - 1e-9:
                 _, first_seq, d_star = self._onset
@@ -106,11 +107,6 @@ class GraspGuard:
                 self._deepest_m = min(self._deepest_m, d_m)
         else:
             self._d_free_m, self._f_free_n = d_m, f_s_n
-
-    def _fig5_decides(self, d_star_m: float, d_m: float, f_s_n: float) -> bool:
-        """Fig. 5 tells soft from hard: closed d_t past d*, or the force risen f_st past f_s*."""
-        rise_n = (f_s_n - self._f_star_n) * (1.0 if f_s_n >= 0.0 else -1.0)
-        return d_star_m - d_m > self._law.d_t_m or rise_n > self._law.f_st_n
 
     @property
     def awaited(self) -> tuple[int, float] | None:

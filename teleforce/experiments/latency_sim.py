@@ -198,8 +198,9 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         fresh = state is not None and t - state_rx_s <= STATE_TIMEOUT_S
         torque = t_r if fresh else 0.0
         seen_d = state.d_m if state is not None else machine.cfg.linkage.d_open_m
-        if mmt is not None and mmt.model.view_d_m() is not None:
-            seen_d = mmt.model.view_d_m()  # mediated: the station shows the model's glove, now
+        view_d_m = mmt.model.view_d_m() if mmt is not None else None
+        if view_d_m is not None:
+            seen_d = view_d_m  # mediated: the station shows the model's glove, now
         if state is not None and not state.running:
             intent = 0.0  # a stopped machine waits for the sticks at centre: the operator centres them
         else:
