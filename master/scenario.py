@@ -60,8 +60,13 @@ class Step:
 
 
 def paper_scenario(widths_m: dict[str, float] | None = None, cfg: ScenarioConfig | None = None,
-                   mode: str = "improved") -> list[Step]:
-    """Object placements and the operator's gestures, phase by phase, for the run under ``mode``."""
+                   mode: str = "improved", approach_m: float = APPROACH_M) -> list[Step]:
+    """Object placements and the operator's gestures, phase by phase, for the run under ``mode``.
+
+    ``approach_m``: how far before each of C1–C3's objects the operator slows to the grasp stick;
+    an operator whose hand lags the intention (``master.arm_model``) slows earlier, so the glove
+    still meets the object at the grasp's slow speed. C4 starts ``APPROACH_M`` from the foam,
+    so its squeezes are on it."""
     widths = widths_m or PAPER_OBJECT_WIDTHS_M
     stick = (cfg or ScenarioConfig()).stick(mode)
     steps: list[Step] = [  # free motion about mid stroke, clear of the end stops
@@ -73,7 +78,7 @@ def paper_scenario(widths_m: dict[str, float] | None = None, cfg: ScenarioConfig
     for phase, name in (("C1", "concrete"), ("C2", "tyre"), ("C3", "foam")):
         close_phase = "B" if phase == "C1" else phase
         steps += [
-            Step(name, MoveTo(close_phase, 0.6, widths[name] + APPROACH_M, label="close on the object")),
+            Step(name, MoveTo(close_phase, 0.6, widths[name] + approach_m, label="close on the object")),
             Step(name, GraspUntilFelt(phase, y_m=stick)),
             Step(name, Hold(phase, 0.5)),
             Step(name, MoveTo(phase, -0.6, OPEN_D_M, label="release")),
@@ -127,8 +132,11 @@ class GraspRecord:
         if grasp is None or grasp in self._settled:
             return
         if object_class is not ObjectClass.NONE:
-            if not (grasp in self.felt and ObjectClass(self.classes.get(grasp, (1, "none"))[1]).decided):
-                self.classes[grasp] = (k_tm, object_class.value)  # a felt grasp keeps the class it reached
+            kept = ObjectClass(self.classes.get(grasp, (1, "none"))[1])
+            # A felt grasp keeps the class it reached; its k_tm is the latest of that class, so
+            # mediated control's soft-at-d_t (k_tm 1 until the measured decision) takes Eq. 6's.
+            if not (grasp in self.felt and kept.decided) or object_class is kept:
+                self.classes[grasp] = (k_tm, object_class.value)
             self._update_peak(grasp, d_star_m - d_m, f_s_n - f_s_star_n, D)
         elif grasp in self.felt and grasp not in self._provisional:
             if self.classes.get(grasp, (1, ""))[1] == ObjectClass.UNDETERMINED.value:

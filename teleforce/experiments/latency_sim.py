@@ -47,6 +47,12 @@ MAX_SIM_S = 150.0
 _STEPWISE = StepwiseSqueeze("C4")
 STEP_PERIOD_S, STEPWISE_LABEL = _STEPWISE.squeeze_s + _STEPWISE.hold_s, _STEPWISE.label
 STEPS = _STEPWISE.max_steps  # the squeezes; the hold after the last is not a step
+# The hand (master.arm_model) follows the operator's intention a reaction time late and then
+# settles: from the approach's stick to the grasp's takes about 0.4 s, 6–8 cm of closing at the
+# approach's speed. Slowing 8 cm before the object, the glove meets it at the grasp's slow speed
+# (the paper's grasps are all slow); at the scripted operator's 4 cm it hit the foam at about
+# half stick, and the foam's compression when felt measured the approach, not the control.
+HAND_APPROACH_M = 0.08
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,7 +111,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     passivity = PassivityObserver()
     mmt = MediatedReaction(law) if mediated else None  # the master's local model and Fig. 5 on measured states
     tdpa = PassivityController(PassivityConfig(arm_model.cfg.tau_0r_nm, arm_model.cfg.lever_m)) if mediated else None
-    steps = paper_scenario({n: o.width_m for n, o in objects.items()}, scenario, mode)
+    steps = paper_scenario({n: o.width_m for n, o in objects.items()}, scenario, mode, approach_m=HAND_APPROACH_M)
     op = ScriptedOperator([s.gesture for s in steps])
     record = GraspRecord(op.cfg.perception_threshold)
 
