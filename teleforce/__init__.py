@@ -1,3 +1,8 @@
-"""Composition root: the ``teleforce`` command line and experiments wiring master and slave."""
+"""Composition root: the ``teleforce`` command (``cli``), wiring master and slave.
+
+The nodes' command lines (``roles``), the demo and the process launcher (``demo``, ``launch``),
+the closed loop in one process (``loop``), and a group per kind of work, each with its own
+``cli``: ``experiments``, ``bench``, ``lab``, ``tools``, ``identify``, ``soak``, ``safety``.
+"""
 
 __version__ = "0.1.0"

@@ -20,8 +20,8 @@ from master.reaction import AxisReaction, ReactionSample
 from common.glove import normalised_distance
 from slave.core import SlaveConfig
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
-from slave.sim.machine import MachineConfig, SimulatedMachine
-from slave.sim.plant import default_plant
+from slave.sim.machine import SimulatedMachine
+from slave.sim.plant import MachineConfig, default_plant
 
 
 DEPLOYED_PERIOD_S = 1.0 / SlaveConfig().rate_hz  # the slave's loop and the simulated machine's, as deployed

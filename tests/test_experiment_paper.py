@@ -151,7 +151,8 @@ def paper_runs():
     """The shipped machine, law and operator, run as the identification runs them."""
     from common.law_config import ControlLawConfig
     from master.scenario import ScenarioConfig
-    from teleforce.identify.targets import load_targets, run_scenario
+    from teleforce.identify.objective import run_scenario
+    from teleforce.identify.targets import load_targets
 
     targets = load_targets("teleforce/identify/paper-targets.toml")
     return targets, run_scenario(targets, default_plant(), ScenarioConfig(), ControlLawConfig())

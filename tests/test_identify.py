@@ -9,8 +9,7 @@ import pytest
 
 from common.config import ConfigError
 from master.scenario import ScenarioConfig
-from slave.sim.machine import MachineConfig
-from slave.sim.plant import PAPER_PLANT, TEXTBOOK_PLANT, default_plant, load_plant, loads_plant, write_plant
+from slave.sim.plant import MachineConfig, PAPER_PLANT, TEXTBOOK_PLANT, default_plant, load_plant, loads_plant, write_plant
 from teleforce.identify.params import Model, apply, resolve
 from teleforce.identify.recording import load_recording
 from teleforce.identify.targets import load_targets
@@ -119,7 +118,8 @@ def test_the_shipped_paper_plant_is_the_fit_of_its_targets():
     from common.law_config import ControlLawConfig
     from teleforce.identify.fit import fit
     from teleforce.identify.params import resolve
-    from teleforce.identify.targets import TargetsObjective, load_targets
+    from teleforce.identify.objective import TargetsObjective
+    from teleforce.identify.targets import load_targets
 
     targets = load_targets("teleforce/identify/paper-targets.toml")
     shipped = Model(load_plant(PAPER_PLANT), ScenarioConfig(), ControlLawConfig())

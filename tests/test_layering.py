@@ -43,3 +43,38 @@ def test_no_production_code_imports_tests():
     for pkg in PACKAGES:
         for path, names in imports_of(pkg).items():
             assert "tests" not in names, path
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def module_imports() -> dict[str, set[str]]:
+    """Each module of the packages with the modules of the packages it imports, anywhere in its
+    body (a lazy import inside a function is an import too); ``from a import b`` counts as
+    ``a.b`` when that is a module, else as ``a``."""
+    modules = {_module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
+    found = {}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        targets = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                targets |= {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(anchor + ([base] if base else []))
+                for a in node.names:
+                    targets.add(f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base)
+        found[name] = {t for t in targets if t in modules and t != name}
+    return found
+
+
+def test_no_two_modules_import_each_other():
+    imports = module_imports()
+    assert len(imports) > 100  # the walk found the packages' modules
+    circles = sorted({tuple(sorted((a, b))) for a, bs in imports.items() for b in bs if a in imports.get(b, ())})
+    assert not circles, circles

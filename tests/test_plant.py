@@ -10,7 +10,8 @@ from common import control_law as law
 from common.law_config import ControlLawConfig
 from master.operator_sim import FreeMotion, MoveTo, ScriptedOperator
 from slave.sim import hydraulics as hy
-from slave.sim.machine import MachineConfig, SimulatedMachine
+from slave.sim.machine import SimulatedMachine
+from slave.sim.plant import MachineConfig
 from slave.sim.objects import Foam, RigidBlock, Tyre
 from teleforce.loop import ClosedLoop, LoopConfig
 

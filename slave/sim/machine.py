@@ -1,99 +1,22 @@
 """The simulated mini excavator: four valve-driven cylinders, the fork glove and an object.
 
-Steps in simulated time at ``step_s`` (1 ms by default) and reports what the real machine's
-sensors would: strokes and chamber pressures, with noise and quantisation. It takes spool
-commands in [−1, 1] per axis (0 = neutral), as the real valve drivers do.
-
-Parameter sources: the fork glove's cylinder areas and relief pressure are chosen so that its
-stall forces are the paper's f_e_max = 11.7 kN and f_c_max = −6.8 kN (bore 40 mm, rod 25.9 mm,
-9.31 MPa); its friction reproduces the paper's free-motion curve (``hydraulics.FrictionCurve``);
-its valve gives about 0.12 m/s free extension at full opening, a little above ẏ_0s. Swing, boom
-and arm are sized like a 0.5 t mini excavator's (bores 50–60 mm); boom and arm carry part of
-the machine's weight as a gravity load. Their friction is the glove's curve scaled by cap area.
+Built from a plant (``slave.sim.plant.MachineConfig``, the machine as data; the default is the
+paper's machine as identified), it steps in simulated time at ``step_s`` (1 ms by default) and
+reports what the real machine's sensors would: strokes and chamber pressures, with noise and
+quantisation. It takes spool commands in [−1, 1] per axis (0 = neutral), as the real valve
+drivers do.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from common.axes import ARM, AXES, BOOM, GLOVE, SWING
-from common.config import bounded, check_bounds, require
-from common.kinematics import BoomArm
-from slave import geometry
-from slave.geometry import GloveGeometry
+from common.config import require
 from slave.sim import hydraulics as hy
-from slave.sim.environment import Environment
-from slave.sim.objects import Foam, GraspObject, RigidBlock, Tyre
-from slave.sim.sensors import SensorModel, SensorParams
-
-
-def _scaled_friction(scale: float) -> hy.FrictionCurve:
-    base = hy.FrictionCurve()
-    return hy.FrictionCurve(tuple(c * scale for c in base.expand_n), tuple(c * scale for c in base.contract_n))
-
-
-_GEOMETRY = geometry.default_cylinders(GloveGeometry())
-_GLOVE_AREA = _GEOMETRY[GLOVE].a_c_m2
-
-
-def _cylinder(i: int, **kw) -> hy.CylinderParams:
-    return hy.CylinderParams(_GEOMETRY[i], friction=_scaled_friction(_GEOMETRY[i].a_c_m2 / _GLOVE_AREA), **kw)
-
-
-@dataclass(frozen=True, slots=True)
-class MachineConfig:
-    """The whole simulated machine as data: what a plant file (``slave.sim.plant``) holds.
-
-    The defaults are the textbook machine described in the module docstring (rigid forks: the
-    contact laws carry the structure's give), ``textbook.toml``; the default plant is the paper's
-    machine as identified, ``slave.sim.plant.default_plant()``.
-    """
-
-    linkage: GloveGeometry = field(default_factory=GloveGeometry)
-    fork_stiffness_n_per_m: float = bounded(1e9, 1e4, 1e9)  # forks and pins at the tips, in series with any object
-    glove: hy.CylinderParams = field(default_factory=lambda: hy.CylinderParams(_GEOMETRY[GLOVE]))
-    swing: hy.CylinderParams = field(default_factory=lambda: _cylinder(1, mass_kg=400.0, valve_k=1.02e-7))
-    boom: hy.CylinderParams = field(default_factory=lambda: _cylinder(
-        2, mass_kg=600.0, valve_k=1.6e-7, gravity_n=6e3, gravity_slope_n_per_m=-8e3))
-    arm: hy.CylinderParams = field(default_factory=lambda: _cylinder(
-        3, mass_kg=300.0, valve_k=1.02e-7, gravity_n=2.5e3, gravity_slope_n_per_m=-4e3))
-    # Boom and arm as a linkage (common.kinematics): gravity on their cylinders with the pose. Its
-    # masses are 0 unless a plant gives them, and the cylinders' own gravity_n terms then stay.
-    boom_arm: BoomArm = field(default_factory=BoomArm)
-    environment: Environment = field(default_factory=Environment)  # ground, wall (slave.sim.environment)
-    sensors: SensorParams = field(default_factory=SensorParams)
-    concrete: RigidBlock = field(default_factory=RigidBlock)
-    tyre: Tyre = field(default_factory=Tyre)
-    foam: Foam = field(default_factory=Foam)
-    step_s: float = bounded(0.001, 1e-5, 0.01)
-    initial_stroke_m: tuple[float, float, float, float] = (0.0, 0.125, 0.175, 0.15)
-
-    def __post_init__(self) -> None:
-        check_bounds(self)
-        stroke = self.linkage.stroke_m
-        require(abs(self.glove.geometry.stroke_m - stroke) < 1e-4,
-                f"glove.geometry.stroke_m = {self.glove.geometry.stroke_m:.4f} must be the linkage's stroke {stroke:.4f}")
-        for name, cyl, y in zip(AXES, self.cylinders, self.initial_stroke_m):
-            require(0.0 <= y <= cyl.geometry.stroke_m,
-                    f"initial_stroke_m: {name} at {y} m lies outside its stroke [0, {cyl.geometry.stroke_m:.4f}]")
-        for axis, joint in ((BOOM, self.boom_arm.boom_joint), (ARM, self.boom_arm.arm_joint)):
-            require(abs(joint.stroke_m - self.cylinders[axis].geometry.stroke_m) < 1e-4,
-                    f"boom_arm: the {AXES[axis]} joint's stroke_m {joint.stroke_m} must be the cylinder's "
-                    f"{self.cylinders[axis].geometry.stroke_m}")
-        for obj in self.objects().values():
-            require(obj.width_m < self.linkage.d_open_m,
-                    f"{obj.name}: {obj.width_m} m across does not fit the open glove ({self.linkage.d_open_m} m)")
-
-    @property
-    def cylinders(self) -> tuple[hy.CylinderParams, ...]:
-        """Glove, swing, boom, arm (``common.axes.AXES`` order)."""
-        return (self.glove, self.swing, self.boom, self.arm)
-
-    def objects(self) -> dict[str, GraspObject]:
-        """The paper's three objects, by name."""
-        return {"concrete": self.concrete, "tyre": self.tyre, "foam": self.foam}
+from slave.sim.objects import GraspObject
+from slave.sim.plant import MachineConfig, default_plant
+from slave.sim.sensors import SensorModel
 
 
 class ObjectDoesNotFit(ValueError):
@@ -104,11 +27,7 @@ class SimulatedMachine:
     """The plant. ``command`` spools, ``advance`` time, ``sense`` what the sensors report."""
 
     def __init__(self, cfg: MachineConfig | None = None, seed: int = 0) -> None:
-        if cfg is None:
-            from slave.sim.plant import default_plant
-
-            cfg = default_plant()
-        self.cfg = cfg
+        self.cfg = cfg if cfg is not None else default_plant()
         self._sensors = SensorModel(self.cfg.sensors, np.random.default_rng(seed))
         self._stroke_max = np.array([c.geometry.stroke_m for c in self.cfg.cylinders])
         self.t_s = 0.0

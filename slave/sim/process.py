@@ -24,7 +24,8 @@ from common.rate import Rate
 from common.transport import ZenohConfig, open_session
 from slave.can_bus import CanConfig, CanPort
 from slave.can_codec import CanCodec
-from slave.sim.machine import MachineConfig, ObjectDoesNotFit, SimulatedMachine
+from slave.sim.machine import ObjectDoesNotFit, SimulatedMachine
+from slave.sim.plant import MachineConfig
 from slave.sim.valve_driver import ValveDriver
 
 log = logging.getLogger("teleforce.sim")

@@ -20,8 +20,7 @@ import numpy as np
 
 from common.law_config import ControlLawConfig, FPreCurve
 from master.operator_sim import FreeMotion, Gesture, Hold, MoveTo, ScriptedOperator
-from slave.sim.machine import MachineConfig
-from slave.sim.plant import default_plant
+from slave.sim.plant import MachineConfig, default_plant
 from teleforce.loop import ClosedLoop, LoopConfig
 
 SWEEP_LEVELS = (0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)

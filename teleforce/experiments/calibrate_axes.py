@@ -39,8 +39,7 @@ from common.axes import ARM, AXES, BOOM, GLOVE, SWING
 from common.kinematics import BoomArm, gravity_basis
 from common.law_config import AxisLaw, ControlLawConfig, FPreCurve
 from master.operator_sim import OperatorConfig, hand_move
-from slave.sim.machine import MachineConfig
-from slave.sim.plant import default_plant
+from slave.sim.plant import MachineConfig, default_plant
 from teleforce.loop import DEPLOYED_PERIOD_S, ClosedLoop, LoopConfig
 
 SPEEDS = (0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)  # stick commands, each way

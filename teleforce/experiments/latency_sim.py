@@ -38,7 +38,8 @@ from master.scenario import GraspRecord, paper_scenario, stepwise_figures, stepw
 from slave.grasp_guard import GraspGuard, GuardConfig, guarded_spool
 from slave.safety import RUNNING, SafetyLatch
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
-from slave.sim.machine import MachineConfig, ObjectDoesNotFit, SimulatedMachine
+from slave.sim.machine import ObjectDoesNotFit, SimulatedMachine
+from slave.sim.plant import MachineConfig
 
 PERIOD_S = 0.01
 CMD_TIMEOUT_S = 0.1

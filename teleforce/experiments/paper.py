@@ -15,8 +15,8 @@ from common.law_config import ControlLawConfig
 from master.operator_sim import OperatorConfig, ScriptedOperator
 from master.scenario import TIMELINE_COLUMNS as COLUMNS
 from master.scenario import GraspRecord, ScenarioConfig, paper_scenario, timeline_row, write_timeline
-from slave.sim.machine import MachineConfig
-from slave.sim.plant import default_plant
+from slave.sim.plant import MachineConfig, default_plant
+from teleforce.identify.targets import load_targets, simulated
 from teleforce.loop import ClosedLoop, LoopConfig
 
 __all__ = ["COLUMNS", "PAPER_K_TM", "paper_rows", "run", "run_control"]
@@ -107,8 +107,6 @@ def _fmt(metric: str, value) -> str:
 def paper_rows(summary: dict, rows: list[dict]) -> list[dict]:
     """Every figure the paper reports beside this run's (both controls in ``summary``): the forces
     and closings of ``paper-targets.toml``, then the improved run's k_tm."""
-    from teleforce.identify.targets import load_targets, simulated
-
     targets = load_targets(TARGETS)
     runs = {c: (summary[c], max((float(r["T"]) for r in rows if r["control"] == c and r["phase"] == "A"),
                                 default=0.0)) for c in ("conventional", "improved")}

@@ -17,8 +17,7 @@ from common.law_config import ControlLawConfig
 from master.reaction import AxisReaction
 from master.scenario import write_timeline
 from master.work_script import WorkScript, summarise, timeline_row
-from slave.sim.machine import MachineConfig
-from slave.sim.plant import default_plant
+from slave.sim.plant import MachineConfig, default_plant
 from teleforce.loop import DEPLOYED_PERIOD_S as PERIOD_S
 from teleforce.loop import SlaveSide
 

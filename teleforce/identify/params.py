@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from common.config import ConfigError, bounds_of
 from common.law_config import ControlLawConfig
 from master.scenario import ScenarioConfig
-from slave.sim.machine import MachineConfig
+from slave.sim.plant import MachineConfig
 
 GROUP_FACTOR = (0.1, 10.0)
 

@@ -26,7 +26,8 @@ from common.axes import GLOVE
 from common.config import ConfigError
 from common.keys import Keys
 from slave.sim import hydraulics as hy
-from slave.sim.machine import MachineConfig, SimulatedMachine
+from slave.sim.machine import SimulatedMachine
+from slave.sim.plant import MachineConfig
 
 SEGMENT_S = 1.0
 STROKE_SCALE_M = 0.5e-3

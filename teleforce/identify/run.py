@@ -14,7 +14,8 @@ from teleforce.identify import recording as rec
 from teleforce.identify import report
 from teleforce.identify.fit import fit
 from teleforce.identify.params import Model, apply, resolve
-from teleforce.identify.targets import TargetsObjective, load_targets, run_scenario, simulated
+from teleforce.identify.objective import TargetsObjective, run_scenario
+from teleforce.identify.targets import load_targets, simulated
 
 RECORDING_FREE = ("glove.valve_k", "glove.friction")
 

@@ -1,4 +1,4 @@
-"""Reported figures as identification targets, matched by re-running the paper's scenario.
+"""Reported figures as identification targets: the file, and how a run's summary meets them.
 
 A targets file (TOML) lists figures a publication or a test report gives, each the value of one
 metric of one grasp in ``teleforce experiment paper``'s summary, with its tolerance::
@@ -22,8 +22,8 @@ metric of one grasp in ``teleforce experiment paper``'s summary, with its tolera
     tolerance = 0.25                # relative; or abs_tolerance = 0.05
     control = "improved"            # optional: this figure is of the other control's run
 
-Each control named is run once per evaluation, the same machine, operator and seed.
-Each residual is (simulated − value) / tolerance, so |r| ≤ 1 is a figure within its tolerance.
+Each control named is run once per evaluation, the same machine, operator and seed
+(``teleforce.identify.objective``). Each residual is (simulated − value) / tolerance, so |r| ≤ 1 is a figure within its tolerance.
 A grasp never felt in the simulation counts as a residual of ``MISSED`` tolerances.
 """
 
@@ -36,7 +36,6 @@ from typing import Literal
 from common.config import ConfigError, bounded, check_bounds, from_mapping, load_toml, require
 from common.law_config import ControlLawConfig
 from master.scenario import GRASPS, ScenarioConfig
-from slave.sim.machine import ObjectDoesNotFit
 
 MISSED = 10.0
 GRASP_NAMES = (*GRASPS.values(), "free_motion")
@@ -123,36 +122,3 @@ def residuals(targets: TargetSet, runs: Runs) -> list[float]:
         v = simulated(targets, t, runs)
         out.append(MISSED if v is None else (v - t.value) / t.scale)
     return out
-
-
-def run_scenario(targets: TargetSet, plant, scenario: ScenarioConfig, law: ControlLawConfig) -> Runs:
-    """The scenario in simulated time under each control the targets need: control -> (summary, free
-    motion's max T)."""
-    from teleforce.experiments.paper import run_control
-
-    runs = {}
-    for control in targets.controls:
-        rows, summary = run_control(control, law, targets.seed, plant=plant, scenario=scenario)
-        runs[control] = summary, max((r["T"] for r in rows if r["phase"] == "A"), default=0.0)
-    return runs
-
-
-@dataclass(frozen=True)
-class TargetsObjective:
-    """Residuals of a target set for log factors x of the free parameters (picklable: runs in workers)."""
-
-    targets: TargetSet
-    model: object  # params.Model
-    free: tuple
-
-    def __call__(self, x) -> list[float]:
-        import math
-
-        from teleforce.identify.params import apply
-
-        try:
-            m = apply(self.model, list(self.free), [math.exp(v) for v in x])
-            runs = run_scenario(self.targets, m.plant, m.scenario, m.law)
-        except (ConfigError, ObjectDoesNotFit):  # a combination the plant refuses, or an object the glove cannot take
-            return [MISSED] * len(self.targets.target)
-        return residuals(self.targets, runs)
