@@ -4,7 +4,7 @@
 #   deploy/install.sh --systemd ROLE  also the host's service (ROLE: slave, master or router):
 #                                     a `teleforce` system user, /etc/teleforce with the example
 #                                     configs (existing files are kept), the systemd unit(s)
-# Run as root for --systemd. Certificates are not made here: see `teleforce certs` in the README.
+# Run as root for --systemd. Certificates are not made here: see `teleforce certs` in docs/deploy.md.
 set -eu
 PREFIX=$(cd "$(dirname "$0")/.." && pwd)
 VENV="$PREFIX/.venv"

@@ -23,6 +23,28 @@ class HostFroze(AssertionError):
     ``--only-rerun HostFroze``). A second failure, or a failure with no freeze, fails."""
 
 
+def pytest_addoption(parser):
+    parser.addoption("--long", action="store_true",
+                     help="also run the long tier (tests marked long: campaigns, soak, full-size fits and "
+                          "calibrations, sweeps, benchmarks); `-m long --long` runs that tier alone")
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption("--long"):
+        return
+    long = [item for item in items if item.get_closest_marker("long")]
+    if long:
+        config.hook.pytest_deselected(items=long)
+        items[:] = [item for item in items if not item.get_closest_marker("long")]
+        config.long_deselected = len(long)
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    if getattr(config, "long_deselected", 0):
+        terminalreporter.write_line(f"{config.long_deselected} tests of the long tier not run: "
+                                    "`pytest --long` runs both tiers (CONTRIBUTING.md)")
+
+
 def pytest_sessionstart(session):
     session.config.host_watch = HostWatch()
 

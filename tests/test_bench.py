@@ -4,7 +4,10 @@ import json
 import subprocess
 import sys
 
+import pytest
 
+
+@pytest.mark.long
 def test_quick_bench_json_has_every_figure(tmp_path, capsys):
     out = tmp_path / "bench.json"
     proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "bench", "--quick", "--out", str(out)],
@@ -30,6 +33,7 @@ def test_quick_bench_json_has_every_figure(tmp_path, capsys):
               f"10 / 1 pairs RTT p99 {scale['ratio_rtt_p99']}, CPU {rates['cpu_percent_of_one_core']}")
 
 
+@pytest.mark.long
 def test_bench_cpu_beside_another_revision_and_the_deployed_priorities(tmp_path):
     """`bench cpu --against REV` runs that revision's own code beside this one, and `--deployed`
     this code at the roles' deployed priorities (their figures are printed, not judged); a name

@@ -17,6 +17,7 @@ def result():
     return calibrate(ControlLawConfig())
 
 
+@pytest.mark.long
 def test_fit_comes_back_close_to_the_simulators_curve(result):
     truth = FrictionCurve()
     for v in np.linspace(0.005, 0.1, 20):
@@ -25,6 +26,7 @@ def test_fit_comes_back_close_to_the_simulators_curve(result):
         assert np.polyval(result.fitted.contract_n, v) == pytest.approx(-truth.magnitude_n(v), abs=40.0)
 
 
+@pytest.mark.long
 def test_offset_was_raised_until_free_motion_stays_ungrasped(result):
     assert result.trips_per_iteration[0] > 0 and result.trips_per_iteration[-1] == 0
     assert result.curve.expand_n[2] > result.fitted.expand_n[2]
@@ -33,6 +35,7 @@ def test_offset_was_raised_until_free_motion_stays_ungrasped(result):
     assert free_motion_trips(ControlLawConfig(f_pre=result.curve), seed=11) == (0, 0)
 
 
+@pytest.mark.long
 def test_cli_writes_a_config_the_experiment_reads(tmp_path):
     out = tmp_path / "host.toml"
     out.write_text('[law]\nmode = "conventional"\n')

@@ -22,12 +22,14 @@ def arm():
     return calibrate_axis(ARM, ControlLawConfig())
 
 
+@pytest.mark.long
 def test_the_fit_finds_the_arms_mass_moment(arm):
     plant = default_plant().boom_arm
     assert arm.law.enabled and arm.law.gravity == "compensated"
     assert arm.law.q_arm_kgm == pytest.approx(plant.arm_mass_kg * plant.arm_com_m, rel=0.05)
 
 
+@pytest.mark.long
 def test_after_calibration_free_motion_in_every_pose_at_every_speed_gives_no_reaction(arm):
     assert len(POSE_FRACTIONS) == 5 and len(SPEEDS) == 11
     assert arm.trips_per_iteration[0] > 0 and arm.trips_per_iteration[-1] == 0
@@ -37,6 +39,7 @@ def test_after_calibration_free_motion_in_every_pose_at_every_speed_gives_no_rea
     assert fresh.total == 0, fresh
 
 
+@pytest.mark.long
 def test_the_gloves_threshold_on_the_arm_reacts_in_free_motion(arm):
     """Why gravity matters: the glove's curve knows friction only, and the arm's weight, pulling
     one way in one pose and the other way in another, crosses it in both directions."""
@@ -46,6 +49,7 @@ def test_the_gloves_threshold_on_the_arm_reacts_in_free_motion(arm):
     assert glove.expand > 100 and glove.contract > 100, glove
 
 
+@pytest.mark.long
 def test_cli_writes_the_axis_table_the_law_reads(tmp_path):
     """The fit replaces the threshold; the file's opening comment, its other keys and the axis's
     readings (here the noticeable torque, from --config) are kept."""

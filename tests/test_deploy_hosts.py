@@ -86,6 +86,7 @@ def check_scenario(summary: dict, tmp: Path) -> None:
     assert summary["master"]["rtt_lifetime_ms"]["n"] > 5000
 
 
+@pytest.mark.long
 def test_demo_scenario_peer_to_peer_across_hosts(tmp_path):
     with Lab(subnet=82) as lab:
         machine = lab.address["machine"]
@@ -99,6 +100,7 @@ def test_demo_scenario_peer_to_peer_across_hosts(tmp_path):
         assert "granted to master" in log(tmp_path, "slave")
 
 
+@pytest.mark.long
 def test_demo_scenario_through_two_routers_in_client_mode_with_mtls(tmp_path):
     """A router per site, linked; master and slave are clients of their site's router; mTLS and the
     access-control policy on every router."""
@@ -177,6 +179,7 @@ def test_mtls_and_access_control_keep_other_peers_from_moving_the_machine(tmp_pa
         finish(master)
 
 
+@pytest.mark.long
 def test_second_master_is_refused_until_the_first_releases_or_dies(tmp_path):
     with Lab(subnet=85, segments={"site": ("operator", "machine", "rogue")}) as lab:
         machine = lab.address["machine"]

@@ -165,12 +165,12 @@ def _labels():
 
 
 # With the improved run's figures in the fit, the conventional tyre is felt late in force: the
-# velocity term K_p·(Y_m − Ẏ_s) that made it felt at 3.8 kN would spoil the early gains (README).
+# velocity term K_p·(Y_m − Ẏ_s) that made it felt at 3.8 kN would spoil the early gains (docs/paper.md).
 _MISSES = {"tyre, when felt: f_s' - f_s*": "3.35 kN against 2.4", "tyre, when felt: f_s'": "5.07 kN against 3.8"}
 
 
 @pytest.mark.parametrize("label", [pytest.param(label, marks=pytest.mark.xfail(
-    strict=True, reason=f"the identified machine gives {_MISSES[label]} (README)")) if label in _MISSES else label
+    strict=True, reason=f"the identified machine gives {_MISSES[label]} (docs/paper.md)")) if label in _MISSES else label
     for label in _labels()])
 def test_the_default_machine_meets_the_papers_forces_and_closings(paper_runs, label):
     """paper-targets.toml against the shipped defaults: the conventional run's figures within 25 %

@@ -2,7 +2,7 @@
 and once more with the masters on control mediated, one trial per kind.
 
 Real processes on namespace hosts (needs root); the figures are printed. The 20-trial run that
-the README quotes is the same command with --trials 20.
+docs/faults.md quotes is the same command with --trials 20.
 """
 
 import json
@@ -18,6 +18,7 @@ ok, why = can_create_namespaces()
 pytestmark = [pytest.mark.netns, pytest.mark.skipif(not ok, reason=f"needs network namespaces: {why}")]
 
 
+@pytest.mark.long
 @pytest.mark.parametrize("control,trials", [("improved", 3), ("mediated", 1)])
 def test_fault_campaign(tmp_path, capsys, control, trials):
     proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "faults", "--trials", str(trials), "--control",

@@ -132,6 +132,7 @@ def test_fuzz_plant_loader(data):
     plant_file(data)
 
 
+@pytest.mark.long
 @pytest.mark.skipif(importlib.util.find_spec("atheris") is None, reason="atheris does not install here")
 @pytest.mark.parametrize("target", ["message", "can_frame", "law_config"])
 def test_atheris_finds_nothing(target, tmp_path):

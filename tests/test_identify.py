@@ -109,12 +109,13 @@ def test_a_recording_without_the_needed_channels_is_refused(tmp_path):
         load_recording(tmp_path / "junk.mcap")
 
 
+@pytest.mark.long
 def test_the_shipped_paper_plant_is_the_fit_of_its_targets():
     """The shipped machine and operator are a least-squares optimum of paper-targets.toml: a descent
     started there stays within each parameter's σ and finds no better cost. (The whole
     identification from the prior, `teleforce identify --targets ...`, takes about six minutes
-    here and gives the shipped plant: README.) Every figure lands within its tolerance but the
-    conventional tyre's force when felt, which the fit misses (README)."""
+    here and gives the shipped plant: docs/paper.md.) Every figure lands within its tolerance but the
+    conventional tyre's force when felt, which the fit misses (docs/paper.md)."""
     from common.law_config import ControlLawConfig
     from teleforce.identify.fit import fit
     from teleforce.identify.params import resolve
@@ -133,6 +134,28 @@ def test_the_shipped_paper_plant_is_the_fit_of_its_targets():
     assert outside == ["tyre, when felt: f_s' - f_s*", "tyre, when felt: f_s'"], outside
 
 
+def test_a_short_recording_gives_back_the_gloves_valve_and_friction(tmp_path):
+    """The round trip below at the quick tier's size: 20 s of a demo (free motion and the first
+    grasp) on a machine with friction ×1.3 and valve flow gain ×0.8, two parameters freed."""
+    truth = {"glove.friction": 1.3, "glove.valve_k": 0.8}
+    model = Model(default_plant(), ScenarioConfig())
+    plant_path = tmp_path / "machine.toml"
+    write_plant(plant_path, apply(model, [resolve(model, n) for n in truth], list(truth.values())).plant)
+    demo = _cli("demo", "--out", str(tmp_path / "demo"), "--control", "conventional", "--plant", str(plant_path),
+                "--quiet", "--duration", "20", "--port", "7494", "--can-port", "43194", "--http-port", "8094",
+                timeout=120)
+    assert demo.returncode == 0, demo.stderr[-2000:]
+    out = _cli("identify", "--from", str(tmp_path / "demo" / "run.mcap"), "--free", ",".join(truth),
+               "--out", str(tmp_path / "id"))
+    assert out.returncode == 0, out.stderr[-2000:]
+    report = json.loads((tmp_path / "id" / "report.json").read_text())
+    determined = {p["name"]: p["factor"] for p in report["parameters"] if p["determined"]}
+    assert set(determined) == set(truth), report["parameters"]
+    for name, factor in determined.items():
+        assert factor == pytest.approx(truth[name], rel=0.10), (name, factor)
+
+
+@pytest.mark.long
 def test_round_trip_identifies_a_recorded_machine(tmp_path):
     """A demo on a machine with known parameter errors, recorded; identified from the recording alone."""
     truth = {"glove.friction": 1.3, "foam.e_pa": 2.0, "glove.valve_k": 0.8}

@@ -64,7 +64,7 @@ def work_demo(tmp_path_factory):
 def test_every_contact_is_felt_live(work_demo):
     """The live run's contacts, as the offline run's. Free motion is reported, not bounded here:
     live, the velocity estimate carries the host's scheduling jitter (stroke frames stamped on
-    arrival), which the offline calibration does not see (README, the whole machine)."""
+    arrival), which the offline calibration does not see (docs/machine.md)."""
     summary, out, stdout, _ = work_demo
     work = summary["work"]
     assert work["axes_enabled"] == list(AXES)

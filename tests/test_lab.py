@@ -37,6 +37,7 @@ def start_master(lab, tmp, name):
     return master
 
 
+@pytest.mark.long
 @pytest.mark.parametrize("delay_ms", [0, 50, 150])
 def test_measured_rtt_follows_the_injected_delay(lab, delay_ms):
     lab, tmp = lab
@@ -87,6 +88,7 @@ def test_blackout_trips_the_failsafe_and_the_machine_stays_stopped(lab):
     finish(master)
 
 
+@pytest.mark.long
 def test_live_sweep_runs_the_real_processes_through_the_relay(tmp_path):
     import csv
     import subprocess
@@ -104,6 +106,7 @@ def test_live_sweep_runs_the_real_processes_through_the_relay(tmp_path):
     assert (out / "improved-60ms-0" / "timeline.csv").exists()  # what the master recorded live
 
 
+@pytest.mark.long
 def test_three_hosts_through_a_zenoh_router_in_client_mode(tmp_path):
     """Master and slave in client mode, each on its own host, reaching each other only via the router."""
     import subprocess

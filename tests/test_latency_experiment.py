@@ -104,9 +104,10 @@ def test_improved_feels_the_foam_earlier_at_every_delay_and_later_with_more_dela
     assert all(not math.isnan(v) for v in comp.values())
 
 
+@pytest.mark.long
 @pytest.mark.xfail(strict=True, reason=(
-    "at 200 ms the first-contact feel comes at 26 % of the conventional compression (2.7 against 10.3 cm), "
-    "not under 25 % (README); it held on the first wave's textbook machine only"))
+    "at 200 ms the first-contact feel comes at 29 % of the conventional compression (3.0 against 10.3 cm), "
+    "not under 25 % (docs/latency.md); it held on the first wave's textbook machine only"))
 def test_felt_at_first_contact_the_foam_is_felt_under_a_quarter_of_conventional_at_every_delay(contact_sweep):
     comp = _compression(contact_sweep[1])
     for d in (0.0, 100.0, 200.0):
@@ -126,6 +127,7 @@ def _mean(rows, control, delay, key):
     return float(np.mean([float(r[key]) for r in rows if r["control"] == control and float(r["delay_ms"]) == delay]))
 
 
+@pytest.mark.long
 def test_mediated_control_feels_the_foam_as_early_at_600_ms_as_improved_at_none(delay_sweep):
     """The foam felt within 0.5 cm of improved's 0 ms compression at every delay, every squeeze of
     the stepwise grasp felt, the oscillation at most 1.5x its 0 ms value, no fail-safe trip."""
@@ -141,9 +143,10 @@ def test_mediated_control_feels_the_foam_as_early_at_600_ms_as_improved_at_none(
     assert all(r["failsafe_trips"] == "0" and r["completed"] == "True" for r in rows)
 
 
+@pytest.mark.long
 @pytest.mark.xfail(strict=True, reason=(
     "the foam's k_tm is now about 22, and varies by trial as much as by delay: 20 and 24 without delay, "
-    "18 and 21 at 300 ms, 25 and 22 at 600 ms (README); within one of it is below a trial's noise"))
+    "18 and 21 at 300 ms, 25 and 22 at 600 ms (docs/latency.md); within one of it is below a trial's noise"))
 def test_mediated_control_keeps_the_foam_k_tm_within_one_of_its_value_without_delay(delay_sweep):
     """Fig. 5 counts the closing from the slave's d* (``State.contact_d_m``): from the master's own
     last state with T = 0, a centimetre early over the jittered link, k_tm was 7 and 12 in trials
@@ -152,6 +155,7 @@ def test_mediated_control_keeps_the_foam_k_tm_within_one_of_its_value_without_de
         assert abs(_mean(delay_sweep, "mediated", d, "foam_k_tm") - _mean(delay_sweep, "mediated", 0.0, "foam_k_tm")) <= 1.0
 
 
+@pytest.mark.long
 def test_mediated_control_keeps_the_foam_k_tm_where_improved_loses_it(delay_sweep):
     """The same mechanism at the scale of today's k_tm (about 22): under mediated control the
     foam's gain stays within a fifth of its value without delay at 300 and 600 ms; improved

@@ -84,6 +84,7 @@ def test_round_trips_read_back_from_states_and_reactions_make_each_windows_p99()
     assert w[0]["round_trips_left_out"] == 459 and w[0]["round_trips"] == len(rt.rtt_ms) - 459
 
 
+@pytest.mark.long
 def test_a_three_minute_soak_under_faults_meets_every_bound_and_outlives_its_recorder(tmp_path):
     """CI's soak: three minutes with a fault every 20 s on average, the recording split every 5 MB,
     and the recorder killed at 160 s (as the OOM killer would): every bound holds on what it

@@ -54,6 +54,7 @@ def test_sessions_use_small_batches():
 
 @pytest.mark.skipif(not (shutil.which("chrt") and shutil.which("taskset") and may_realtime(30)),
                     reason="needs SCHED_FIFO (root or RLIMIT_RTPRIO)")
+@pytest.mark.long
 @pytest.mark.parametrize("queue", [2, 16])
 def test_a_publisher_whose_sender_is_held_off_loses_no_sample_with_sixteen_batches(queue):
     endpoint, n = f"tcp/127.0.0.1:{free_tcp_port()}", 1200  # 6 s

@@ -109,13 +109,16 @@ class Bus:
         self._offset = 0
 
     def rows(self) -> list[dict]:
+        """Every complete line logged so far (bytes, so the offset counts what the file holds)."""
         if self.path.exists():
-            with self.path.open() as fh:
+            with self.path.open("rb") as fh:
+                if fh.seek(0, 2) < self._offset:  # truncated under us: a new listener's log
+                    self._rows, self._offset = [], 0
                 fh.seek(self._offset)
                 chunk = fh.read()
-            complete = chunk[: chunk.rfind("\n") + 1]
+            complete = chunk[: chunk.rfind(b"\n") + 1]
             self._offset += len(complete)
-            self._rows += [json.loads(line) for line in complete.splitlines()]
+            self._rows += [json.loads(line) for line in complete.decode().splitlines() if line.strip()]
         return self._rows
 
     def cmds(self, since: float) -> list[list[float]]:
@@ -149,6 +152,7 @@ class Rig:
         self.addr = lab.address
         self.procs: dict[str, subprocess.Popen] = {}
         self.notes: list[str] = []
+        (out / "can.jsonl").unlink(missing_ok=True)  # a rerun into the same directory: not its frames
         self.bus = Bus(out / "can.jsonl")
         if fault.path == "router":
             self.procs["router"] = lab.start_router("router", ["--listen", f"tcp/{self.addr['router']}:{SLAVE_PORT}"],

@@ -79,8 +79,9 @@ def read_junit(path: Path) -> dict[str, TestOutcome]:
 
 def run_tests(junit: Path, log: Path) -> dict[str, TestOutcome]:
     with log.open("w") as fh:
+        # --long: the table names tests of both tiers (CONTRIBUTING.md); a deselected one would be "missing".
         subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-o", "junit_family=xunit1",
-                        f"--junitxml={junit}",
+                        "--long", f"--junitxml={junit}",
                         *test_ids()], stdout=fh, stderr=subprocess.STDOUT)
     return read_junit(junit) if junit.exists() else {t: TestOutcome("missing", {}) for t in test_ids()}
 
