@@ -4,18 +4,31 @@ One model serves both the simulated latency experiments (messages delivered in s
 and the live relay (packets forwarded in real time), so both inject exactly the same network.
 ``decide`` is a pure function of the schedule, the time, the packet size and a seeded RNG.
 
-Jitter is an extra delay drawn from a Gaussian of standard deviation ``jitter_ms``, clipped below
-at −2σ, and the total delay is never negative (a stated, bounded distribution); loss is
-independent per packet (Bernoulli); a blackout drops everything for its
-duration; the bandwidth cap queues packets behind each other at ``bandwidth_kbps``.
+Jitter is an extra delay of standard deviation ``jitter_ms``, from one of two distributions
+(``jitter_shape``): ``gaussian``, clipped below at −2σ (so some messages come early), or
+``gamma``, a gamma distribution of shape 2 shifted to start at 0: a queue adds delay and never
+takes it away, most messages wait a little and a few much longer (mean √2·σ, skewness √2).
+The total delay is never negative. Loss is independent per packet (Bernoulli) or, with
+``loss_burst_packets`` above 1, comes in bursts (the Gilbert model: a good state that loses
+nothing and a bad one that loses everything, whose mean stay is ``loss_burst_packets`` and whose
+share of packets is ``loss``). A blackout drops everything for its duration; the bandwidth cap
+queues packets behind each other at ``bandwidth_kbps``.
+
+``Channel`` delivers datagrams: each one on its own, so a late one may be overtaken.
+``StreamChannel`` delivers a byte stream as TCP or QUIC does: in order (a late segment holds back
+those behind it: head-of-line blocking), a lost segment resent after a retransmission timeout,
+a blackout holding the stream until it ends.
+
 A schedule file (TOML) lists stages ``[[stage]]`` with ``at_s`` and any of the fields below; each
 stage holds from its time until the next.
 """
 
 from __future__ import annotations
 
+import math
 import random
 from dataclasses import dataclass, field, replace
+from typing import Literal
 
 from common.config import ConfigError, finite, from_mapping, load_toml, require
 
@@ -27,12 +40,17 @@ class Impairment:
     loss: float = 0.0  # probability a packet is dropped, 0..1
     blackout_s: float = 0.0  # at the start of this stage, drop everything this long
     bandwidth_kbps: float = 0.0  # 0: unlimited
+    jitter_shape: Literal["gaussian", "gamma"] = "gaussian"  # the extra delay's distribution (module docstring)
+    loss_burst_packets: float = 1.0  # mean length of a loss burst; 1: independent losses
 
     def __post_init__(self) -> None:
-        for name in ("delay_ms", "jitter_ms", "loss", "blackout_s", "bandwidth_kbps"):
+        for name in ("delay_ms", "jitter_ms", "loss", "blackout_s", "bandwidth_kbps", "loss_burst_packets"):
             finite(getattr(self, name), name)
             require(getattr(self, name) >= 0.0, f"{name} must be >= 0")
         require(self.loss <= 1.0, "loss is a probability in [0, 1]")
+        require(self.jitter_shape in ("gaussian", "gamma"), "jitter_shape is gaussian or gamma")
+        require(self.loss_burst_packets >= 1.0, "loss_burst_packets is a mean burst length, >= 1")
+        require(self.loss_burst_packets == 1.0 or self.loss < 1.0, "bursts of loss need loss < 1")
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,6 +103,7 @@ class Channel:
         self.schedule = schedule
         self._rng = random.Random(seed)
         self._link_free_s = 0.0  # bandwidth cap: when the link finishes the previous packet
+        self._bad = False  # bursty loss: the Gilbert model's state
         self.sent = self.dropped = 0
 
     def decide(self, now_s: float, size_bytes: int) -> float | None:
@@ -94,17 +113,55 @@ class Channel:
         if imp.blackout_s > 0.0 and now_s < stage.at_s + imp.blackout_s:
             self.dropped += 1
             return None
-        if imp.loss > 0.0 and self._rng.random() < imp.loss:
+        if imp.loss > 0.0 and self._lost(imp):
             self.dropped += 1
             return None
         start = now_s
         if imp.bandwidth_kbps > 0.0:
             start = max(now_s, self._link_free_s)
             self._link_free_s = start + size_bytes * 8.0 / (imp.bandwidth_kbps * 1e3)
-        extra = 0.0
-        if imp.jitter_ms > 0.0:
-            extra = max(-2.0 * imp.jitter_ms, self._rng.gauss(0.0, imp.jitter_ms))
-        return start + max(0.0, imp.delay_ms + extra) * 1e-3
+        return start + max(0.0, imp.delay_ms + self._jitter_ms(imp)) * 1e-3
+
+    def _lost(self, imp: Impairment) -> bool:
+        if imp.loss_burst_packets <= 1.0:
+            return self._rng.random() < imp.loss
+        # Gilbert: leave the bad state with 1/burst per packet; enter it so that it holds `loss`
+        # of the packets in the long run, p_enter = loss·p_leave / (1 − loss).
+        leave = 1.0 / imp.loss_burst_packets
+        enter = min(1.0, imp.loss * leave / (1.0 - imp.loss))
+        self._bad = self._rng.random() >= leave if self._bad else self._rng.random() < enter
+        return self._bad
+
+    def _jitter_ms(self, imp: Impairment) -> float:
+        if imp.jitter_ms <= 0.0:
+            return 0.0
+        if imp.jitter_shape == "gamma":  # shape 2, scale σ/√2: standard deviation σ, never early
+            return self._rng.gammavariate(2.0, imp.jitter_ms / math.sqrt(2.0))
+        return max(-2.0 * imp.jitter_ms, self._rng.gauss(0.0, imp.jitter_ms))
+
+
+class StreamChannel:
+    """One direction of a TCP or QUIC link: in-order arrival times through a ``Channel``'s
+    impairment (times in the schedule's own clock)."""
+
+    RTO_S = 0.2  # the minimum retransmission timeout on Linux: what a lost segment costs
+
+    def __init__(self, channel: Channel) -> None:
+        self.channel = channel
+        self._last_s = 0.0
+        self.retransmitted = 0
+
+    def arrival(self, now_s: float, size_bytes: int) -> float:
+        stage, imp = self.channel.schedule.at(now_s)
+        when = self.channel.decide(now_s, size_bytes)
+        if when is None:  # a stream loses nothing: a blackout holds it, a dropped segment is resent
+            if imp.blackout_s > 0.0 and now_s < stage.at_s + imp.blackout_s:
+                when = stage.at_s + imp.blackout_s + imp.delay_ms * 1e-3
+            else:
+                when = now_s + self.RTO_S + imp.delay_ms * 1e-3
+                self.retransmitted += 1
+        self._last_s = max(self._last_s, when)  # head-of-line: nothing overtakes
+        return self._last_s
 
 
 def with_delay(schedule: Schedule, delay_ms: float) -> Schedule:

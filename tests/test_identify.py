@@ -134,23 +134,29 @@ def test_the_shipped_paper_plant_is_the_fit_of_its_targets():
     assert outside == ["tyre, when felt: f_s' - f_s*", "tyre, when felt: f_s'"], outside
 
 
-def test_a_short_recording_gives_back_the_gloves_valve_and_friction(tmp_path):
-    """The round trip below at the quick tier's size: 20 s of a demo (free motion and the first
-    grasp) on a machine with friction ×1.3 and valve flow gain ×0.8, two parameters freed."""
-    truth = {"glove.friction": 1.3, "glove.valve_k": 0.8}
+def _identified_from_a_demo(tmp_path, truth: dict, port: int, *demo_args) -> dict:
+    """A demo recorded on the default machine with ``truth``'s factors applied, identified from the
+    recording alone with ``truth``'s parameters freed: name -> factor of those it determined."""
     model = Model(default_plant(), ScenarioConfig())
     plant_path = tmp_path / "machine.toml"
     write_plant(plant_path, apply(model, [resolve(model, n) for n in truth], list(truth.values())).plant)
     demo = _cli("demo", "--out", str(tmp_path / "demo"), "--control", "conventional", "--plant", str(plant_path),
-                "--quiet", "--duration", "20", "--port", "7494", "--can-port", "43194", "--http-port", "8094",
-                timeout=120)
+                "--quiet", "--port", str(port), "--can-port", str(43000 + port % 1000), "--http-port",
+                str(8000 + port % 1000), *demo_args, timeout=300)
     assert demo.returncode == 0, demo.stderr[-2000:]
     out = _cli("identify", "--from", str(tmp_path / "demo" / "run.mcap"), "--free", ",".join(truth),
                "--out", str(tmp_path / "id"))
     assert out.returncode == 0, out.stderr[-2000:]
     report = json.loads((tmp_path / "id" / "report.json").read_text())
-    determined = {p["name"]: p["factor"] for p in report["parameters"] if p["determined"]}
-    assert set(determined) == set(truth), report["parameters"]
+    return {p["name"]: p["factor"] for p in report["parameters"] if p["determined"]}
+
+
+def test_a_short_recording_gives_back_the_gloves_valve_and_friction(tmp_path):
+    """The round trip below at the quick tier's size: 20 s of a demo (free motion and the first
+    grasp) on a machine with friction ×1.3 and valve flow gain ×0.8, two parameters freed."""
+    truth = {"glove.friction": 1.3, "glove.valve_k": 0.8}
+    determined = _identified_from_a_demo(tmp_path, truth, 7494, "--duration", "20")
+    assert set(determined) == set(truth), determined
     for name, factor in determined.items():
         assert factor == pytest.approx(truth[name], rel=0.10), (name, factor)
 
@@ -159,19 +165,8 @@ def test_a_short_recording_gives_back_the_gloves_valve_and_friction(tmp_path):
 def test_round_trip_identifies_a_recorded_machine(tmp_path):
     """A demo on a machine with known parameter errors, recorded; identified from the recording alone."""
     truth = {"glove.friction": 1.3, "foam.e_pa": 2.0, "glove.valve_k": 0.8}
-    model = Model(default_plant(), ScenarioConfig())
-    free = [resolve(model, name) for name in truth]
-    plant_path = tmp_path / "machine.toml"
-    write_plant(plant_path, apply(model, free, list(truth.values())).plant)
-    demo = _cli("demo", "--out", str(tmp_path / "demo"), "--control", "conventional", "--plant", str(plant_path),
-                "--quiet", "--port", "7493", "--can-port", "43193", "--http-port", "8093", timeout=300)
-    assert demo.returncode == 0, demo.stderr[-2000:]
-    out = _cli("identify", "--from", str(tmp_path / "demo" / "run.mcap"), "--free", ",".join(truth),
-               "--out", str(tmp_path / "id"))
-    assert out.returncode == 0, out.stderr[-2000:]
-    report = json.loads((tmp_path / "id" / "report.json").read_text())
-    determined = {p["name"]: p["factor"] for p in report["parameters"] if p["determined"]}
-    assert {"glove.friction", "glove.valve_k"} <= set(determined), report["parameters"]
+    determined = _identified_from_a_demo(tmp_path, truth, 7493)
+    assert {"glove.friction", "glove.valve_k"} <= set(determined), determined
     for name, factor in determined.items():
         assert factor == pytest.approx(truth[name], rel=0.10), (name, factor)
     assert (tmp_path / "id" / "plant.toml").exists() and (tmp_path / "id" / "fit.png").exists()

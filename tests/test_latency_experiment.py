@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from common.impairment import Channel, Impairment, Schedule, Stage, load_schedule
+from common.impairment import Channel, Impairment, Schedule, Stage, StreamChannel, load_schedule
 from master.arm_model import ArmConfig, ArmModel, PassivityObserver, oscillation_energy
 
 
@@ -25,6 +25,44 @@ def test_channel_delay_jitter_loss_blackout_bandwidth():
     assert ch.decide(10.2, 10) is None and ch.decide(10.6, 10) == pytest.approx(10.6)
     ch = Channel(Schedule.constant(Impairment(bandwidth_kbps=80)))  # 100 bytes take 10 ms
     assert ch.decide(0.0, 100) == pytest.approx(0.0) and ch.decide(0.0, 100) == pytest.approx(0.01)
+
+
+def test_gamma_jitter_is_never_early_and_has_the_asked_spread():
+    ch = Channel(Schedule.constant(Impairment(delay_ms=50, jitter_ms=20, jitter_shape="gamma")), seed=3)
+    extra = np.array([ch.decide(0.0, 100) for _ in range(20000)]) - 0.05
+    assert extra.min() >= 0.0 and abs(extra.std() - 0.020) < 0.001
+    assert abs(extra.mean() - 0.020 * math.sqrt(2.0)) < 0.001  # shape 2: mean √2·σ
+    assert np.median(extra) < extra.mean()  # skewed: most wait a little, a few long
+
+
+def test_bursty_loss_keeps_the_mean_and_comes_in_bursts():
+    ch = Channel(Schedule.constant(Impairment(loss=0.05, loss_burst_packets=4.0)), seed=4)
+    lost = [ch.decide(0.0, 10) is None for _ in range(200000)]
+    bursts, run = [], 0
+    for x in lost + [False]:
+        if x:
+            run += 1
+        elif run:
+            bursts.append(run)
+            run = 0
+    assert abs(np.mean(lost) - 0.05) < 0.005 and abs(np.mean(bursts) - 4.0) < 0.3
+    independent = Channel(Schedule.constant(Impairment(loss=0.05)), seed=4)
+    assert abs(np.mean([independent.decide(0.0, 10) is None for _ in range(50000)]) - 0.05) < 0.005
+
+
+def test_a_stream_keeps_order_resends_what_is_lost_and_holds_through_a_blackout():
+    jittery = StreamChannel(Channel(Schedule.constant(Impairment(delay_ms=50, jitter_ms=20)), seed=5))
+    times = [jittery.arrival(k * 0.005, 100) for k in range(2000)]
+    assert all(b >= a for a, b in zip(times, times[1:]))  # nothing overtakes
+    datagrams = Channel(Schedule.constant(Impairment(delay_ms=50, jitter_ms=20)), seed=5)
+    dtimes = [datagrams.decide(k * 0.005, 100) for k in range(2000)]
+    assert any(b < a for a, b in zip(dtimes, dtimes[1:]))  # where datagrams do
+    lossy = StreamChannel(Channel(Schedule.constant(Impairment(delay_ms=50, loss=1.0)), seed=6))
+    assert lossy.arrival(1.0, 100) == pytest.approx(1.0 + 0.2 + 0.05) and lossy.retransmitted == 1
+    dark = StreamChannel(Channel(Schedule((Stage(0.0, Impairment(delay_ms=10)),
+                                           Stage(10.0, Impairment(delay_ms=10, blackout_s=0.5))))))
+    assert dark.arrival(10.2, 100) == pytest.approx(10.51) and dark.arrival(10.3, 100) == pytest.approx(10.51)
+    assert dark.arrival(10.6, 100) == pytest.approx(10.61)
 
 
 def test_schedule_file(tmp_path):
@@ -164,3 +202,23 @@ def test_mediated_control_keeps_the_foam_k_tm_where_improved_loses_it(delay_swee
     for d in (300.0, 600.0):
         assert abs(_mean(delay_sweep, "mediated", d, "foam_k_tm") - base) <= 0.2 * base, d
         assert _mean(delay_sweep, "improved", d, "foam_k_tm") < 0.5 * _mean(delay_sweep, "improved", 0.0, "foam_k_tm"), d
+
+
+@pytest.mark.parametrize("link", [
+    pytest.param("datagram", marks=pytest.mark.xfail(strict=True, reason=(
+        "236 ms against the link's 300: every arriving state now counts, but the echo is of the newest "
+        "command the slave applied, most often the one that came fastest (issue 27)"))),
+    pytest.param("stream", marks=pytest.mark.xfail(strict=True, reason=(
+        "364 ms against the link's 385 (5.4 %): the echoed command is still the newest to arrive "
+        "(issue 27)")))])
+def test_the_masters_round_trip_reads_the_link_under_jitter(link):
+    """300 ms added, 50 ms σ of jitter each way: the master's RTT p50 within 5 % of the round trip
+    the link gave its messages (head-of-line waits included on a stream). It read 185 ms on a
+    300 ms datagram link when it measured only states newer than the last (the fastest ones)."""
+    from common.law_config import ControlLawConfig
+    from teleforce.experiments.latency_sim import Condition, LinkModel, run_condition
+
+    cond = Condition("improved", 300.0, jitter_ms=50.0, rtt_budget_ms=5000.0, model=LinkModel(link))
+    r = run_condition(cond, ControlLawConfig())
+    assert abs(r["link_rtt_p50_ms"] - 300.0) <= (0.05 if link == "datagram" else 0.5) * 300.0, r["link_rtt_p50_ms"]
+    assert abs(r["rtt_p50_ms"] - r["link_rtt_p50_ms"]) <= 0.05 * r["link_rtt_p50_ms"], r

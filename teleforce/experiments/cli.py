@@ -66,16 +66,21 @@ def cmd_experiment_latency(args: argparse.Namespace) -> int:
     if args.live:
         from teleforce.experiments.latency_live import run_live_sweep
 
+        if args.link == "datagram" or args.jitter_shape != "gaussian" or args.loss_burst != 1.0:
+            raise ConfigError("--live runs TCP through the relay with Gaussian jitter and independent losses: "
+                              "--link datagram, --jitter-shape and --loss-burst are for --simulated")
         results = run_live_sweep(args.out, args.delays, args.control, args.trials, args.jitter_ms, args.loss,
                                  law_config(args.config), config=args.config, duration_s=args.live_duration_s,
                                  rtt_budget_ms=args.rtt_budget_ms)
         print(f"wrote {args.out}/results.csv, report.md and plots ({len(results)} live runs)")
         return 0
     from teleforce.experiments.latency import run_sweep
+    from teleforce.experiments.latency_sim import LinkModel
 
+    model = LinkModel(args.link or "datagram", args.jitter_shape, args.loss_burst)
     results = run_sweep(args.out, args.delays, args.control, args.trials, args.jitter_ms, args.loss,
                         law_config(args.config), rtt_budget_ms=args.rtt_budget_ms, plant=plant_of(args),
-                        scenario=scenario_config(args))
+                        scenario=scenario_config(args), model=model)
     print(f"wrote {args.out}/results.csv, report.md and plots ({len(results)} runs)")
     return 0
 
@@ -235,6 +240,17 @@ def add_parsers(sub) -> None:
                      help="added round-trip delays in ms (default 0,50,...,300)")
     lat.add_argument("--jitter-ms", type=float, default=0.0, help="jitter, σ per direction, ms (default 0)")
     lat.add_argument("--loss", type=float, default=0.0, help="message loss per direction, %% (default 0)")
+    lat.add_argument("--link", choices=("datagram", "stream"),
+                     help="--simulated: how the link carries messages: datagram (default; each on its own, "
+                          "jitter may reorder them) or stream (TCP or QUIC, as Zenoh's links are: in order, a "
+                          "lost message resent after a 200 ms retransmission timeout, head-of-line blocking). "
+                          "--live is TCP through the relay: stream")
+    lat.add_argument("--jitter-shape", choices=("gaussian", "gamma"), default="gaussian",
+                     help="--simulated: the extra delay's distribution: gaussian (default; clipped at -2 sigma, "
+                          "some messages early) or gamma (shape 2, never early: a queue's delay)")
+    lat.add_argument("--loss-burst", type=float, default=1.0, metavar="N",
+                     help="--simulated: mean length of a loss burst in messages (Gilbert model; default 1: "
+                          "independent losses)")
     lat.add_argument("--control", type=lambda t: [c for c in t.split(",") if c], default=["conventional", "improved"],
                      metavar="LIST", help=f"controls, comma-separated, of {', '.join(CONTROLS)} ({CONTROL_HELP}; "
                                           "default conventional,improved)")

@@ -16,9 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from common.law_config import ControlLawConfig
-from teleforce.experiments.latency_sim import Condition, run_condition
+from teleforce.experiments.latency_sim import Condition, LinkModel, run_condition
 
-RESULT_COLUMNS = ("delay_ms", "jitter_ms", "loss_pct", "control", "trial", "rtt_p50_ms", "rtt_p99_ms",
+RESULT_COLUMNS = ("delay_ms", "jitter_ms", "loss_pct", "link", "control", "trial", "rtt_p50_ms", "rtt_p99_ms",
+                  "link_rtt_p50_ms",
                   "foam_compression_felt_m", "foam_felt_t_s", "foam_k_tm", "foam_peak_compression_m", "peak_torque",
                   "stepwise_steps", "stepwise_felt", "stepwise_rises", "oscillation_energy",
                   "passivity_min_j", "failsafe_trips", "guard_holds", "tdpa_dissipated_j", "host_freezes", "completed",
@@ -38,10 +39,11 @@ def progress(done: int, total: int, label: str, started: float) -> None:
 
 def run_sweep(out: Path, delays_ms: list[float], controls: list[str], trials: int = 1, jitter_ms: float = 0.0,
               loss_pct: float = 0.0, law: ControlLawConfig | None = None, rtt_budget_ms: float = 250.0,
-              show_progress: bool = True, plant=None, scenario=None) -> list[dict]:
+              show_progress: bool = True, plant=None, scenario=None, model: LinkModel | None = None) -> list[dict]:
     law = law or ControlLawConfig()
+    model = model or LinkModel()
     out.mkdir(parents=True, exist_ok=True)
-    conditions = [Condition(control, d, jitter_ms, loss_pct / 100.0, trial, rtt_budget_ms)
+    conditions = [Condition(control, d, jitter_ms, loss_pct / 100.0, trial, rtt_budget_ms, model)
                   for d in delays_ms for control in controls for trial in range(trials)]
     trace_delays = _trace_delays(delays_ms)
     results, traces = [], {}
@@ -58,7 +60,8 @@ def run_sweep(out: Path, delays_ms: list[float], controls: list[str], trials: in
         progress(len(conditions), len(conditions), "done", started)
     write_results(out / "results.csv", results)
     plots = _plots(out, results, traces, controls, trace_delays)
-    _report(out, results, plots, controls, jitter_ms, loss_pct, trials, rtt_budget_ms, time.monotonic() - started)
+    _report(out, results, plots, controls, jitter_ms, loss_pct, trials, rtt_budget_ms, time.monotonic() - started,
+            link=model.describe())
     return results
 
 
@@ -159,12 +162,12 @@ def _plots(out: Path, results: list[dict], traces: dict, controls: list[str], tr
 def _report(out: Path, results: list[dict], plots: list[str], controls: list[str], jitter_ms: float,
             loss_pct: float, trials: int, rtt_budget_ms: float, wall_s: float,
             mode: str = "simulated time; the paper's scenario with the operator's hand–stick model",
-            notes: tuple[str, ...] = ()) -> None:
+            notes: tuple[str, ...] = (), link: str = "TCP through the relay (in order; jitter Gaussian, clipped at −2σ)") -> None:
     delays = sorted({r["delay_ms"] for r in results})
     lines = ["# Latency sweep", "",
              f"{mode[0].upper() + mode[1:]}; added round-trip "
-             f"delay split evenly between the two directions; jitter σ {jitter_ms:g} ms per direction "
-             f"(Gaussian, clipped at −2σ); loss {loss_pct:g} % per message; {trials} trial(s) per condition; "
+             f"delay split evenly between the two directions; jitter σ {jitter_ms:g} ms per direction; "
+             f"loss {loss_pct:g} % per message; the link: {link}; {trials} trial(s) per condition; "
              f"the slave's RTT stop budget {rtt_budget_ms:g} ms. Swept in {wall_s:.1f} s of wall time.", "",
              "| delay (ms) | control | RTT p50 (ms) | foam compression when felt (cm) | foam felt | foam k_tm | "
              "foam's deepest compression (cm) | stepwise squeeze: steps felt, rising | "

@@ -80,7 +80,8 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
     dt = float(np.mean(np.diff([float(r["t_s"]) for r in grasping]))) if len(grasping) > 1 else 0.005
     peaks = stepwise_peaks(((float(r["t_s"]), float(r["T_r"])) for r in rows
                            if r["gesture"] == STEPWISE_LABEL), STEP_PERIOD_S)[:STEPS]
-    return {"delay_ms": delay_ms, "jitter_ms": jitter_ms, "loss_pct": loss_pct, "control": control, "trial": 0,
+    return {"delay_ms": delay_ms, "jitter_ms": jitter_ms, "loss_pct": loss_pct, "link": "stream", "control": control,
+            "trial": 0,
             "rtt_p50_ms": rtt.get("p50", float("nan")), "rtt_p99_ms": rtt.get("p99", float("nan")),
             # the closing the machine's stroke showed when the master felt the foam: the width (the lab's
             # simulated machine runs the default plant) less d

@@ -25,7 +25,8 @@ import numpy as np
 
 from common.axes import AXES, GLOVE
 from common.glove import normalised_distance
-from common.impairment import Channel, Impairment, Schedule
+from common.config import require
+from common.impairment import Channel, Impairment, Schedule, StreamChannel
 from common.latency import LinkMonitor
 from master.arm_model import ArmConfig, ArmModel, PassivityObserver, oscillation_energy
 from master.controls import CONTROLS
@@ -57,6 +58,28 @@ HAND_APPROACH_M = 0.08
 
 
 @dataclass(frozen=True, slots=True)
+class LinkModel:
+    """How the link carries messages (``common.impairment``): ``datagram``, each message on its
+    own (reordering allowed), or ``stream``, TCP or QUIC (in order, a lost one resent after the
+    retransmission timeout); the jitter's distribution; the mean length of a loss burst."""
+
+    link: str = "datagram"
+    jitter_shape: str = "gaussian"
+    loss_burst_packets: float = 1.0
+
+    def __post_init__(self) -> None:
+        require(self.link in ("datagram", "stream"), f"link {self.link!r}: datagram or stream")
+        require(self.jitter_shape in ("gaussian", "gamma"), f"jitter shape {self.jitter_shape!r}: gaussian or gamma")
+        require(self.loss_burst_packets >= 1.0, "the mean loss burst is at least 1 message")
+
+    def describe(self) -> str:
+        shape = "Gaussian, clipped at −2σ" if self.jitter_shape == "gaussian" else "gamma of shape 2, never early"
+        loss = "independent" if self.loss_burst_packets == 1.0 else f"in bursts of {self.loss_burst_packets:g} on average"
+        link = "datagrams (reordering allowed)" if self.link == "datagram" else "an in-order stream (TCP: lost ones resent)"
+        return f"{link}; jitter {shape}; losses {loss}"
+
+
+@dataclass(frozen=True, slots=True)
 class Condition:
     control: str
     delay_ms: float  # added round-trip time: each direction is delayed by half of it
@@ -64,6 +87,12 @@ class Condition:
     loss: float = 0.0  # 0..1
     trial: int = 0
     rtt_budget_ms: float = 250.0
+    model: LinkModel = LinkModel()
+
+
+def _sender(link: str, channel: Channel):
+    """When a message sent now arrives (None: lost), over datagrams or an in-order stream."""
+    return StreamChannel(channel).arrival if link == "stream" else channel.decide
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,9 +126,10 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     mode, guarded, mediated = CONTROLS[cond.control]
     law = replace(law, mode=mode)
     guard = GraspGuard(GuardConfig(), law) if guarded else None
-    imp = Impairment(delay_ms=cond.delay_ms / 2.0, jitter_ms=cond.jitter_ms, loss=cond.loss)
-    up = Channel(Schedule.constant(imp), seed=2 * seed + 1)
-    down = Channel(Schedule.constant(imp), seed=2 * seed + 2)
+    imp = Impairment(delay_ms=cond.delay_ms / 2.0, jitter_ms=cond.jitter_ms, loss=cond.loss,
+                     jitter_shape=cond.model.jitter_shape, loss_burst_packets=cond.model.loss_burst_packets)
+    up = _sender(cond.model.link, Channel(Schedule.constant(imp), seed=2 * seed + 1))
+    down = _sender(cond.model.link, Channel(Schedule.constant(imp), seed=2 * seed + 2))
     machine = SimulatedMachine(plant, seed=seed)
     objects = machine.cfg.objects()
     glove_cyl = machine.cfg.glove.geometry
@@ -130,6 +160,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     foam_peak_m = 0.0  # the foam's deepest compression in its grasp (C3), felt or not
     stepwise: list[tuple[float, float]] = []  # (t, T_r) in C4
     rtts_ms: list[float] = []  # every round trip the master measured (the report's histograms)
+    link_delays_s: tuple[list[float], list[float]] = ([], [])  # what the link gave each message, up and down
     t = 0.0
     while not op.done and t < MAX_SIM_S:
         step = steps[min(op.index, len(steps) - 1)]
@@ -172,18 +203,21 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         s = _State(seq, t, cmd.seq if cmd else -1, cmd.stamp_s if cmd else 0.0, cmd_rx_s, ydot, f_s, d, running,
                    guard is not None and guard.holding,
                    guard.d_star_m if guard is not None and guard.contact_seq is not None else -1.0)
-        arrival = down.decide(t, 400)
+        arrival = down(t, 400)
         if arrival is not None:
             heapq.heappush(down_q, (arrival, seq, s))
+            link_delays_s[1].append(arrival - t)
         # ---- operator station: the master's cycle ---------------------------------------
         new_state = None
         while down_q and down_q[0][0] <= t:
             arrival, _, st = heapq.heappop(down_q)
+            # Every state that arrives measures the round trip, an overtaken one too: over a
+            # reordering link the newest state is most often the one that came fastest.
+            link.on_state(arrival, st.cmd_stamp_s, st.cmd_rx_s, st.stamp_s, st.cmd_seq >= 0)
+            if st.cmd_seq >= 0:
+                rtts_ms.append(link.last_rtt_ms)
             if state is None or st.seq > state.seq:
                 state, state_rx_s, new_state = st, arrival, st
-                link.on_state(arrival, st.cmd_stamp_s, st.cmd_rx_s, st.stamp_s, st.cmd_seq >= 0)
-                if st.cmd_seq >= 0:
-                    rtts_ms.append(link.last_rtt_ms)
         y_m = cmd_y = arm_model.x_m / arm_model.cfg.y_0m_m
         if mmt is not None:
             if new_state is not None:
@@ -216,9 +250,10 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         passivity.add(arm_model.motor_force_n(torque), arm_model.v_mps, PERIOD_S)
         seq += 1
         c = _Cmd(seq, t, y_m, True, link.last_rtt_ms, state.seq if state is not None else -1)
-        arrival = up.decide(t, 100)
+        arrival = up(t, 100)
         if arrival is not None:
             heapq.heappush(up_q, (arrival, seq, c))
+            link_delays_s[0].append(arrival - t)
         if mmt is not None:
             mmt.on_command(seq, y_m, PERIOD_S)
         if step.gesture.phase.startswith("C"):
@@ -239,9 +274,11 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     foam = grasps["foam"]["felt_at"]
     rtt = link.rtt_lifetime.summary()
     result = {
-        "delay_ms": cond.delay_ms, "jitter_ms": cond.jitter_ms, "loss_pct": cond.loss * 100.0,
+        "delay_ms": cond.delay_ms, "jitter_ms": cond.jitter_ms, "loss_pct": cond.loss * 100.0, "link": cond.model.link,
         "control": cond.control, "trial": cond.trial,
         "rtt_p50_ms": rtt.get("p50", float("nan")), "rtt_p99_ms": rtt.get("p99", float("nan")),
+        # the link's own round trip: the median delay it gave the commands plus the states'
+        "link_rtt_p50_ms": sum(float(np.median(d)) * 1e3 if d else float("nan") for d in link_delays_s),
         "foam_compression_felt_m": foam["object_compression_m"] if foam else float("nan"),
         "foam_felt_t_s": foam["t_s"] if foam else float("nan"),
         "foam_k_tm": grasps["foam"]["k_tm"] if foam else float("nan"),

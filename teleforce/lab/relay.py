@@ -3,9 +3,10 @@ blackouts, bandwidth), for hosts without ``tc netem``.
 
 Put it in the path: the master connects to the relay, the relay connects to the slave. Each
 direction gets its own ``common.impairment.Channel`` (with half the added round trip). A TCP
-stream cannot lose bytes, so on TCP a lost segment costs a retransmission (``RTO_S`` more delay)
-and a blackout stalls the stream until it ends; bytes stay in order (a late chunk holds back the
-ones behind it), exactly what a TCP link does on a lossy network.
+stream cannot lose bytes: ``common.impairment.StreamChannel`` turns a lost segment into a
+retransmission and a blackout into a stalled stream, bytes in order (a late chunk holds back the
+ones behind it), as TCP does on a lossy network; the simulated sweep's ``--link stream`` is the
+same model.
 """
 
 from __future__ import annotations
@@ -14,10 +15,9 @@ import asyncio
 import logging
 import time
 
-from common.impairment import Channel, Schedule
+from common.impairment import Channel, Schedule, StreamChannel
 
 log = logging.getLogger("teleforce.relay")
-RTO_S = 0.2  # TCP's minimum retransmission timeout on Linux
 
 
 class Gate:
@@ -49,12 +49,14 @@ class Gate:
         return 0.0 if self._armed_at < 0 else self._armed_at - self.origin
 
 
-class StreamChannel:
-    """In-order delivery times for a byte stream through an impairment Channel."""
+class GatedStream:
+    """A ``StreamChannel`` on the relay's clock, impaired only while its gate is open."""
 
     def __init__(self, channel: Channel, gate: Gate | None = None) -> None:
         self.channel = channel
         self.gate = gate or Gate()
+        self._stream: StreamChannel | None = None
+        self._since: float | None = None
         self._last_s = 0.0
 
     def arrival(self, now_s: float, size: int) -> float:
@@ -62,19 +64,13 @@ class StreamChannel:
         if since is None:  # not armed yet: a clean link
             self._last_s = max(self._last_s, now_s)
             return self._last_s
-        t = now_s - since  # schedule time
-        stage, imp = self.channel.schedule.at(t)
-        when = self.channel.decide(t, size)
-        if when is None:  # lost: a blackout holds the stream, a dropped segment is resent
-            if imp.blackout_s > 0.0 and t < stage.at_s + imp.blackout_s:
-                when = stage.at_s + imp.blackout_s + imp.delay_ms * 1e-3
-            else:
-                when = t + RTO_S + imp.delay_ms * 1e-3
-        self._last_s = max(self._last_s, when + since)
+        if since != self._since:  # armed (again): the schedule from its start
+            self._stream, self._since = StreamChannel(self.channel), since
+        self._last_s = max(self._last_s, self._stream.arrival(now_s - since, size) + since)
         return self._last_s
 
 
-async def _pump(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, channel: StreamChannel,
+async def _pump(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, channel: GatedStream,
                 t0: float) -> None:
     queue: asyncio.Queue = asyncio.Queue()
 
@@ -121,8 +117,8 @@ async def serve(listen: tuple[str, int], target: tuple[str, int], up: Schedule, 
             client_w.close()
             return
         log.info("connection %d: %s → %s:%d", k, client_w.get_extra_info("peername"), *target)
-        a = StreamChannel(Channel(up, seed=2 * seed + 2 * k), gate)
-        b = StreamChannel(Channel(down, seed=2 * seed + 2 * k + 1), gate)
+        a = GatedStream(Channel(up, seed=2 * seed + 2 * k), gate)
+        b = GatedStream(Channel(down, seed=2 * seed + 2 * k + 1), gate)
         await asyncio.gather(_pump(client_r, server_w, a, t0), _pump(server_r, client_w, b, t0),
                              return_exceptions=True)
 
