@@ -162,7 +162,8 @@ def _plots(out: Path, results: list[dict], traces: dict, controls: list[str], tr
 def _report(out: Path, results: list[dict], plots: list[str], controls: list[str], jitter_ms: float,
             loss_pct: float, trials: int, rtt_budget_ms: float, wall_s: float,
             mode: str = "simulated time; the paper's scenario with the operator's hand–stick model",
-            notes: tuple[str, ...] = (), link: str = "TCP through the relay (in order; jitter Gaussian, clipped at −2σ)") -> None:
+            notes: tuple[str, ...] = (),
+            link: str = "TCP through the relay (in order; jitter Gaussian, clipped at −2σ)") -> None:
     delays = sorted({r["delay_ms"] for r in results})
     lines = ["# Latency sweep", "",
              f"{mode[0].upper() + mode[1:]}; added round-trip "

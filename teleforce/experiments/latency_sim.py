@@ -67,16 +67,15 @@ class LinkModel:
     jitter_shape: str = "gaussian"
     loss_burst_packets: float = 1.0
 
-    def __post_init__(self) -> None:
+    def __post_init__(self) -> None:  # (the jitter and the bursts are checked by the Impairment they make)
         require(self.link in ("datagram", "stream"), f"link {self.link!r}: datagram or stream")
-        require(self.jitter_shape in ("gaussian", "gamma"), f"jitter shape {self.jitter_shape!r}: gaussian or gamma")
-        require(self.loss_burst_packets >= 1.0, "the mean loss burst is at least 1 message")
 
     def describe(self) -> str:
-        shape = "Gaussian, clipped at −2σ" if self.jitter_shape == "gaussian" else "gamma of shape 2, never early"
-        loss = "independent" if self.loss_burst_packets == 1.0 else f"in bursts of {self.loss_burst_packets:g} on average"
-        link = "datagrams (reordering allowed)" if self.link == "datagram" else "an in-order stream (TCP: lost ones resent)"
-        return f"{link}; jitter {shape}; losses {loss}"
+        link = {"datagram": "datagrams (reordering allowed)",
+                "stream": "an in-order stream (TCP: lost ones resent)"}[self.link]
+        shape = {"gaussian": "Gaussian, clipped at −2σ", "gamma": "gamma of shape 2, never early"}[self.jitter_shape]
+        bursts = self.loss_burst_packets
+        return f"{link}; jitter {shape}; losses {'independent' if bursts == 1.0 else f'in bursts of {bursts:g}'}"
 
 
 @dataclass(frozen=True, slots=True)
