@@ -24,7 +24,7 @@ def _shell_commands(text: str) -> list[str]:
         for line in block.replace("\\\n", " ").splitlines():
             line = line.split(" #")[0].strip()
             if line and not line.startswith("#"):
-                out += [part.strip() for part in line.split("&&")]
+                out += [part.strip().removesuffix("&").strip() for part in line.split("&&")]  # `cmd &`: in the background
     return out
 
 
