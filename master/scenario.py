@@ -65,8 +65,9 @@ def paper_scenario(widths_m: dict[str, float] | None = None, cfg: ScenarioConfig
 
     ``approach_m``: how far before each of C1–C3's objects the operator slows to the grasp stick;
     an operator whose hand lags the intention (``master.arm_model``) slows earlier, so the glove
-    still meets the object at the grasp's slow speed. C4 starts ``APPROACH_M`` from the foam,
-    so its squeezes are on it."""
+    still meets the object at the grasp's slow speed. In C4 the operator closes at the grasp stick
+    until the forks touch the foam (as seen on the camera or in the virtual space), so every
+    squeeze is on it: the first one too reaches Fig. 5's d_t and is felt."""
     widths = widths_m or PAPER_OBJECT_WIDTHS_M
     stick = (cfg or ScenarioConfig()).stick(mode)
     steps: list[Step] = [  # free motion about mid stroke, clear of the end stops
@@ -86,6 +87,7 @@ def paper_scenario(widths_m: dict[str, float] | None = None, cfg: ScenarioConfig
         ]
     steps += [
         Step("foam", MoveTo("C4", 0.6, widths["foam"] + APPROACH_M, label="close on the object")),
+        Step("foam", MoveTo("C4", stick, widths["foam"], label="touch the object")),
         Step("foam", StepwiseSqueeze("C4", y_m=stick)),
         Step("foam", MoveTo("D", -0.6, OPEN_D_M, label="release")),
         Step("foam", Hold("D", 0.5)),

@@ -126,13 +126,12 @@ def _step_peaks(rows, control):
 
 
 def test_reaction_rises_in_steps_during_the_stepwise_squeeze(run):
-    """Fig. 10(c), C4: once felt, the reaction rises at every step; conventional control feels
-    nothing for several steps (Fig. 9(c))."""
+    """Fig. 10(c), C4: squeezing on from the foam's surface, the reaction is felt at every step and
+    rises at every step; conventional control feels nothing for several steps (Fig. 9(c))."""
     rows = run[4]
     improved = _step_peaks(rows, "improved")
-    felt = [p for p in improved if p >= 0.17]
-    assert len(felt) >= 4 and improved[-len(felt):] == felt, improved  # felt from some step on, every step after
-    assert all(b > a + 0.01 or b >= 0.999 for a, b in zip(felt, felt[1:])), improved
+    assert len(improved) >= 4 and all(p >= 0.17 for p in improved), improved
+    assert all(b > a + 0.01 or b >= 0.999 for a, b in zip(improved, improved[1:])), improved
     conventional = _step_peaks(rows, "conventional")
     assert sum(t < 0.17 for t in conventional) >= 2, conventional
 

@@ -227,7 +227,7 @@ def test_mediated_control_feels_the_foam_as_early_at_600_ms_as_improved_at_none(
                                                                              "oscillation_energy"), d
     assert _mean(rows, "improved", 600.0, "foam_compression_felt_m") > base + 0.02  # without it, delay crushes the foam
     mediated = [r for r in rows if r["control"] == "mediated"]
-    assert all(r["stepwise_felt"] == r["stepwise_steps"] == "6" for r in mediated)
+    assert all(r["stepwise_felt"] == r["stepwise_steps"] and int(r["stepwise_steps"]) >= 4 for r in mediated)
     assert all(r["failsafe_trips"] == "0" and r["completed"] == "True" for r in rows)
 
 
