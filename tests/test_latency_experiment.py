@@ -322,9 +322,7 @@ def test_mediated_control_rides_out_a_jittery_in_order_link(links, link):
 
 
 @pytest.mark.long
-@pytest.mark.parametrize("link", ["4g", "starlink", pytest.param("jitter", marks=pytest.mark.xfail(strict=True, reason=(
-    "one step in 30 not felt (5 of 6 in trial 1), amid the stalls of an in-order link at 5 % bursty loss; "
-    "with a gentler burst, a step met as the stick is let go peaked a millionth under T_s (issue 27)")))])
+@pytest.mark.parametrize("link", ["4g", "starlink", "jitter"])
 def test_mediated_control_feels_every_step_of_the_stepwise_squeeze_over_a_jittery_link(links, link):
     assert all(r["stepwise_felt"] == r["stepwise_steps"] for r in links[link]), \
         [(r["stepwise_felt"], r["stepwise_steps"]) for r in links[link]]
