@@ -59,14 +59,14 @@ class CanPort:
         self._bits: deque[tuple[float, int]] = deque()
         self.sent = self.received = self.send_errors = 0
 
-    def send(self, frame_id: int, data: bytes) -> bool:
+    def send(self, frame_id: int, data: bytes, extended: bool = False) -> bool:
         try:
-            self._bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), timeout=0.005)
+            self._bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=extended), timeout=0.005)
         except can.CanError:
             self.send_errors += 1
             return False
         self.sent += 1
-        self._account(len(data))
+        self._account(len(data), extended)
         return True
 
     def recv(self, timeout_s: float = 0.0) -> tuple[int, bytes, float] | None:
@@ -76,7 +76,7 @@ class CanPort:
         if msg is None or msg.is_error_frame or msg.is_remote_frame:
             return None
         self.received += 1
-        self._account(msg.dlc)
+        self._account(msg.dlc, msg.is_extended_id)
         return msg.arbitration_id, bytes(msg.data), msg.timestamp
 
     def drain(self) -> list[tuple[int, bytes, float]]:
@@ -86,9 +86,9 @@ class CanPort:
             frames.append(frame)
         return frames
 
-    def _account(self, dlc: int) -> None:
+    def _account(self, dlc: int, extended: bool) -> None:
         now = time.monotonic()
-        self._bits.append((now, frame_bits(dlc)))
+        self._bits.append((now, frame_bits(dlc, extended)))
         while self._bits and self._bits[0][0] < now - self._window_s:
             self._bits.popleft()
 

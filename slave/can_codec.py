@@ -1,22 +1,17 @@
-"""CAN frames of the machine, encoded and decoded through ``teleforce.dbc`` (the single source of truth).
+"""The pieces of CAN framing every machine profile shares (``slave.devices`` puts them together).
 
-Pure: bytes in, typed values out, or ``FrameError`` with a short reason for counting. The valve
-command carries a 4-bit alive counter and a CRC-8 (SAE J1850) over its first seven bytes, so a
-valve driver can tell a fresh, intact command from a stale or corrupted one.
+``FrameLayout`` packs a DBC message's signals in a few integer operations, ``crc8_j1850`` is the
+CRC a profile's command frames may carry (teleforce's own VALVE_CMD: over its first seven bytes,
+so a valve driver can tell an intact command from a corrupted one), ``FrameError`` the short
+reason a frame is refused for counting, ``frame_bits`` a frame's worst-case time on the wire.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import cantools
-
-from common.axes import AXES
-
 DBC_PATH = Path(__file__).with_name("teleforce.dbc")
-DRIVER_STATES = ("active", "neutral_timeout", "neutral_alive", "neutral_crc", "neutral_range")
 
 
 class FrameError(ValueError):
@@ -48,16 +43,11 @@ def crc8_j1850(data: bytes) -> int:
 
 @dataclass(frozen=True, slots=True)
 class ValveCommand:
+    """What a valve driver reads from its command frame: its spools, the alive counter (None: the
+    frame has none)."""
+
     spools: tuple[float, ...]
-    alive: int
-
-
-@dataclass(frozen=True, slots=True)
-class ValveStatus:
-    spools_actual: tuple[float, ...]
-    driver_state: str
-    alive: int
-    rejected_frames: int
+    alive: int | None
 
 
 class FrameLayout:
@@ -95,99 +85,7 @@ class FrameLayout:
         return out
 
 
-class CanCodec:
-    def __init__(self, dbc_path: Path = DBC_PATH) -> None:
-        self.db = cantools.database.load_file(str(dbc_path))
-        self._valve = self.db.get_message_by_name("VALVE_CMD")
-        self._stroke = self.db.get_message_by_name("STROKE")
-        self._p_cap = self.db.get_message_by_name("PRESSURE_CAP")
-        self._p_rod = self.db.get_message_by_name("PRESSURE_ROD")
-        self._status = self.db.get_message_by_name("VALVE_STATUS")
-        self.layouts = {m.name: FrameLayout(m) for m in self.db.messages}
-        self.VALVE_CMD = self._valve.frame_id
-        self.STROKE = self._stroke.frame_id
-        self.PRESSURE_CAP = self._p_cap.frame_id
-        self.PRESSURE_ROD = self._p_rod.frame_id
-        self.VALVE_STATUS = self._status.frame_id
-        self._sensor = {self.STROKE: (self.layouts["STROKE"], "stroke"),
-                        self.PRESSURE_CAP: (self.layouts["PRESSURE_CAP"], "p_cap"),
-                        self.PRESSURE_ROD: (self.layouts["PRESSURE_ROD"], "p_rod")}
-        self._spool_lsb = self._valve.get_signal_by_name("glove_spool").scale
-        # (name, minimum, maximum) per axis of each sensor frame: clipped here, so cantools need
-        # not check the ranges again on every frame (strict=False below)
-        self._bounds = {suffix: [(s.name, s.minimum, s.maximum)
-                                 for s in (msg.get_signal_by_name(f"{a}_{suffix}") for a in AXES)]
-                        for msg, suffix in ((self._stroke, "stroke"), (self._p_cap, "p_cap"), (self._p_rod, "p_rod"))}
-
-    # -- valve command -------------------------------------------------------------------------
-    def encode_valve_cmd(self, spools: tuple[float, ...] | list[float], alive: int) -> bytes:
-        values = {f"{a}_spool": self._spool(u) for a, u in zip(AXES, spools, strict=True)}
-        values.update(alive=alive & 0xF, crc=0)
-        data = bytearray(self.layouts["VALVE_CMD"].encode(values))  # every value in range: _spool clips
-        data[7] = crc8_j1850(bytes(data[:7]))
-        return bytes(data)
-
-    def decode_valve_cmd(self, data: bytes) -> ValveCommand:
-        if len(data) != 8:
-            raise FrameError("bad length", f"{len(data)} bytes")
-        if crc8_j1850(bytes(data[:7])) != data[7]:
-            raise FrameError("bad crc")
-        v = self.layouts["VALVE_CMD"].decode(bytes(data))
-        spools = tuple(float(v[f"{a}_spool"]) for a in AXES)
-        if not all(-1.0 - 1e-9 <= u <= 1.0 + 1e-9 for u in spools):
-            raise FrameError("out of range", repr(spools))
-        return ValveCommand(tuple(max(-1.0, min(1.0, u)) for u in spools), int(v["alive"]))
-
-    def _spool(self, u: float) -> float:
-        if not math.isfinite(u):
-            raise FrameError("out of range", repr(u))
-        u = max(-1.0, min(1.0, u))
-        return round(u / self._spool_lsb) * self._spool_lsb
-
-    # -- sensors -------------------------------------------------------------------------------
-    def encode_sensors(self, stroke_m, p_c_pa, p_r_pa) -> list[tuple[int, bytes]]:
-        """The three sensor frames (stroke, cap and rod pressures) with values clipped to the signals."""
-        return [(self.STROKE, self._encode("STROKE", "stroke", stroke_m)),
-                (self.PRESSURE_CAP, self._encode("PRESSURE_CAP", "p_cap", p_c_pa)),
-                (self.PRESSURE_ROD, self._encode("PRESSURE_ROD", "p_rod", p_r_pa))]
-
-    def _encode(self, frame: str, suffix: str, values) -> bytes:
-        out = {name: min(max(float(value), lo), hi)
-               for (name, lo, hi), value in zip(self._bounds[suffix], values, strict=True)}
-        return self.layouts[frame].encode(out)
-
-    def decode_sensor(self, frame_id: int, data: bytes) -> tuple[str, tuple[float, ...]]:
-        """("stroke" | "p_cap" | "p_rod", one value per axis) for a sensor frame."""
-        entry = self._sensor.get(frame_id)
-        if entry is None:
-            raise FrameError("unknown frame", hex(frame_id))
-        if len(data) != 8:
-            raise FrameError("bad length", f"{len(data)} bytes")
-        layout, suffix = entry
-        v = layout.decode(bytes(data))
-        return suffix, tuple(float(v[f"{a}_{suffix}"]) for a in AXES)
-
-    def is_sensor(self, frame_id: int) -> bool:
-        return frame_id in self._sensor
-
-    # -- valve-driver status -------------------------------------------------------------------
-    def encode_valve_status(self, status: ValveStatus) -> bytes:
-        values = {f"{a}_spool_actual": self._spool(u) for a, u in zip(AXES, status.spools_actual, strict=True)}
-        values.update(driver_state=DRIVER_STATES.index(status.driver_state), alive=status.alive & 0xF,
-                      rejected_frames=min(255, status.rejected_frames))
-        return self.layouts["VALVE_STATUS"].encode(values)
-
-    def decode_valve_status(self, data: bytes) -> ValveStatus:
-        if len(data) != 8:
-            raise FrameError("bad length", f"{len(data)} bytes")
-        v = self.layouts["VALVE_STATUS"].decode(bytes(data))
-        state = int(v["driver_state"])
-        return ValveStatus(tuple(float(v[f"{a}_spool_actual"]) for a in AXES),
-                           DRIVER_STATES[state] if state < len(DRIVER_STATES) else f"unknown_{state}",
-                           int(v["alive"]), int(v["rejected_frames"]))
-
-
-def frame_bits(dlc: int) -> int:
-    """Bits on the wire of a standard-ID data frame, worst-case bit stuffing, with the interframe space."""
-    unstuffed = 34 + 8 * dlc  # SOF, ID, control, data and CRC: the stuffed region
+def frame_bits(dlc: int, extended: bool = False) -> int:
+    """Bits on the wire of a data frame, worst-case bit stuffing, with the interframe space."""
+    unstuffed = (54 if extended else 34) + 8 * dlc  # SOF, ID (+ SRR, IDE, 18 more), control, data, CRC
     return unstuffed + (unstuffed - 1) // 4 + 13  # + stuff bits + CRC delimiter, ACK, EOF, interframe

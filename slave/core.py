@@ -3,16 +3,17 @@
 Each cycle (200 Hz by default): take the commands that arrived, reject malformed ones and any
 whose sequence number is not newer than the last (counted, never applied), and apply the one the
 playout buffer (``slave.playout``) says is due: the newest on a clean link, a burst at the pace it
-was sent on a jittery one, a stop at once; decode the sensor frames; estimate piston velocities;
-compute f_s = a_c·p_c − a_r·p_r and the finger distance d; run a velocity servo per cylinder on
-ẏ_s,ref = Y_m·ẏ_0s; and build the state with the echo of the applied command. Any doubt ends in
-neutral valves, latched until the operator re-enables at centre (``slave.safety``): no valid
-command for the command timeout (``cmd_timeout_s``, which a jittery link may lengthen up to
-``cmd_timeout_max_s``: ``slave.cmd_timeout``), enable released, e-stop, the owning master gone,
-sensor frames older than ``sensor_timeout_s`` or out of range, no VALVE_STATUS from the valve
-drivers for as long, the master's round trip above ``rtt_stop_budget_ms``, the valve drivers
-reporting they went neutral on their own, or the loop itself stalled longer than the drivers'
-timeout. The swing may ramp to neutral over ``swing_ramp_s`` (at most 0.2 s) instead of stopping
+was sent on a jittery one, a stop at once; decode the sensor frames (through the machine
+profile's devices, ``slave.devices``: per-axis readings, whatever the profile); estimate piston
+velocities; compute f_s = a_c·p_c − a_r·p_r and the finger distance d; run a velocity servo per
+cylinder on ẏ_s,ref = Y_m·ẏ_0s; and build the state with the echo of the applied command. Any
+doubt ends in neutral valves, latched until the operator re-enables at centre (``slave.safety``):
+no valid command for the command timeout (``cmd_timeout_s``, which a jittery link may lengthen
+up to ``cmd_timeout_max_s``: ``slave.cmd_timeout``), enable released, e-stop, the owning master
+gone, any axis's stroke or pressure older than ``sensor_timeout_s`` or out of range, no state
+report from any valve driver for as long, the master's round trip above
+``rtt_stop_budget_ms``, the valve drivers reporting they went neutral on their own, or the loop
+itself stalled longer than the drivers' timeout. The swing may ramp to neutral over ``swing_ramp_s`` (at most 0.2 s) instead of stopping
 at once; every other axis stops at once. A command that asks for the grasp guard
 (``Command.guard``) has the glove's closing held at neutral while a contact the master has not
 yet seen is past the guard's allowance (``slave.grasp_guard``), and the state says so
@@ -28,7 +29,8 @@ from common.config import require
 from common.law_config import ControlLawConfig
 from common.latency import SequenceTracker, Window
 from common.messages import Command, DecodeError, EStop, RejectCounter, State
-from slave.can_codec import CanCodec, FrameError
+from slave.can_codec import FrameError
+from slave.devices import ProfileDevices
 from slave.geometry import CylinderGeometry, GloveGeometry, default_cylinders
 from slave.grasp_guard import GraspGuard, GuardConfig, guarded_spool
 from slave.ownership import Notice, Ownership
@@ -83,9 +85,9 @@ class SlaveConfig:
 
 
 class SlaveCore:
-    def __init__(self, cfg: SlaveConfig, codec: CanCodec) -> None:
+    def __init__(self, cfg: SlaveConfig, devices: ProfileDevices) -> None:
         self.cfg = cfg
-        self.codec = codec
+        self.devices = devices  # the machine profile's frames (slave.devices): the core never sees the profile
         self.servos = [VelocityServo(cfg.servo) for _ in AXES]
         self.estimators = [VelocityEstimator(cfg.estimator) for _ in AXES]
         self.rejected = RejectCounter()
@@ -101,11 +103,14 @@ class SlaveCore:
         self.cmd_timeout = CommandTimeout(cfg.cmd_timeout)
         self.playout: PlayoutBuffer[tuple[Command, int]] = PlayoutBuffer(PlayoutConfig(max_depth_s=cfg.playout_max_s))
         self._arrival_ns = 0  # the newest accepted command's arrival (cmd_rx_ns: the applied one's)
-        self._sensors: dict[str, tuple[float, ...]] = {}
-        self._sensor_ns: dict[str, int] = {}
-        self._range_ok: dict[str, bool] = {}
-        self._stroke_stamp_s: float | None = None
-        self._status_ns: int | None = None  # the valve drivers' last VALVE_STATUS
+        n = len(AXES)
+        # Per quantity and axis: its newest value, when it came (None: never) and whether it is in
+        # range. A profile may carry all axes in one frame or each in its own: each is watched.
+        self._sensors: dict[str, list[float]] = {k: [0.0] * n for k in SENSOR_FRAMES}
+        self._sensor_ns: dict[str, list[int | None]] = {k: [None] * n for k in SENSOR_FRAMES}
+        self._range_ok: dict[str, list[bool]] = {k: [True] * n for k in SENSOR_FRAMES}
+        self._stroke_stamp_s: list[float | None] = [None] * n
+        self._status_ns: list[int | None] = [None] * n  # each valve driver's last report of its state
         self.spools = NEUTRAL
         self.latch = SafetyLatch(cfg.neutral_band)
         self.ownership = Ownership(cfg.owner_timeout_s, cfg.takeover_by, cfg.neutral_band)
@@ -194,41 +199,37 @@ class SlaveCore:
 
     def on_frame(self, now_ns: int, frame_id: int, data: bytes, stamp_s: float) -> None:
         """One CAN frame; ``stamp_s`` is its receive stamp (sample timing for the velocity)."""
-        if frame_id == self.codec.VALVE_STATUS:
-            self._status_ns = now_ns
-            self._on_status(data)
-            return
-        if not self.codec.is_sensor(frame_id):
-            return  # our own valve commands
         try:
-            kind, values = self.codec.decode_sensor(frame_id, data)
+            readings = self.devices.decode(frame_id, data)
         except FrameError as exc:
             self.frame_errors.count(DecodeError(exc.reason))
             return
+        for kind, axis, value in readings:
+            if kind == "status":
+                self._status_ns[axis] = now_ns
+                self._on_status(value)
+            elif kind in self._sensors:
+                self._on_sensor(now_ns, kind, axis, value, stamp_s)
+
+    def _on_sensor(self, now_ns: int, kind: str, axis: int, value: float, stamp_s: float) -> None:
         if kind == "stroke":
-            dt = 0.0 if self._stroke_stamp_s is None else stamp_s - self._stroke_stamp_s
+            last = self._stroke_stamp_s[axis]
+            dt = 0.0 if last is None else stamp_s - last
             if dt < 0.0:
                 return  # older than the last one: out of order
-            for est, y in zip(self.estimators, values):
-                est.update(y, dt)
-            self._stroke_stamp_s = stamp_s
-        self._sensors[kind] = values
-        self._sensor_ns[kind] = now_ns
-        if kind == "stroke":
-            self._range_ok["stroke"] = all(-STROKE_MARGIN_M <= y <= c.stroke_m + STROKE_MARGIN_M
-                                           for y, c in zip(values, self.cfg.cylinders))
+            self.estimators[axis].update(value, dt)
+            self._stroke_stamp_s[axis] = stamp_s
+            ok = -STROKE_MARGIN_M <= value <= self.cfg.cylinders[axis].stroke_m + STROKE_MARGIN_M
         else:
-            self._range_ok[kind] = all(0.0 <= p < PRESSURE_LIMIT_PA for p in values)
+            ok = 0.0 <= value < PRESSURE_LIMIT_PA
+        self._sensors[kind][axis] = value
+        self._sensor_ns[kind][axis] = now_ns
+        self._range_ok[kind][axis] = ok
 
-    def _on_status(self, data: bytes) -> None:
-        """The valve drivers went neutral on their own (our frames late, stalled or corrupt): a
-        resumed stream must not reopen the valves without the operator, so stop and latch."""
-        try:
-            status = self.codec.decode_valve_status(data)
-        except Exception:
-            self.frame_errors.count(DecodeError("bad status"))
-            return
-        if status.driver_state != "active" and self.latch.state == RUNNING:
+    def _on_status(self, state: str) -> None:
+        """A valve driver went neutral on its own (our frames late, stalled or corrupt): a resumed
+        stream must not reopen the valves without the operator, so stop and latch."""
+        if state != "active" and self.latch.state == RUNNING:
             self.latch.trigger("valve_driver")
 
     def stalled(self, gap_s: float) -> None:
@@ -249,12 +250,12 @@ class SlaveCore:
                 faults.append("rtt_budget")
         if self.remote_estop:
             faults.append("estop_remote")
-        if any(self._sensor_ns.get(k) is None or now_ns - self._sensor_ns[k] > self.cfg.sensor_timeout_s * 1e9
-               for k in SENSOR_FRAMES):
+        stale_ns = now_ns - self.cfg.sensor_timeout_s * 1e9
+        if any(t is None or t < stale_ns for times in self._sensor_ns.values() for t in times):
             faults.append("sensor_timeout")
-        if not all(self._range_ok.values()):
+        if not all(all(ok) for ok in self._range_ok.values()):
             faults.append("sensor_range")
-        if self._status_ns is None or now_ns - self._status_ns > self.cfg.sensor_timeout_s * 1e9:
+        if any(t is None or t < stale_ns for t in self._status_ns):
             faults.append("valve_driver_silent")  # drivers without power, or their bus link lost
         return tuple(faults)
 
@@ -292,7 +293,7 @@ class SlaveCore:
 
     def _observe_grasp(self, now_ns: int, ydot_mps: float) -> float | None:
         """Feed the grasp guard this cycle's glove data (it carries the next state's seq); d, or None."""
-        if not all(k in self._sensors for k in SENSOR_FRAMES):
+        if any(self._sensor_ns[k][GLOVE] is None for k in SENSOR_FRAMES):
             return None
         glove = self.cfg.cylinders[GLOVE]
         f_s = glove.driving_force_n(self._sensors["p_cap"][GLOVE], self._sensors["p_rod"][GLOVE])
@@ -303,10 +304,7 @@ class SlaveCore:
     def state(self, send_ns: int) -> State:
         """The state to publish, stamped ``send_ns`` (take it just before sending)."""
         ydot = tuple(est.ydot_mps for est in self.estimators)
-        zeros = NEUTRAL
-        stroke = self._sensors.get("stroke", zeros)
-        p_c = self._sensors.get("p_cap", zeros)
-        p_r = self._sensors.get("p_rod", zeros)
+        stroke, p_c, p_r = (self._sensors[k] for k in SENSOR_FRAMES)  # zeros until a sensor is heard
         f_s = tuple(c.driving_force_n(pc, pr) for c, pc, pr in zip(self.cfg.cylinders, p_c, p_r))
         cmd = self.cmd
         self.seq += 1

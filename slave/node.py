@@ -1,7 +1,7 @@
 """``teleforce slave``: the machine-side process. Zenoh on one side, the CAN bus on the other.
 
 A fixed-rate loop (200 Hz): newest command from Zenoh, sensor frames from CAN, ``SlaveCore``'s
-cycle, the valve-command frame (alive counter, CRC) out on CAN, the state out on Zenoh, a latency
+cycle, the valve-command frames out on CAN (as the machine profile says: ``slave.devices``), the state out on Zenoh, a latency
 report twice a second. Valves go neutral on the way out, whatever ends the loop.
 """
 
@@ -18,7 +18,7 @@ from common.messages import Event, LatencyReport
 from common.rate import Rate
 from common.transport import ZenohConfig, open_session
 from slave.can_bus import CanConfig, CanPort
-from slave.can_codec import CanCodec
+from slave.devices import ProfileDevices, devices_for
 from slave.core import NEUTRAL, SlaveConfig, SlaveCore
 
 log = logging.getLogger("teleforce.slave")
@@ -26,9 +26,10 @@ STALL_S = 0.05  # a cycle gap longer than the valve drivers' timeout: the driver
 
 
 def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys: Keys,
-              stop: threading.Event, stats_path: Path | None = None) -> dict:
-    codec = CanCodec()
-    core = SlaveCore(cfg, codec)
+              stop: threading.Event, stats_path: Path | None = None,
+              devices: ProfileDevices | None = None) -> dict:
+    devices = devices or devices_for(None)
+    core = SlaveCore(cfg, devices)
     source = f"slave/{cfg.slave_id}"
     with open_session(zenoh_cfg) as session, CanPort(can_cfg) as port:
         cmd_inbox = session.inbox(keys.cmd)
@@ -39,11 +40,10 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
         session.token(keys.alive("slave", cfg.slave_id))
         gone = session.departures(keys.alive_all("master"))  # masters whose liveliness token went
         rate = Rate(1.0 / cfg.rate_hz)
-        alive = 0
         last_report = time.monotonic()
         last_faults: tuple[str, ...] = core.faults
-        log.info("slave %s: %s, CAN %s %s", cfg.slave_id, zenoh_cfg.listen or zenoh_cfg.connect,
-                 can_cfg.interface, can_cfg.channel)
+        log.info("slave %s: %s, CAN %s %s, machine profile %s", cfg.slave_id, zenoh_cfg.listen or zenoh_cfg.connect,
+                 can_cfg.interface, can_cfg.channel, devices.profile.name)
         def stats(now: float) -> dict:
             return {**core.stats(), "loop": rate.summary(now), "bus_load": round(port.bus_load(), 4)}
 
@@ -63,8 +63,8 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
                 while gone:
                     core.owner_gone(gone.popleft().rsplit("/", 1)[-1])
                 spools, transition = core.step(now_ns, rate.period_s)
-                alive = (alive + 1) & 0xF
-                port.send(codec.VALVE_CMD, codec.encode_valve_cmd(spools, alive))
+                for frame in devices.command_frames(spools, now):
+                    port.send(*frame)
                 state = core.state(time.monotonic_ns())  # stamped as it leaves: the hold is exact
                 state_pub.put(state.encode())
                 if transition is not None or core.faults != last_faults:
@@ -83,8 +83,8 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
                     latency_pub.put(LatencyReport("slave", now_ns, stats(now)).encode())
         finally:
             for _ in range(3):  # neutral on the way out; the valve drivers time out anyway
-                alive = (alive + 1) & 0xF
-                port.send(codec.VALVE_CMD, codec.encode_valve_cmd(NEUTRAL, alive))
+                for frame in devices.command_frames(NEUTRAL):
+                    port.send(*frame)
             final = stats(time.monotonic())
     if stats_path is not None:
         stats_path.write_text(json.dumps(final, indent=2) + "\n")

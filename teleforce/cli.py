@@ -16,7 +16,7 @@ from teleforce.bench.cli import add_parser as add_bench_parser
 from teleforce.configs import COMMAND_TABLES, apply_command_options, merge_file_lists
 from teleforce.experiments.cli import add_parsers as add_experiment_parsers
 from teleforce.experiments.cli import print_work
-from teleforce.flags import add_out_dir, command
+from teleforce.flags import add_out_dir, add_profile_flag, command
 from teleforce.identify.cli import add_parsers as add_identify_parsers
 from teleforce.identify.cli import add_plant_flag
 from teleforce.lab.cli import add_faults_parser, add_relay_parser
@@ -46,7 +46,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         config = AXES_CONFIG
     summary = run_demo(args.out, control=args.control, duration_s=args.duration, port=args.port,
                        can_port=args.can_port, machine=args.machine, config=config, status=not args.quiet,
-                       http_port=args.http_port, plant=args.plant, scenario=args.scenario)
+                       http_port=args.http_port, plant=args.plant, scenario=args.scenario, profile=args.profile)
     rtt = summary["rtt_ms"]
     print(f"wrote {args.out}/summary.json and timeline.csv (logs: {args.out}/*.log)")
     if args.scenario == "work":
@@ -95,6 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="the display's port on 127.0.0.1 (default 8080; another free one if taken)")
     demo.add_argument("--quiet", action="store_true", help="no live status line")
     add_plant_flag(demo)
+    add_profile_flag(demo)
 
     add_certs_parser(sub)
     add_faults_parser(sub)

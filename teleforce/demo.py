@@ -101,11 +101,17 @@ def _free_or_any(port: int) -> int:
 
 def run_demo(out: Path, control: str = "improved", duration_s: float | None = None, port: int = 7447,
              can_port: int = 43113, machine: str = "ex5", config: Path | None = None, status: bool = True,
-             http_port: int = 8080, plant: Path | None = None, scenario: str = "paper") -> dict:
+             http_port: int = 8080, plant: Path | None = None, scenario: str = "paper",
+             profile: str | Path | None = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/127.0.0.1:{port}"
     common = ["--machine", machine, "--log-level", "INFO"]
     can = ["--can-port", str(can_port)]
+    if profile is not None:
+        from slave.devices import devices_for
+
+        devices_for(profile)  # a bad profile stops here, before any process starts
+        can += ["--profile", str(profile)]
     master_cmd = [*role_argv("master"), "--connect", endpoint, *common, "--control", control, "--record", str(out),
                   "--exit-when-done", "--stats", str(out / "master-stats.json"),
                   "--operator", "work" if scenario == "work" else "scripted"]

@@ -14,6 +14,18 @@ def command(sub, name: str, func: Callable[[argparse.Namespace], int], **kwargs)
     return parser
 
 
+def add_profile_flag(parser, group=None) -> None:
+    """``--profile FILE``: the machine profile (``slave.profile``), for every command that runs a
+    slave or a simulated machine."""
+    from slave.profile import profile_names
+
+    (group or parser).add_argument(
+        "--profile", default=None, metavar="FILE",
+        help="machine profile (TOML): which CAN devices the machine carries, which frame and signal each value "
+             "comes from and each command goes to, and the bus; a file, or the name of a shipped one "
+             f"({', '.join(profile_names())}; default teleforce, its own DBC)")
+
+
 def add_out_dir(parser: argparse.ArgumentParser, default: str | None = None) -> None:
     """``--out DIR``: required without ``default``; created when missing."""
     if default is None:

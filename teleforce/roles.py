@@ -20,7 +20,7 @@ from pathlib import Path
 from common.keys import DEFAULT_MACHINE, Keys
 from common.transport import ZenohConfig
 from master.controls import CONTROL_HELP, CONTROLS
-from teleforce.flags import command
+from teleforce.flags import add_profile_flag, command
 from teleforce.identify.cli import add_plant_flag
 
 DEFAULT_SLAVE_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -53,14 +53,22 @@ def add_zenoh_flags(p: argparse.ArgumentParser, listens: bool, host_config: bool
     g.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
 
 
-def add_can_flags(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("CAN (python-can)")
-    g.add_argument("--can-interface", default="udp_multicast", choices=("udp_multicast", "socketcan", "virtual"),
-                   help="python-can interface (default udp_multicast, for simulation on one host)")
+def add_can_flags(p: argparse.ArgumentParser, profile: bool = True) -> None:
+    """The bus flags; ``profile``: and ``--profile``, the machine profile (else teleforce's own)."""
+    g = p.add_argument_group("CAN (python-can) and the machine's devices")
+    if profile:
+        add_profile_flag(p, g)
+    else:
+        p.set_defaults(profile=None)
+    g.add_argument("--can-interface", default=None, choices=("udp_multicast", "socketcan", "virtual"),
+                   help="python-can interface (default: the profile's; udp_multicast, for simulation on one "
+                        "host, in the shipped ones)")
     g.add_argument("--can-channel", default=None,
-                   help="channel: a multicast group for udp_multicast (default 239.74.163.2), can0 for socketcan")
+                   help="channel: a multicast group for udp_multicast (default 239.74.163.2), can0 for socketcan "
+                        "(default: the profile's, else these)")
     g.add_argument("--can-port", type=int, default=43113, help="UDP port of udp_multicast (default 43113)")
-    g.add_argument("--can-bitrate", type=int, default=500_000, help="bit rate (default 500000)")
+    g.add_argument("--can-bitrate", type=int, default=None, help="bit rate (default: the profile's, 500000 in the "
+                                                                  "shipped ones)")
 
 
 def zenoh_config(args: argparse.Namespace, listens: bool) -> ZenohConfig:
@@ -79,11 +87,23 @@ def zenoh_config(args: argparse.Namespace, listens: bool) -> ZenohConfig:
                        tls_dir=str(args.tls_dir or ""), access_control=str(args.access_control or ""))
 
 
-def can_config(args: argparse.Namespace):
+def machine_devices(args: argparse.Namespace):
+    """The devices of the ``--profile`` machine profile (checked against its DBC before anything runs)."""
+    from slave.devices import devices_for
+
+    return devices_for(args.profile)
+
+
+def can_config(args: argparse.Namespace, devices=None):
+    """The bus: the flags where given, else the machine profile's ``[bus]``."""
     from slave.can_bus import CanConfig
 
-    channel = args.can_channel or ("can0" if args.can_interface == "socketcan" else CanConfig().channel)
-    return CanConfig(interface=args.can_interface, channel=channel, port=args.can_port, bitrate=args.can_bitrate)
+    bus = (devices or machine_devices(args)).profile.bus
+    interface = args.can_interface or bus.interface
+    channel = args.can_channel or (bus.channel if interface == bus.interface else "") or (
+        "can0" if interface == "socketcan" else CanConfig().channel)
+    return CanConfig(interface=interface, channel=channel, port=args.can_port,
+                     bitrate=args.can_bitrate or bus.bitrate_bps)
 
 
 def stop_on_signals() -> threading.Event:
@@ -127,8 +147,10 @@ def cmd_sim(args: argparse.Namespace) -> int:
     faults = DeviceFaults()
     signal.signal(signal.SIGUSR1, lambda *_: faults.toggle_sensors())
     signal.signal(signal.SIGUSR2, lambda *_: faults.toggle_drivers())
-    run_sim(can_config(args), zcfg, Keys(args.machine), stop_on_signals(), rate_hz=args.rate_hz,
-            initial_object=args.object or "", seed=args.seed, faults=faults, plant=plant_or_default(args.plant))
+    devices = machine_devices(args)
+    run_sim(can_config(args, devices), zcfg, Keys(args.machine), stop_on_signals(), rate_hz=args.rate_hz,
+            initial_object=args.object or "", seed=args.seed, faults=faults, plant=plant_or_default(args.plant),
+            devices=devices)
     return 0
 
 
@@ -149,8 +171,9 @@ def cmd_slave(args: argparse.Namespace) -> int:
                       law=law_config(args.config),
                       guard=GuardConfig(past_contact_m=args.guard_past_contact_m, creep=args.guard_creep,
                                         release_rate_per_s=args.guard_release_rate))
-    run_slave(cfg, zenoh_config(args, listens=True), can_config(args), Keys(args.machine), stop_on_signals(),
-              stats_path=args.stats)
+    devices = machine_devices(args)
+    run_slave(cfg, zenoh_config(args, listens=True), can_config(args, devices), Keys(args.machine), stop_on_signals(),
+              stats_path=args.stats, devices=devices)
     return 0
 
 

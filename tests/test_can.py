@@ -5,10 +5,22 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from slave.can_bus import CanConfig, CanPort
-from slave.can_codec import CanCodec, FrameError, ValveStatus, crc8_j1850, frame_bits
+from slave.can_codec import FrameError, FrameLayout, crc8_j1850, frame_bits
+from slave.devices import devices_for
 from slave.sim.valve_driver import ValveDriver
 
-CODEC = CanCodec()
+DEVICES = devices_for(None)  # teleforce's own profile
+VALVE_CMD, VALVE_STATUS = 0x100, 0x300
+
+
+def valve_cmd(spools, alive):
+    """A VALVE_CMD frame with the given alive counter (the sender steps its own: set it first)."""
+    DEVICES.commands[VALVE_CMD].counter = (alive - 1) % 16
+    return DEVICES.command_frames(spools)[0].data
+
+
+def driver():
+    return ValveDriver(lambda data: DEVICES.decode_command(VALVE_CMD, data), 4)
 
 
 def test_crc8_j1850_check_value():
@@ -20,8 +32,8 @@ def test_crc8_j1850_check_value():
 def test_frame_layouts_give_cantools_bytes_and_values(data):
     """The codec's direct packing against cantools itself, every frame of the DBC: random values
     inside each signal's range encode to the same bytes, random bytes decode to the same values."""
-    msg = CODEC.db.get_message_by_name(data.draw(st.sampled_from([m.name for m in CODEC.db.messages])))
-    layout = CODEC.layouts[msg.name]
+    msg = DEVICES.db.get_message_by_name(data.draw(st.sampled_from([m.name for m in DEVICES.db.messages])))
+    layout = FrameLayout(msg)
     values = {s.name: data.draw(st.floats(s.minimum, s.maximum) if s.scale % 1 else
                                 st.integers(int(s.minimum), int(s.maximum)), label=s.name) for s in msg.signals}
     assert layout.encode(values) == msg.encode(values, scaling=True, strict=False)
@@ -30,10 +42,11 @@ def test_frame_layouts_give_cantools_bytes_and_values(data):
 
 
 def test_valve_command_round_trip_and_quantisation():
-    data = CODEC.encode_valve_cmd([0.5, -1.0, 0.0, 1.0], alive=9)
-    cmd = CODEC.decode_valve_cmd(data)
+    data = valve_cmd([0.5, -1.0, 0.0, 1.0], alive=9)
+    cmd = DEVICES.decode_command(VALVE_CMD, data)
     assert cmd.alive == 9 and cmd.spools == pytest.approx((0.5, -1.0, 0.0, 1.0), abs=1 / 2047)
-    assert CODEC.decode_valve_cmd(CODEC.encode_valve_cmd([0.0] * 4, 0)).spools == (0.0,) * 4
+    assert DEVICES.decode_command(VALVE_CMD, valve_cmd([0.0] * 4, 0)).spools == (0.0,) * 4
+    assert DEVICES.decode_command(VALVE_CMD, valve_cmd([0.0] * 4, 0)).alive == 0
 
 
 @pytest.mark.parametrize("corrupt, reason", [
@@ -43,22 +56,27 @@ def test_valve_command_round_trip_and_quantisation():
 ])
 def test_corrupt_valve_frames_are_refused(corrupt, reason):
     with pytest.raises(FrameError) as info:
-        CODEC.decode_valve_cmd(corrupt(CODEC.encode_valve_cmd([0.3, 0, 0, 0], 1)))
+        DEVICES.decode_command(VALVE_CMD, corrupt(valve_cmd([0.3, 0, 0, 0], 1)))
     assert info.value.reason == reason
 
 
 def test_sensor_frames_round_trip_and_clip():
-    frames = CODEC.encode_sensors([0.1, 0.2, 0.3, 0.9], [1e6, 2e6, 3e6, 1e9], [0.0, 0.0, 0.0, -5.0])
-    decoded = dict(CODEC.decode_sensor(i, d) for i, d in frames)
+    frames = DEVICES.sensor_frames([0.1, 0.2, 0.3, 0.9], [1e6, 2e6, 3e6, 1e9], [0.0, 0.0, 0.0, -5.0])
+    decoded = {}
+    for f in frames:
+        for kind, axis, value in DEVICES.decode(f.frame_id, f.data):
+            decoded.setdefault(kind, [0.0] * 4)[axis] = value
     assert decoded["stroke"] == pytest.approx((0.1, 0.2, 0.3, 0.65535))
     assert decoded["p_cap"][3] == 65535000.0 and decoded["p_rod"][3] == 0.0
 
 
 def test_valve_status_round_trip():
-    status = ValveStatus((0.1, 0.0, 0.0, -0.2), "neutral_crc", 5, 3)
-    back = CODEC.decode_valve_status(CODEC.encode_valve_status(status))
-    assert back.driver_state == "neutral_crc" and back.rejected_frames == 3
-    assert back.spools_actual == pytest.approx(status.spools_actual, abs=1e-3)
+    (frame,) = DEVICES.status_frames(["neutral_crc"] * 4, (0.1, 0.0, 0.0, -0.2), 3)
+    back = DEVICES.db.decode_message(frame.frame_id, frame.data)
+    assert back["driver_state"] == "neutral_crc" and back["rejected_frames"] == 3
+    readings = DEVICES.decode(frame.frame_id, frame.data)
+    assert {v for k, _, v in readings if k == "status"} == {"neutral_crc"}
+    assert [v for k, _, v in readings if k == "spool_actual"] == pytest.approx((0.1, 0.0, 0.0, -0.2), abs=1e-3)
 
 
 def test_frame_bits_worst_case():
@@ -67,22 +85,22 @@ def test_frame_bits_worst_case():
 
 class TestValveDriver:
     def frame(self, spools, alive):
-        return CODEC.encode_valve_cmd(spools, alive)
+        return valve_cmd(spools, alive)
 
     def test_fresh_commands_drive_the_spools(self):
-        d = ValveDriver(CODEC)
+        d = driver()
         assert d.tick(0.0) == (0.0,) * 4 and d.state == "neutral_timeout"
         d.on_frame(0.0, self.frame([0.5, 0, 0, 0], 1))
         assert d.tick(0.01)[0] == pytest.approx(0.5, abs=1e-3) and d.state == "active"
 
     def test_timeout_goes_neutral(self):
-        d = ValveDriver(CODEC)
+        d = driver()
         d.on_frame(0.0, self.frame([0.5, 0, 0, 0], 1))
         assert d.tick(0.049)[0] > 0
         assert d.tick(0.051) == (0.0,) * 4 and d.state == "neutral_timeout"
 
     def test_stalled_alive_counter_goes_neutral(self):
-        d = ValveDriver(CODEC)
+        d = driver()
         for k, alive in enumerate((1, 2, 2, 2)):
             d.on_frame(0.005 * k, self.frame([0.5, 0, 0, 0], alive))
         assert d.tick(0.02) == (0.0,) * 4 and d.state == "neutral_alive"
@@ -90,7 +108,7 @@ class TestValveDriver:
         assert d.tick(0.026)[0] > 0
 
     def test_bad_crc_goes_neutral_and_is_counted(self):
-        d = ValveDriver(CODEC)
+        d = driver()
         d.on_frame(0.0, self.frame([0.5, 0, 0, 0], 1))
         bad = bytearray(self.frame([0.9, 0, 0, 0], 2))
         bad[7] ^= 0xFF
@@ -102,7 +120,7 @@ def test_virtual_bus_in_one_process_counts_load():
     cfg = CanConfig(interface="virtual", channel="tf-test")
     with CanPort(cfg) as a, CanPort(cfg) as b:
         for k in range(10):
-            a.send(0x100, CODEC.encode_valve_cmd([0.1, 0, 0, 0], k))
+            a.send(0x100, valve_cmd([0.1, 0, 0, 0], k))
         frames = b.drain()
         assert len(frames) == 10 and frames[0][0] == 0x100
         assert b.bus_load() == pytest.approx(10 * 135 / 500_000, rel=1e-6)

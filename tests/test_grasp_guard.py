@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from common.law_config import ControlLawConfig
 from common.messages import Command
-from slave.can_codec import CanCodec, ValveStatus
+from slave.devices import devices_for
 from slave.core import SlaveConfig, SlaveCore
 from slave.grasp_guard import GraspGuard, GuardConfig
 
@@ -120,15 +120,14 @@ def test_guarded_control_feels_the_foam_sooner_over_a_delayed_link(tmp_path):
 
 
 MS = 1_000_000
-CODEC = CanCodec()
+DEVICES = devices_for(None)
 
 
 def _frames(core, now_ns, stroke_m, p_c_pa, p_r_pa):
-    for frame_id, data in CODEC.encode_sensors([stroke_m, 0.1, 0.1, 0.1], [p_c_pa, 1e6, 1e6, 1e6],
-                                               [p_r_pa, 1e6, 1e6, 1e6]):
+    for frame_id, data, _ in (DEVICES.sensor_frames([stroke_m, 0.1, 0.1, 0.1], [p_c_pa, 1e6, 1e6, 1e6],
+                                                    [p_r_pa, 1e6, 1e6, 1e6])
+                              + DEVICES.status_frames(["active"] * 4, (0.0,) * 4, 0)):
         core.on_frame(now_ns, frame_id, data, now_ns * 1e-9)
-    status = ValveStatus((0.0,) * 4, "active", 0, 0)
-    core.on_frame(now_ns, CODEC.VALVE_STATUS, CODEC.encode_valve_status(status), now_ns * 1e-9)
 
 
 def _cmd(seq, y, state_seq, others=(0.2, -0.2, 0.1)):
@@ -137,7 +136,7 @@ def _cmd(seq, y, state_seq, others=(0.2, -0.2, 0.1)):
 
 
 def _running_core(creep=0.0):
-    core = SlaveCore(SlaveConfig(guard=GuardConfig(creep=creep)), CODEC)
+    core = SlaveCore(SlaveConfig(guard=GuardConfig(creep=creep)), DEVICES)
     _frames(core, 0, 0.15, 0.5e6, 0.3e6)
     core.on_command(0, _cmd(1, 0.0, -1, others=(0.0, 0.0, 0.0)).encode())  # enable with every stick at centre
     assert core.step(MS, 0.005)[1].state == "running"

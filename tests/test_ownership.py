@@ -1,7 +1,7 @@
 """Exclusive control: the slave's ownership state machine, and through SlaveCore."""
 
 from common.messages import Command
-from slave.can_codec import CanCodec, ValveStatus
+from slave.devices import devices_for
 from slave.core import SlaveConfig, SlaveCore
 from slave.ownership import Ownership
 
@@ -67,15 +67,14 @@ class Clock:
 
 def _fed(core, clock):
     """Sensor frames so that only ownership decides."""
-    codec = core.codec
-    for frame_id, data in codec.encode_sensors((0.1,) * 4, (1e6,) * 4, (1e6,) * 4):
+    devices = core.devices
+    for frame_id, data, _ in (devices.sensor_frames((0.1,) * 4, (1e6,) * 4, (1e6,) * 4)
+                              + devices.status_frames(["active"] * 4, (0.0,) * 4, 0)):
         core.on_frame(clock.ns, frame_id, data, clock.ns * 1e-9)
-    status = codec.encode_valve_status(ValveStatus((0.0,) * 4, "active", 0, 0))
-    core.on_frame(clock.ns, codec.VALVE_STATUS, status, clock.ns * 1e-9)
 
 
 def test_core_grants_the_first_centred_enable_and_refuses_the_second_master():
-    core, clock = SlaveCore(SlaveConfig(), CanCodec()), Clock()
+    core, clock = SlaveCore(SlaveConfig(), devices_for(None)), Clock()
     for k in range(1, 4):
         clock.ns = k * 5 * MS
         _fed(core, clock)

@@ -4,12 +4,13 @@ import pytest
 
 from common.messages import Command
 from master.safety import OperatorLatch
-from slave.can_codec import CanCodec, ValveStatus
+from slave.devices import devices_for
 from slave.core import SlaveConfig, SlaveCore
 from slave.safety import RUNNING, STOPPED, SafetyLatch
 
 MS = 1_000_000
-CODEC = CanCodec()
+DEVICES = devices_for(None)  # teleforce's own profile
+DRIVERS_ACTIVE = (["active"] * 4, (0.0,) * 4, 0)
 
 
 def cmd(seq, y=0.0, enable=True, estop=False, rtt_ms=0.5, master="m"):
@@ -54,15 +55,15 @@ class TestLatch:
 
 def sensors(core, now_ns, stroke=0.1, p=1e6, drivers=True):
     """The machine's CAN devices report: the sensor modules, and (``drivers``) the valve drivers."""
-    for frame_id, data in CODEC.encode_sensors([stroke] * 4, [p] * 4, [p] * 4):
+    for frame_id, data, _ in DEVICES.sensor_frames([stroke] * 4, [p] * 4, [p] * 4):
         core.on_frame(now_ns, frame_id, data, now_ns * 1e-9)
     if drivers:
-        status = ValveStatus((0.0,) * 4, "active", 0, 0)
-        core.on_frame(now_ns, CODEC.VALVE_STATUS, CODEC.encode_valve_status(status), now_ns * 1e-9)
+        for frame_id, data, _ in DEVICES.status_frames(*DRIVERS_ACTIVE):
+            core.on_frame(now_ns, frame_id, data, now_ns * 1e-9)
 
 
 def running_core(**cfg):
-    core = SlaveCore(SlaveConfig(**cfg), CODEC)
+    core = SlaveCore(SlaveConfig(**cfg), DEVICES)
     sensors(core, 0)
     core.on_command(0, cmd(1).encode())
     spools, t = core.step(1 * MS, 0.005)
@@ -87,8 +88,8 @@ class TestSlaveCore:
 
     def test_sensor_timeout_and_range(self):
         core = running_core()
-        status = CODEC.encode_valve_status(ValveStatus((0.0,) * 4, "active", 0, 0))
-        core.on_frame(60 * MS, CODEC.VALVE_STATUS, status, 0.06)  # the valve drivers still report
+        for frame_id, data, _ in DEVICES.status_frames(*DRIVERS_ACTIVE):
+            core.on_frame(60 * MS, frame_id, data, 0.06)  # the valve drivers still report
         core.on_command(60 * MS, cmd(2, y=0.5).encode())
         _, t = core.step(60 * MS, 0.005)  # sensors last seen at 0: 60 ms ago
         assert t.reasons == ("sensor_timeout",)

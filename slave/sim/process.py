@@ -1,8 +1,10 @@
 """``teleforce sim``: the simulated machine as its own process, playing the machine's CAN devices.
 
-It is the valve drivers (VALVE_CMD in, with their own 50 ms timeout, alive and CRC checks; a
-VALVE_STATUS frame out) and the sensor modules (STROKE, PRESSURE_CAP, PRESSURE_ROD out every
-cycle), with the physics stepped in real time between. The object between the forks is chosen
+It is the valve drivers (command frames in, with their own timeout, alive and CRC checks where
+the frame has them; status frames out) and the sensor modules (stroke and pressure frames out
+every cycle), with the physics stepped in real time between; which frames, with which signals,
+the machine profile says (``slave.profile``; teleforce's own by default: VALVE_CMD, VALVE_STATUS,
+STROKE, PRESSURE_CAP, PRESSURE_ROD). The object between the forks is chosen
 by flag, or placed on request over Zenoh (``teleforce/<machine>/sim/object``) when the glove is
 open enough to take it.
 
@@ -14,6 +16,7 @@ no VALVE_STATUS). A fault campaign uses them; the slave must notice either on th
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 import time
@@ -23,13 +26,13 @@ from common.messages import DecodeError, SimObject
 from common.rate import Rate
 from common.transport import ZenohConfig, open_session
 from slave.can_bus import CanConfig, CanPort
-from slave.can_codec import CanCodec
+from slave.devices import ProfileDevices, devices_for
 from slave.sim.machine import ObjectDoesNotFit, SimulatedMachine
 from slave.sim.plant import MachineConfig
-from slave.sim.valve_driver import ValveDriver
+from slave.sim.valve_driver import DriverConfig, ValveDriver
 
 log = logging.getLogger("teleforce.sim")
-STATUS_EVERY = 1  # cycles between VALVE_STATUS frames: every cycle, so a stop shows at once
+STATUS_EVERY = 1  # cycles between status frames: every cycle, so a stop shows at once
 
 
 class DeviceFaults:
@@ -50,10 +53,11 @@ class DeviceFaults:
 
 def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop: threading.Event,
             rate_hz: float = 200.0, initial_object: str = "", seed: int = 0,
-            faults: DeviceFaults | None = None, plant: MachineConfig | None = None) -> dict:
-    codec = CanCodec()
+            faults: DeviceFaults | None = None, plant: MachineConfig | None = None,
+            devices: ProfileDevices | None = None) -> dict:
+    devices = devices or devices_for(None)
     machine = SimulatedMachine(plant, seed=seed)
-    driver = ValveDriver(codec)
+    drivers = ValveDrivers(devices)
     faults = faults or DeviceFaults()
     objects = machine.cfg.objects()
     if initial_object:
@@ -64,34 +68,83 @@ def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop:
         with CanPort(can_cfg) as port:
             rate = Rate(1.0 / rate_hz)
             last = time.monotonic()
-            alive = 0
-            log.info("simulated machine on CAN %s %s:%d", can_cfg.interface, can_cfg.channel, can_cfg.port)
+            log.info("simulated machine on CAN %s %s:%d, machine profile %s", can_cfg.interface, can_cfg.channel,
+                     can_cfg.port, devices.profile.name)
             while not stop.is_set():
                 now = rate.wait()
                 unpowered = faults.drivers_unpowered
                 for frame_id, data, _ in port.drain():
-                    if frame_id == codec.VALVE_CMD and not unpowered:
-                        driver.on_frame(now, data)
-                was = driver.state
-                machine.command([0.0] * len(driver.spools) if unpowered else list(driver.tick(now)))
-                if was == "active" and driver.state != was:  # (the soak reads when, on the shared monotonic clock)
-                    log.info("valve drivers neutral (%s) at monotonic %.4f s", driver.state, now)
+                    if not unpowered:
+                        drivers.on_frame(now, frame_id, data)
+                was = drivers.active
+                spools = drivers.tick(now)
+                machine.command([0.0] * len(spools) if unpowered else spools)
+                if was and not drivers.active:  # (the soak reads when, on the shared monotonic clock)
+                    log.info("valve drivers neutral (%s) at monotonic %.4f s", drivers.state, now)
                 machine.advance(min(max(now - last, machine.cfg.step_s), 0.05))
                 last = now
                 if not faults.sensors_silent:
-                    for frame_id, data in codec.encode_sensors(*machine.sense()):
-                        port.send(frame_id, data)
+                    for frame in devices.sensor_frames(*machine.sense(), now_s=now):
+                        port.send(*frame)
                 if rate.cycles % STATUS_EVERY == 0 and not unpowered:
-                    alive = (alive + 1) & 0xF
-                    port.send(codec.VALVE_STATUS, codec.encode_valve_status(
-                        driver.status(tuple(machine.spool_positions), alive)))
+                    for frame in devices.status_frames(drivers.states, tuple(machine.spool_positions),
+                                                       drivers.rejected, now):
+                        port.send(*frame)
                 for payload, _ in requests.take_all() if requests else ():
                     _place(machine, objects, payload)
             return {"loop": rate.summary(time.monotonic()), "bus_load": port.bus_load(),
-                    "rejected_valve_frames": driver.rejected}
+                    "rejected_valve_frames": drivers.rejected}
     finally:
         if session is not None:
             session.close()
+
+
+class ValveDrivers:
+    """The machine's valve drivers as the profile has them: one per command frame, each driving the
+    spools that frame carries, each with its own timeout."""
+
+    def __init__(self, devices: ProfileDevices) -> None:
+        cfg = DriverConfig(timeout_s=devices.profile.dbc.driver_timeout_s)
+        self.n = len(devices.spool_full)
+        self._drivers = {}  # frame id → (driver, its axes)
+        for frame_id in devices.commands:
+            axes = devices.command_axes(frame_id)
+            decode = functools.partial(devices.decode_command, frame_id)
+            self._drivers[frame_id] = (ValveDriver(decode, len(axes), cfg), axes)
+
+    def on_frame(self, now_s: float, frame_id: int, data: bytes) -> None:
+        entry = self._drivers.get(frame_id)
+        if entry is not None:
+            entry[0].on_frame(now_s, data)
+
+    def tick(self, now_s: float) -> list[float]:
+        spools = [0.0] * self.n
+        for driver, axes in self._drivers.values():
+            for axis, u in zip(axes, driver.tick(now_s)):
+                spools[axis] = u
+        return spools
+
+    @property
+    def states(self) -> list[str]:
+        """Each axis's driver state."""
+        out = ["neutral_timeout"] * self.n
+        for driver, axes in self._drivers.values():
+            for axis in axes:
+                out[axis] = driver.state
+        return out
+
+    @property
+    def active(self) -> bool:
+        return all(d.state == "active" for d, _ in self._drivers.values())
+
+    @property
+    def state(self) -> str:
+        """The first driver state that is not active ("active" when all are)."""
+        return next((d.state for d, _ in self._drivers.values() if d.state != "active"), "active")
+
+    @property
+    def rejected(self) -> int:
+        return sum(d.rejected for d, _ in self._drivers.values())
 
 
 def _place(machine: SimulatedMachine, objects: dict, payload: bytes) -> None:

@@ -1,20 +1,20 @@
 """The valve drivers' own fail-safe, independent of the slave process (a small state machine).
 
 A real valve driver on the machine must do the same (see docs/protocol.md): it drives its spools
-only from fresh, intact commands. The spools go neutral when VALVE_CMD frames stop for
-``timeout_s`` (50 ms), when the alive counter stalls (the same counter ``stall_frames`` times in a
-row: a hung sender repeating its last frame), when the CRC fails or a spool is out of range. A
-hung or killed slave process therefore cannot leave a valve open.
+only from fresh, intact commands. The spools go neutral when its command frames stop for
+``timeout_s`` (the machine profile's ``driver_timeout_s``, 50 ms in teleforce's own), when the
+alive counter stalls (the same counter ``stall_frames`` times in a row: a hung sender repeating
+its last frame; where the frame has a counter), when the CRC fails or a spool is out of range. A
+hung or killed slave process therefore cannot leave a valve open. One driver reads one command
+frame, however many spools it carries.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
-from common.axes import AXES
-from slave.can_codec import CanCodec, FrameError, ValveStatus
-
-NEUTRAL = (0.0,) * len(AXES)
+from slave.can_codec import FrameError, ValveCommand
 
 
 @dataclass(frozen=True, slots=True)
@@ -24,10 +24,14 @@ class DriverConfig:
 
 
 class ValveDriver:
-    def __init__(self, codec: CanCodec, cfg: DriverConfig | None = None) -> None:
-        self.codec = codec
+    """``decode``: the command frame's bytes to its spools and alive counter (FrameError if bad)."""
+
+    def __init__(self, decode: Callable[[bytes], ValveCommand], n_spools: int,
+                 cfg: DriverConfig | None = None) -> None:
+        self._decode = decode
         self.cfg = cfg or DriverConfig()
-        self.spools = NEUTRAL
+        self.neutral = (0.0,) * n_spools
+        self.spools = self.neutral
         self.state = "neutral_timeout"  # no command yet
         self.rejected = 0
         self._last_valid_s: float | None = None
@@ -36,12 +40,12 @@ class ValveDriver:
 
     def on_frame(self, now_s: float, data: bytes) -> None:
         try:
-            cmd = self.codec.decode_valve_cmd(data)
+            cmd = self._decode(data)
         except FrameError as exc:
             self.rejected += 1
             self._neutral("neutral_crc" if exc.reason == "bad crc" else "neutral_range")
             return
-        if cmd.alive == self._last_alive:
+        if cmd.alive is not None and cmd.alive == self._last_alive:
             self._repeats += 1
             if self._repeats >= self.cfg.stall_frames - 1:
                 self._neutral("neutral_alive")
@@ -62,8 +66,5 @@ class ValveDriver:
         return self.spools
 
     def _neutral(self, state: str) -> None:
-        self.spools = NEUTRAL
+        self.spools = self.neutral
         self.state = state
-
-    def status(self, actual: tuple[float, ...], alive: int) -> ValveStatus:
-        return ValveStatus(tuple(actual), self.state, alive, self.rejected)

@@ -86,7 +86,7 @@ def add_canlog_parser(sub) -> None:
                     "campaign measures times to neutral with it.")
     canlog.add_argument("--out", type=Path, required=True, metavar="FILE", help="the JSON-lines file to write")
     canlog.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
-    add_can_flags(canlog)
+    add_can_flags(canlog, profile=False)  # teleforce's own frames (slave/teleforce.dbc)
 
 
 def cmd_display(args: argparse.Namespace) -> int:

@@ -9,9 +9,12 @@ import msgpack
 from common.config import ConfigError, dump_toml, from_mapping, loads_toml, to_mapping
 from common.messages import VERSION, Command, DecodeError, State
 from common.law_config import ControlLawConfig
-from slave.can_codec import CanCodec, FrameError
+from slave.can_codec import FrameError
+from slave.devices import devices_for
 
-CODEC = CanCodec()
+DEVICES = devices_for(None)
+# teleforce's own frames, by their DBC ids (slave/teleforce.dbc)
+VALVE_CMD, STROKE, PRESSURE_CAP, PRESSURE_ROD, VALVE_STATUS = 0x100, 0x200, 0x210, 0x211, 0x300
 U63 = (1 << 63) - 1
 
 
@@ -81,14 +84,15 @@ def _signed12(word: int, start: int) -> int:
 
 
 def can_frame(data: bytes) -> None:
-    """The slave's decoders on any frame: byte 0 picks the frame id, the rest is the payload."""
+    """The machine profile's decoders (teleforce's own) on any frame: byte 0 picks the frame id,
+    the rest is the payload; the valve drivers' for VALVE_CMD, the slave's for the others."""
     if not data:
         return
-    ids = (CODEC.VALVE_CMD, CODEC.STROKE, CODEC.PRESSURE_CAP, CODEC.PRESSURE_ROD, CODEC.VALVE_STATUS, 0x7FF)
+    ids = (VALVE_CMD, STROKE, PRESSURE_CAP, PRESSURE_ROD, VALVE_STATUS, 0x7FF)
     frame_id, payload = ids[data[0] % len(ids)], data[1:]
-    if frame_id == CODEC.VALVE_CMD:
+    if frame_id == VALVE_CMD:
         try:
-            cmd = CODEC.decode_valve_cmd(payload)
+            cmd = DEVICES.decode_command(frame_id, payload)
         except FrameError:
             return
         word = int.from_bytes(payload, "little")
@@ -97,21 +101,22 @@ def can_frame(data: bytes) -> None:
         assert all(-2047 <= r <= 2047 for r in raws), f"an out-of-range spool was accepted: {raws}"
         assert all(-1.0 <= u <= 1.0 and math.isfinite(u) for u in cmd.spools)
         return
-    if frame_id == CODEC.VALVE_STATUS:
-        try:
-            CODEC.decode_valve_status(payload)
-        except FrameError:
-            return
-        assert len(payload) == 8, "a status frame of the wrong length was accepted"
-        return
     try:
-        kind, values = CODEC.decode_sensor(frame_id, payload)
+        readings = DEVICES.decode(frame_id, payload)
     except FrameError:
         return
-    assert frame_id in (CODEC.STROKE, CODEC.PRESSURE_CAP, CODEC.PRESSURE_ROD), "an unknown frame was accepted"
-    assert len(payload) == 8, "a sensor frame of the wrong length was accepted"
-    hi = 0.65535 if kind == "stroke" else 65535000.0
-    assert all(math.isfinite(v) and 0.0 <= v <= hi + 1e-9 for v in values), values
+    if not readings:
+        assert frame_id not in (STROKE, PRESSURE_CAP, PRESSURE_ROD, VALVE_STATUS), "a known frame was ignored"
+        return
+    assert frame_id in (STROKE, PRESSURE_CAP, PRESSURE_ROD, VALVE_STATUS), "an unknown frame was accepted"
+    assert len(payload) == 8, "a frame of the wrong length was accepted"
+    for kind, _, value in readings:
+        if kind == "status":
+            assert isinstance(value, str) and value, value
+            continue
+        hi = {"stroke": 0.65535, "spool_actual": 2048 / 2047}.get(kind, 65535000.0)  # 12 bits signed: raw -2048
+        lo = -hi if kind == "spool_actual" else 0.0
+        assert math.isfinite(value) and lo - 1e-9 <= value <= hi + 1e-9, (kind, value)
 
 
 def law_config(data: bytes) -> None:
