@@ -30,7 +30,7 @@ from common.law_config import ControlLawConfig
 from common.latency import SequenceTracker, Window
 from common.messages import Command, DecodeError, EStop, RejectCounter, State
 from slave.can_codec import FrameError
-from slave.devices import ProfileDevices
+from slave.devices import MachineDevices
 from slave.geometry import CylinderGeometry, GloveGeometry, default_cylinders
 from slave.grasp_guard import GraspGuard, GuardConfig, guarded_spool
 from slave.ownership import Notice, Ownership
@@ -85,7 +85,7 @@ class SlaveConfig:
 
 
 class SlaveCore:
-    def __init__(self, cfg: SlaveConfig, devices: ProfileDevices) -> None:
+    def __init__(self, cfg: SlaveConfig, devices: MachineDevices) -> None:
         self.cfg = cfg
         self.devices = devices  # the machine profile's frames (slave.devices): the core never sees the profile
         self.servos = [VelocityServo(cfg.servo) for _ in AXES]
@@ -119,6 +119,11 @@ class SlaveCore:
         self.remote_estop = ""  # who holds an e-stop from outside the master ("": nobody)
         self.guard = GraspGuard(cfg.guard, cfg.law)
         self.commanded_spools = NEUTRAL  # what the servos asked this cycle, before the guard
+        self.devices_named = devices.names
+        self.device_faults: dict[str, int] = {}  # by cause and device: each onset counted once
+        self._device_levels: tuple[str, ...] = ()
+        self._device_held: set[tuple[int, str]] = set()
+        self._devices_up = False  # every device heard and in its state once
 
     def on_estop(self, payload: bytes) -> None:
         try:
@@ -200,12 +205,15 @@ class SlaveCore:
     def on_frame(self, now_ns: int, frame_id: int, data: bytes, stamp_s: float) -> None:
         """One CAN frame; ``stamp_s`` is its receive stamp (sample timing for the velocity)."""
         try:
-            readings = self.devices.decode(frame_id, data)
+            readings = self.devices.decode(frame_id, data, now_ns * 1e-9)
         except FrameError as exc:
             self.frame_errors.count(DecodeError(exc.reason))
             return
         for kind, axis, value in readings:
-            if kind == "status":
+            if kind == "fault":  # an event (an emergency message): stop, latched
+                self._device_fault(axis, value)
+                self.latch.trigger(value)
+            elif kind == "status":
                 self._status_ns[axis] = now_ns
                 self._on_status(value)
             elif kind in self._sensors:
@@ -232,6 +240,10 @@ class SlaveCore:
         if state != "active" and self.latch.state == RUNNING:
             self.latch.trigger("valve_driver")
 
+    def _device_fault(self, device: int, cause: str) -> None:
+        key = f"{cause}: {self.devices_named.get(device, device)}"
+        self.device_faults[key] = self.device_faults.get(key, 0) + 1
+
     def stalled(self, gap_s: float) -> None:
         """The loop itself did not run for ``gap_s`` (a frozen or starved process)."""
         self.latch.trigger("loop_stall")
@@ -257,11 +269,13 @@ class SlaveCore:
             faults.append("sensor_range")
         if any(t is None or t < stale_ns for t in self._status_ns):
             faults.append("valve_driver_silent")  # drivers without power, or their bus link lost
+        faults.extend(self._device_levels)
         return tuple(faults)
 
     def step(self, now_ns: int, period_s: float) -> tuple[tuple[float, ...], Transition | None]:
         """The spools to send this cycle, and the safety transition if one happened."""
         self._play(now_ns)
+        self._poll_devices(now_ns)
         cmd = self.cmd
         if self.ownership.expire(now_ns):
             self.latch.trigger("owner_lost")
@@ -290,6 +304,17 @@ class SlaveCore:
             spools[SWING] = self._ramp_from * max(0.0, left)
         self.spools = tuple(spools)
         return self.spools, transition
+
+    def _poll_devices(self, now_ns: int) -> None:
+        """The devices' level faults this cycle (a lost CANopen node, one out of OPERATIONAL), each
+        onset counted."""
+        held = {(r.axis, r.value) for r in self.devices.poll(now_ns * 1e-9, self.latch.state == RUNNING)}
+        if self._devices_up:  # the bring-up's own wait for heartbeats and NMT start is no fault
+            for device, cause in held - self._device_held:
+                self._device_fault(device, cause)
+        self._devices_up = self._devices_up or not held
+        self._device_held = held
+        self._device_levels = tuple(sorted({cause for _, cause in held}))
 
     def _observe_grasp(self, now_ns: int, ydot_mps: float) -> float | None:
         """Feed the grasp guard this cycle's glove data (it carries the next state's seq); d, or None."""
@@ -327,6 +352,6 @@ class SlaveCore:
                 "playout_depth_ms": {"now": round(self.playout.depth_s * 1e3, 1),
                                      "deepest": round(self.playout.deepest_s * 1e3, 1)},
                 "master_rtt_ms": self.cmd.rtt_ms if self.cmd else -1.0, "owner": self.owner or "",
-                "refused": self.ownership.refused,
+                "refused": self.ownership.refused, "device_faults": dict(self.device_faults),
                 "safety": self.latch.state, "faults": list(self.faults), "guard_held_cycles": self.guard.held,
                 "states_published": self.seq}

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import cantools
 
@@ -27,15 +27,31 @@ SENSORS = ("stroke", "p_cap", "p_rod")
 
 
 class Reading(NamedTuple):
-    kind: str  # stroke | p_cap | p_rod (SI units) | status (the driver's state) | spool_actual
-    axis: int
-    value: float | str
+    kind: str  # stroke | p_cap | p_rod (SI units) | status (the driver's state) | spool_actual | fault
+    axis: int  # the axis; for a fault, the device (a CANopen node id)
+    value: float | str  # for a fault, its cause: device_lost, device_state, emergency
 
 
 class Frame(NamedTuple):
     frame_id: int
     data: bytes
     extended: bool
+
+
+class MachineDevices(Protocol):
+    """What the slave's core needs of a machine's devices, whatever the profile."""
+
+    profile: MachineProfile
+    names: dict[int, str]  # the devices a fault reading names, by number
+
+    def decode(self, frame_id: int, data: bytes, now_s: float = 0.0) -> list[Reading]:
+        """The readings a frame carries ([] if none); FrameError when it is malformed."""
+
+    def poll(self, now_s: float, running: bool) -> list[Reading]:
+        """The devices' faults that hold now (a lost device, one in the wrong state)."""
+
+    def command_frames(self, spools, now_s: float | None = None) -> list[Frame]:
+        """The frames that carry the spools (and whatever the devices' protocol sends with them)."""
 
 
 class _CantoolsLayout:
@@ -105,12 +121,13 @@ class _Message:
         return round(min(max(value, lo), hi) / s.scale) * s.scale
 
 
-class ProfileDevices:
+class DbcDevices:
     """The devices of one profile: built from it, refusing (ConfigError) a message or signal the
     DBC lacks, naming it."""
 
     def __init__(self, profile: MachineProfile) -> None:
         self.profile = profile
+        self.names: dict[int, str] = {}
         path = profile.file(profile.dbc.file)
         try:
             self.db = cantools.database.load_file(str(path))
@@ -174,7 +191,7 @@ class ProfileDevices:
         table[m.msg.frame_id] = m
 
     # -- the slave's side ----------------------------------------------------------------------
-    def decode(self, frame_id: int, data: bytes) -> list[Reading]:
+    def decode(self, frame_id: int, data: bytes, now_s: float = 0.0) -> list[Reading]:
         """The readings a frame carries ([] for a frame the slave does not read: its own commands,
         other traffic)."""
         m = self.inputs.get(frame_id)
@@ -196,6 +213,9 @@ class ProfileDevices:
             else:
                 out.append(Reading(kind, axis, io.pressure_pa_per_unit * x))
         return out
+
+    def poll(self, now_s: float, running: bool) -> list[Reading]:
+        return []  # a DBC's devices are watched through their frames alone
 
     def _state_name(self, m: _Message, name: str, value: float) -> str:
         code = int(value)
@@ -300,8 +320,13 @@ class ProfileDevices:
         return {m.msg.frame_id: m.msg.name for m in self._messages.values()}
 
 
-def devices_for(profile: str | Path | None = None) -> ProfileDevices:
+def devices_for(profile: str | Path | None = None) -> MachineDevices:
     """The devices of a profile (a file, or a shipped profile's name; None: teleforce's own), every
-    key checked and every message and signal it names checked against its DBC (ConfigError naming
-    the file and what is wrong), before anything runs."""
-    return ProfileDevices(load_profile(resolve_profile(profile)))
+    key checked, and every message and signal it names checked against its DBC, every object
+    against its EDS (ConfigError naming the file and what is wrong), before anything runs."""
+    loaded = load_profile(resolve_profile(profile))
+    if loaded.canopen is not None:
+        from slave.canopen_devices import CanopenDevices
+
+        return CanopenDevices(loaded)
+    return DbcDevices(loaded)

@@ -2,15 +2,18 @@
 
 A profile is a TOML file (``slave/profiles/``), validated like the plant file: an unknown key, a
 wrong type or a value out of range is an error naming the key, before anything runs. It says,
-per axis, which DBC signal carries the spool command, the stroke, the two chamber pressures and
-the valve driver's state, with the corrections a machine needs (a valve plumbed the other way
-round, a stroke sensor counting from the other end); the bus (python-can interface, channel,
-bit rate); and the valve drivers' own command timeout, which the simulated drivers obey.
+per axis, where the spool command goes and where the stroke, the two chamber pressures and the
+valve driver's state come from, with the corrections a machine needs (a valve plumbed the other
+way round, a stroke sensor counting from the other end), and the bus (python-can interface,
+channel, bit rate). The devices are described either by a DBC (``[dbc]``; references
+``MESSAGE.signal``) or as CANopen nodes with their EDS files (``[canopen]``; references
+``NODE:INDEX:SUB``, the object PDO-mapped by the node).
 
-The slave's core never sees a profile: ``slave.devices`` turns frames into per-axis readings and
-spools into frames as the profile says. teleforce's own DBC is one profile among others
-(``teleforce.toml``, the default); ``j1939.toml`` is a machine whose valves and sensors speak SAE
-J1939 (29-bit identifiers, one valve per message).
+The slave's core never sees a profile: ``slave.devices`` (DBC) and ``slave.canopen_devices``
+turn frames into per-axis readings and spools into frames as the profile says. teleforce's own
+DBC is one profile among others (``teleforce.toml``, the default); ``j1939.toml`` is a machine
+whose valves and sensors speak SAE J1939, ``canopen.toml`` one of CANopen devices (CiA 301 with
+CiA 408 valve drivers, CiA 404 pressure transmitters, CiA 406 stroke sensors).
 """
 
 from __future__ import annotations
@@ -28,6 +31,18 @@ INTERFACES = ("udp_multicast", "socketcan", "virtual")
 
 def _signal_ref(ref: str, where: str) -> None:
     require(ref.count(".") == 1 and all(ref.split(".")), f"{where}: {ref!r} must be MESSAGE.signal")
+
+
+def object_ref(ref: str, where: str = "") -> tuple[int, int, int]:
+    """``NODE:INDEX[:SUB]`` (numbers in decimal or 0x hex) as (node, index, subindex)."""
+    parts = ref.split(":")
+    try:
+        node, index, sub = (int(p, 0) for p in (parts + ["0"])[:3]) if 2 <= len(parts) <= 3 else (None,) * 3
+    except ValueError:
+        node = index = sub = None
+    require(node is not None and 1 <= node <= 127 and 0 <= index <= 0xFFFF and 0 <= sub <= 0xFF,
+            f"{where}: {ref!r} must be NODE:INDEX:SUB, e.g. 16:0x6300:1 (node 1..127)")
+    return node, index, sub
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,10 +77,6 @@ class AxisIO:
 
     def __post_init__(self) -> None:
         check_bounds(self)
-        for name in ("command", "stroke", "p_cap", "p_rod", "status", "spool_actual", "command_direction"):
-            ref = getattr(self, name)
-            if ref or name not in ("spool_actual", "command_direction"):
-                _signal_ref(ref, name)
         require(len({self.direction_extend, self.direction_retract, self.direction_neutral}) == 3,
                 "direction_extend, direction_retract and direction_neutral must differ")
         require(self.command_full != 0.0, "command_full must not be 0")
@@ -73,7 +84,7 @@ class AxisIO:
 
 
 @dataclass(frozen=True, slots=True)
-class DbcDevices:
+class DbcConfig:
     """Devices described by a DBC file (cantools reads it, J1939 frame ids included)."""
 
     file: str  # relative to the profile's directory
@@ -91,19 +102,58 @@ class DbcDevices:
 
 
 @dataclass(frozen=True, slots=True)
+class CanopenNode:
+    id: int = bounded(1, 1, 127)
+    eds: str = ""  # relative to the profile's directory
+    name: str = ""  # what it is, for messages ("glove valve")
+
+    def __post_init__(self) -> None:
+        check_bounds(self)
+        require(bool(self.eds), f"node {self.id}: eds must name its EDS file")
+
+
+@dataclass(frozen=True, slots=True)
+class CanopenConfig:
+    """Devices on a CANopen network (python-canopen: NMT, heartbeat, SYNC, SDO, PDO from EDS files)."""
+
+    nodes: tuple[CanopenNode, ...]
+    heartbeat_timeout_s: float = bounded(0.15, 0.01, 5.0)  # a node whose heartbeat is older is lost
+    status_active: int = 0  # the valve drivers' status word while they follow their setpoint
+    status_names: tuple[str, ...] = ("active", "neutral_timeout", "neutral_alive", "neutral_crc", "neutral_range")
+
+    def __post_init__(self) -> None:
+        check_bounds(self)
+        ids = [n.id for n in self.nodes]
+        require(len(ids) == len(set(ids)), f"nodes: node ids must differ, got {ids}")
+
+
+@dataclass(frozen=True, slots=True)
 class MachineProfile:
     name: str
     bus: BusConfig
-    dbc: DbcDevices
     glove: AxisIO
     swing: AxisIO
     boom: AxisIO
     arm: AxisIO
+    dbc: DbcConfig | None = None
+    canopen: CanopenConfig | None = None
     description: str = ""
     path: str = ""  # where it was read from (set by load_profile); files are relative to it
 
     def __post_init__(self) -> None:
         require(bool(self.name), "name must not be empty")
+        require((self.dbc is None) != (self.canopen is None), "a profile has one of [dbc] and [canopen]")
+        for axis, io in zip(AXES, self.axes):
+            for name in ("command", "stroke", "p_cap", "p_rod", "status", "spool_actual", "command_direction"):
+                ref = getattr(io, name)
+                if not ref and name in ("spool_actual", "command_direction"):
+                    continue
+                if self.canopen is not None:
+                    node, _, _ = object_ref(ref, f"{axis}.{name}")
+                    require(node in {n.id for n in self.canopen.nodes},
+                            f"{axis}.{name}: node {node} is not among [canopen] nodes")
+                else:
+                    _signal_ref(ref, f"{axis}.{name}")
 
     @property
     def axes(self) -> tuple[AxisIO, ...]:

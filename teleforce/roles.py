@@ -140,13 +140,16 @@ def _few_malloc_arenas(arenas: int = 2) -> None:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     from slave.sim.plant import plant_or_default
-    from slave.sim.process import DeviceFaults, run_sim
+    from slave.sim.devices import DeviceFaults
+    from slave.sim.process import run_sim
 
     setup_logging(args, "sim")
     zcfg = None if args.no_zenoh else zenoh_config(args, listens=False)
     faults = DeviceFaults()
     signal.signal(signal.SIGUSR1, lambda *_: faults.toggle_sensors())
     signal.signal(signal.SIGUSR2, lambda *_: faults.toggle_drivers())
+    signal.signal(signal.SIGRTMIN, lambda *_: faults.request_leave_operational())
+    signal.signal(signal.SIGRTMIN + 1, lambda *_: faults.request_emergency())
     devices = machine_devices(args)
     run_sim(can_config(args, devices), zcfg, Keys(args.machine), stop_on_signals(), rate_hz=args.rate_hz,
             initial_object=args.object or "", seed=args.seed, faults=faults, plant=plant_or_default(args.plant),
@@ -250,7 +253,9 @@ def add_role_parsers(sub) -> None:
                     "its own after 50 ms without a fresh, intact command), steps the hydraulics in real time, "
                     "and sends STROKE, PRESSURE_CAP, PRESSURE_ROD and VALVE_STATUS frames. Over Zenoh it takes "
                     "requests for the object between the forks. Device failures for fault campaigns: SIGUSR1 "
-                    "silences the sensor modules (again: they send again), SIGUSR2 cuts the valve drivers' power.")
+                    "silences the sensor modules (again: they send again), SIGUSR2 cuts the valve drivers' power "
+                    "(again: they boot again); on a CANopen machine SIGRTMIN drops the glove's valve driver out "
+                    "of OPERATIONAL and SIGRTMIN+1 makes it send an emergency message.")
     sim.add_argument("--object", choices=("concrete", "tyre", "foam"), help="object between the forks at start")
     sim.add_argument("--rate-hz", type=float, default=200.0, help="physics and sensor-frame rate (default 200)")
     sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed")

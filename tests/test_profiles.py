@@ -14,17 +14,18 @@ from common.config import ConfigError
 from conftest import ENV, free_can_port, free_tcp_port
 from slave.devices import devices_for
 from slave.profile import DEFAULT_PROFILE, PROFILES_DIR, profile_names
-from slave.sim.process import ValveDrivers
+from slave.sim.devices import DbcMachine
 
-LISTENER = Path(__file__).with_name("listeners") / "dbc_listener.py"
+LISTENER = Path(__file__).with_name("listeners") / "listener.py"
 STROKE = [0.1, 0.2, 0.3, 0.45]
 P_CAP = [1.0e6, 2.5e6, 3.0e6, 20e6]
 P_ROD = [0.5e6, 0.0, 7.5e6, 1.0e6]
 
 
-def test_the_shipped_profiles_are_teleforce_and_j1939():
-    assert {"teleforce", "j1939"} <= set(profile_names())
-    assert devices_for(None).profile.name == "teleforce" and devices_for("j1939").profile.name == "j1939"
+def test_the_shipped_profiles_are_teleforce_j1939_and_canopen():
+    assert {"teleforce", "j1939", "canopen"} <= set(profile_names())
+    assert devices_for(None).profile.name == "teleforce"
+    assert [devices_for(n).profile.name for n in ("j1939", "canopen")] == ["j1939", "canopen"]
 
 
 @pytest.mark.parametrize("name", ["teleforce", "j1939"])
@@ -67,12 +68,12 @@ def test_j1939_frames_are_what_the_dbc_says_to_cantools_alone():
 
 def test_each_j1939_valve_keeps_its_own_command_timeout():
     dev = devices_for("j1939")
-    drivers = ValveDrivers(dev)
+    drivers = DbcMachine(dev)
     for f in dev.command_frames((0.5, 0.5, 0.5, 0.5)):
         drivers.on_frame(0.0, f.frame_id, f.data)
     swing = next(f for f in dev.command_frames((0.5, 0.5, 0.5, 0.5)) if dev.command_axes(f.frame_id) == (1,))
     drivers.on_frame(0.03, swing.frame_id, swing.data)  # only the swing's valve hears again
-    assert drivers.tick(0.06) == [0.0, pytest.approx(0.5, abs=0.004), 0.0, 0.0]
+    assert drivers.spools(0.06) == [0.0, pytest.approx(0.5, abs=0.004), 0.0, 0.0]
     assert drivers.states == ["neutral_timeout", "active", "neutral_timeout", "neutral_timeout"]
 
 
@@ -107,11 +108,12 @@ def test_an_unknown_profile_name_lists_the_shipped_ones():
     assert devices_for(str(DEFAULT_PROFILE)).profile.name == "teleforce"
 
 
-def test_a_live_j1939_run_is_decoded_by_a_listener_that_knows_only_the_dbc(tmp_path):
-    """Simulated machine, slave and a scripted master on the J1939 profile, over udp_multicast; a
-    listener process importing only python-can and cantools decodes every frame on the bus."""
+def live_run(tmp_path, profile: str, listener_args: list[str]):
+    """Simulated machine, slave and a scripted master on ``profile``, over udp_multicast, while a
+    listener process importing only python-can and cantools or canopen decodes the bus for 6 s:
+    (what it decoded, the slave's statistics)."""
     can_port, endpoint = free_can_port(), f"tcp/127.0.0.1:{free_tcp_port()}"
-    flags = ["--profile", "j1939", "--can-port", str(can_port), "--machine", "prof"]
+    flags = ["--profile", profile, "--can-port", str(can_port), "--machine", "prof"]
     procs = [subprocess.Popen([sys.executable, "-m", "teleforce.cli", "slave", "--listen", endpoint, *flags,
                                "--stats", str(tmp_path / "slave.json")], stderr=subprocess.DEVNULL, env=ENV),
              subprocess.Popen([sys.executable, "-m", "teleforce.cli", "sim", "--connect", endpoint, *flags],
@@ -120,9 +122,9 @@ def test_a_live_j1939_run_is_decoded_by_a_listener_that_knows_only_the_dbc(tmp_p
         time.sleep(2.0)
         master = subprocess.Popen([sys.executable, "-m", "teleforce.cli", "master", "--connect", endpoint,
                                    "--machine", "prof", "--duration-s", "9"], stderr=subprocess.DEVNULL, env=ENV)
-        listener = subprocess.run([sys.executable, str(LISTENER), str(PROFILES_DIR / "j1939.dbc"), str(can_port),
-                                   "6"], capture_output=True, text=True, timeout=60,
-                                  env={k: v for k, v in ENV.items() if k != "PYTHONPATH"})
+        args = [a.replace("PORT", str(can_port)) for a in listener_args]
+        listener = subprocess.run([sys.executable, str(LISTENER), *args], capture_output=True, text=True,
+                                  timeout=60, env={k: v for k, v in ENV.items() if k != "PYTHONPATH"})
         master.wait(timeout=30)
     finally:
         for p in procs:
@@ -130,7 +132,11 @@ def test_a_live_j1939_run_is_decoded_by_a_listener_that_knows_only_the_dbc(tmp_p
         for p in procs:
             p.wait(timeout=15)
     assert listener.returncode == 0, listener.stderr
-    seen = json.loads(listener.stdout)
+    return json.loads(listener.stdout), json.loads((tmp_path / "slave.json").read_text())
+
+
+def test_a_live_j1939_run_is_decoded_by_a_listener_that_knows_only_the_dbc(tmp_path):
+    seen, stats = live_run(tmp_path, "j1939", ["dbc", str(PROFILES_DIR / "j1939.dbc"), "PORT", "6"])
     names = {m.name for m in cantools.database.load_file(str(PROFILES_DIR / "j1939.dbc")).messages}
     assert set(seen["messages"]) == names and seen["unknown"] == 0, seen
     msgs = seen["messages"]
@@ -138,8 +144,23 @@ def test_a_live_j1939_run_is_decoded_by_a_listener_that_knows_only_the_dbc(tmp_p
     assert {msgs[f"AVEF_{a}"]["last"]["fail_safe"] for a in ("GLOVE", "SWING", "BOOM", "ARM")} == {"active"}
     assert 0.0 < msgs["STROKE_GLOVE"]["last"]["position"] < 1000.0  # mm, within the glove's stroke
     assert msgs["PRESSURE_BOOM"]["last"]["p_cap"] > 100.0  # kPa: the boom holds itself up
-    stats = json.loads((tmp_path / "slave.json").read_text())
     assert stats["frame_errors"] == {} and stats["safety"] == "stopped"  # the master went: latched
+
+
+def test_a_live_canopen_run_is_decoded_by_a_listener_that_knows_only_the_eds_files(tmp_path):
+    from slave.profile import load_profile
+
+    profile = load_profile(PROFILES_DIR / "canopen.toml")
+    nodes = [f"{n.id}={profile.file(n.eds)}" for n in profile.canopen.nodes]
+    seen, stats = live_run(tmp_path, "canopen", ["eds", "PORT", "6", *nodes])
+    assert seen["unknown"] == 0 and len(seen["nodes"]) == 12, seen
+    for node_id, node in seen["nodes"].items():
+        assert node["state"] == "OPERATIONAL" and node["pdos"] >= 6 / 0.005 * 0.6, (node_id, node)
+    glove = seen["nodes"]["48"]["last"]["0x6004:0"]  # µm
+    assert 0 < glove < 1_000_000
+    assert seen["nodes"]["34"]["last"]["0x9130:1"] > 100  # kPa: the boom holds itself up
+    assert {seen["nodes"][str(n)]["last"]["0x6041:0"] for n in (16, 17, 18, 19)} == {0}  # following
+    assert stats["frame_errors"] == {} and stats["device_faults"] == {} and stats["safety"] == "stopped"
 
 
 def test_the_listener_imports_nothing_of_teleforce():
@@ -148,4 +169,4 @@ def test_the_listener_imports_nothing_of_teleforce():
     tree = ast.parse(LISTENER.read_text())
     roots = {(a.name if isinstance(n, ast.Import) else n.module).split(".")[0]
              for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)) for a in getattr(n, "names", [])}
-    assert roots <= {"json", "socket", "struct", "sys", "time", "cantools", "can"}, roots
+    assert roots <= {"json", "socket", "sys", "time", "cantools", "canopen", "can"}, roots

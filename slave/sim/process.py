@@ -16,7 +16,6 @@ no VALVE_STATUS). A fault campaign uses them; the slave must notice either on th
 
 from __future__ import annotations
 
-import functools
 import logging
 import threading
 import time
@@ -26,38 +25,21 @@ from common.messages import DecodeError, SimObject
 from common.rate import Rate
 from common.transport import ZenohConfig, open_session
 from slave.can_bus import CanConfig, CanPort
-from slave.devices import ProfileDevices, devices_for
+from slave.devices import MachineDevices, devices_for
 from slave.sim.machine import ObjectDoesNotFit, SimulatedMachine
 from slave.sim.plant import MachineConfig
-from slave.sim.valve_driver import DriverConfig, ValveDriver
+from slave.sim.devices import DeviceFaults, machine_side
 
 log = logging.getLogger("teleforce.sim")
-STATUS_EVERY = 1  # cycles between status frames: every cycle, so a stop shows at once
-
-
-class DeviceFaults:
-    """Injected device failures, toggled from outside the loop (signal handlers)."""
-
-    def __init__(self) -> None:
-        self.sensors_silent = False
-        self.drivers_unpowered = False
-
-    def toggle_sensors(self) -> None:
-        self.sensors_silent = not self.sensors_silent
-        log.warning("sensor modules %s", "silent" if self.sensors_silent else "sending again")
-
-    def toggle_drivers(self) -> None:
-        self.drivers_unpowered = not self.drivers_unpowered
-        log.warning("valve drivers %s", "without power" if self.drivers_unpowered else "powered again")
 
 
 def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop: threading.Event,
             rate_hz: float = 200.0, initial_object: str = "", seed: int = 0,
             faults: DeviceFaults | None = None, plant: MachineConfig | None = None,
-            devices: ProfileDevices | None = None) -> dict:
+            devices: MachineDevices | None = None) -> dict:
     devices = devices or devices_for(None)
     machine = SimulatedMachine(plant, seed=seed)
-    drivers = ValveDrivers(devices)
+    side = machine_side(devices)  # the profile's devices, as the machine carries them
     faults = faults or DeviceFaults()
     objects = machine.cfg.objects()
     if initial_object:
@@ -72,79 +54,24 @@ def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop:
                      can_cfg.port, devices.profile.name)
             while not stop.is_set():
                 now = rate.wait()
-                unpowered = faults.drivers_unpowered
+                side.apply(faults)
                 for frame_id, data, _ in port.drain():
-                    if not unpowered:
-                        drivers.on_frame(now, frame_id, data)
-                was = drivers.active
-                spools = drivers.tick(now)
-                machine.command([0.0] * len(spools) if unpowered else spools)
-                if was and not drivers.active:  # (the soak reads when, on the shared monotonic clock)
-                    log.info("valve drivers neutral (%s) at monotonic %.4f s", drivers.state, now)
+                    side.on_frame(now, frame_id, data)
+                was = side.active
+                machine.command(side.spools(now))
+                if was and not side.active:  # (the soak reads when, on the shared monotonic clock)
+                    log.info("valve drivers neutral (%s) at monotonic %.4f s", side.state, now)
                 machine.advance(min(max(now - last, machine.cfg.step_s), 0.05))
                 last = now
-                if not faults.sensors_silent:
-                    for frame in devices.sensor_frames(*machine.sense(), now_s=now):
-                        port.send(*frame)
-                if rate.cycles % STATUS_EVERY == 0 and not unpowered:
-                    for frame in devices.status_frames(drivers.states, tuple(machine.spool_positions),
-                                                       drivers.rejected, now):
-                        port.send(*frame)
+                for frame in side.frames(now, *machine.sense(), tuple(machine.spool_positions)):
+                    port.send(*frame)
                 for payload, _ in requests.take_all() if requests else ():
                     _place(machine, objects, payload)
             return {"loop": rate.summary(time.monotonic()), "bus_load": port.bus_load(),
-                    "rejected_valve_frames": drivers.rejected}
+                    "rejected_valve_frames": side.rejected}
     finally:
         if session is not None:
             session.close()
-
-
-class ValveDrivers:
-    """The machine's valve drivers as the profile has them: one per command frame, each driving the
-    spools that frame carries, each with its own timeout."""
-
-    def __init__(self, devices: ProfileDevices) -> None:
-        cfg = DriverConfig(timeout_s=devices.profile.dbc.driver_timeout_s)
-        self.n = len(devices.spool_full)
-        self._drivers = {}  # frame id → (driver, its axes)
-        for frame_id in devices.commands:
-            axes = devices.command_axes(frame_id)
-            decode = functools.partial(devices.decode_command, frame_id)
-            self._drivers[frame_id] = (ValveDriver(decode, len(axes), cfg), axes)
-
-    def on_frame(self, now_s: float, frame_id: int, data: bytes) -> None:
-        entry = self._drivers.get(frame_id)
-        if entry is not None:
-            entry[0].on_frame(now_s, data)
-
-    def tick(self, now_s: float) -> list[float]:
-        spools = [0.0] * self.n
-        for driver, axes in self._drivers.values():
-            for axis, u in zip(axes, driver.tick(now_s)):
-                spools[axis] = u
-        return spools
-
-    @property
-    def states(self) -> list[str]:
-        """Each axis's driver state."""
-        out = ["neutral_timeout"] * self.n
-        for driver, axes in self._drivers.values():
-            for axis in axes:
-                out[axis] = driver.state
-        return out
-
-    @property
-    def active(self) -> bool:
-        return all(d.state == "active" for d, _ in self._drivers.values())
-
-    @property
-    def state(self) -> str:
-        """The first driver state that is not active ("active" when all are)."""
-        return next((d.state for d, _ in self._drivers.values() if d.state != "active"), "active")
-
-    @property
-    def rejected(self) -> int:
-        return sum(d.rejected for d, _ in self._drivers.values())
 
 
 def _place(machine: SimulatedMachine, objects: dict, payload: bytes) -> None:

@@ -135,7 +135,7 @@ FUNCTIONS = (
         "A malformed command or CAN frame is refused with its reason and counted; the loop goes on.",
         "IEC 62745: message integrity; ISO 19014-4: software for machine control systems (principle)",
         "—", "no valve follows 1 s of malformed commands at 1 kHz",
-        ("common/messages.py::Message.try_decode", "slave/devices.py::ProfileDevices.decode_command",
+        ("common/messages.py::Message.try_decode", "slave/devices.py::DbcDevices.decode_command",
          "common/messages.py::RejectCounter.count"),
         ("tests/test_messages.py::test_bad_payloads_are_rejected_with_a_reason",
          "tests/test_fuzz.py::test_fuzz_message_decoder", "tests/test_can.py::test_corrupt_valve_frames_are_refused"),
