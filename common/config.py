@@ -165,7 +165,7 @@ def dump_toml(data: dict[str, Any]) -> str:
 
 
 def _dump_table(data: dict[str, Any], path: list[str], lines: list[str]) -> None:
-    scalars = {k: v for k, v in data.items() if not isinstance(v, dict)}
+    scalars = {k: v for k, v in data.items() if not isinstance(v, dict) and v is not None}  # None: the default
     tables = {k: v for k, v in data.items() if isinstance(v, dict)}
     if path and scalars:
         lines.append("")
@@ -185,4 +185,6 @@ def _toml_value(value: Any) -> str:
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, list):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):  # inline table, in a list of them
+        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items() if v is not None) + " }"
     raise ConfigError(f"cannot write {value!r} as TOML")

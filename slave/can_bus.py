@@ -57,7 +57,7 @@ class CanPort:
             self._bus = can.Bus(interface="socketcan", channel=cfg.channel, bitrate=cfg.bitrate)
         self._window_s = load_window_s
         self._bits: deque[tuple[float, int]] = deque()
-        self.sent = self.received = self.send_errors = 0
+        self.sent = self.received = self.send_errors = self.error_frames = 0
 
     def send(self, frame_id: int, data: bytes, extended: bool = False) -> bool:
         try:
@@ -73,7 +73,10 @@ class CanPort:
         """(frame id, data, receive stamp in s) or None. The stamp is the kernel's where the
         interface gives one (socketcan, udp_multicast): wall-clock based, for differences only."""
         msg = self._bus.recv(timeout=timeout_s)
-        if msg is None or msg.is_error_frame or msg.is_remote_frame:
+        if msg is not None and msg.is_error_frame:
+            self.error_frames += 1  # the controller's report of a bus error (socketcan)
+            return None
+        if msg is None or msg.is_remote_frame:
             return None
         self.received += 1
         self._account(msg.dlc, msg.is_extended_id)

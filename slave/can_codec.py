@@ -9,9 +9,6 @@ reason a frame is refused for counting, ``frame_bits`` a frame's worst-case time
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
-
-DBC_PATH = Path(__file__).with_name("teleforce.dbc")
 
 
 class FrameError(ValueError):

@@ -21,7 +21,7 @@ import canopen
 from common.axes import AXES
 from common.config import ConfigError
 from slave.can_codec import FrameError
-from slave.devices import Frame, Reading, SENSORS
+from slave.readings import SENSORS, Frame, Reading
 from slave.profile import MachineProfile, object_ref
 
 log = logging.getLogger("teleforce.canopen")
@@ -195,6 +195,11 @@ class CanopenDevices:
                     self._start_asked[node_id] = now_s
                     node.nmt.send_command(0x01)
         return faults
+
+    @property
+    def driver_timeout_s(self) -> float:
+        """The valve drivers' deadline: their setpoint RPDOs' event timers (CiA 301), the longest."""
+        return max((pdo_map.event_timer or 0) for _, pdo_map, _ in self._setpoints) * 1e-3
 
     def command_frames(self, spools, now_s: float | None = None) -> list[Frame]:
         """SYNC, then every valve driver's setpoint (RPDO), and what NMT asked for since."""

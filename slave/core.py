@@ -30,7 +30,7 @@ from common.law_config import ControlLawConfig
 from common.latency import SequenceTracker, Window
 from common.messages import Command, DecodeError, EStop, RejectCounter, State
 from slave.can_codec import FrameError
-from slave.devices import MachineDevices
+from slave.readings import MachineDevices
 from slave.geometry import CylinderGeometry, GloveGeometry, default_cylinders
 from slave.grasp_guard import GraspGuard, GuardConfig, guarded_spool
 from slave.ownership import Notice, Ownership

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import NamedTuple, Protocol
 
 import cantools
 
@@ -22,37 +21,7 @@ from common.axes import AXES
 from common.config import ConfigError
 from slave.can_codec import FrameError, FrameLayout, ValveCommand, crc8_j1850
 from slave.profile import MachineProfile, load_profile, resolve_profile
-
-SENSORS = ("stroke", "p_cap", "p_rod")
-
-
-class Reading(NamedTuple):
-    kind: str  # stroke | p_cap | p_rod (SI units) | status (the driver's state) | spool_actual | fault
-    axis: int  # the axis; for a fault, the device (a CANopen node id)
-    value: float | str  # for a fault, its cause: device_lost, device_state, emergency
-
-
-class Frame(NamedTuple):
-    frame_id: int
-    data: bytes
-    extended: bool
-
-
-class MachineDevices(Protocol):
-    """What the slave's core needs of a machine's devices, whatever the profile."""
-
-    profile: MachineProfile
-    names: dict[int, str]  # the devices a fault reading names, by number
-
-    def decode(self, frame_id: int, data: bytes, now_s: float = 0.0) -> list[Reading]:
-        """The readings a frame carries ([] if none); FrameError when it is malformed."""
-
-    def poll(self, now_s: float, running: bool) -> list[Reading]:
-        """The devices' faults that hold now (a lost device, one in the wrong state)."""
-
-    def command_frames(self, spools, now_s: float | None = None) -> list[Frame]:
-        """The frames that carry the spools (and whatever the devices' protocol sends with them)."""
-
+from slave.readings import SENSORS, Frame, MachineDevices, Reading
 
 class _CantoolsLayout:
     """cantools' own packing, for frames ``FrameLayout`` does not handle (big-endian, floats)."""
@@ -216,6 +185,11 @@ class DbcDevices:
 
     def poll(self, now_s: float, running: bool) -> list[Reading]:
         return []  # a DBC's devices are watched through their frames alone
+
+    @property
+    def driver_timeout_s(self) -> float:
+        """The valve drivers' own command timeout."""
+        return self.profile.dbc.driver_timeout_s
 
     def _state_name(self, m: _Message, name: str, value: float) -> str:
         code = int(value)

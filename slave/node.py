@@ -18,7 +18,8 @@ from common.messages import Event, LatencyReport
 from common.rate import Rate
 from common.transport import ZenohConfig, open_session
 from slave.can_bus import CanConfig, CanPort
-from slave.devices import DbcDevices, devices_for
+from slave.devices import devices_for
+from slave.readings import MachineDevices
 from slave.core import NEUTRAL, SlaveConfig, SlaveCore
 
 log = logging.getLogger("teleforce.slave")
@@ -27,7 +28,7 @@ STALL_S = 0.05  # a cycle gap longer than the valve drivers' timeout: the driver
 
 def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys: Keys,
               stop: threading.Event, stats_path: Path | None = None,
-              devices: DbcDevices | None = None) -> dict:
+              devices: MachineDevices | None = None) -> dict:
     devices = devices or devices_for(None)
     core = SlaveCore(cfg, devices)
     source = f"slave/{cfg.slave_id}"

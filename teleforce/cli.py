@@ -13,6 +13,7 @@ from pathlib import Path
 from common.config import ConfigError
 from master.controls import CONTROL_HELP, CONTROLS
 from teleforce.bench.cli import add_parser as add_bench_parser
+from teleforce.bringup.cli import add_parser as add_bringup_parser
 from teleforce.configs import COMMAND_TABLES, apply_command_options, merge_file_lists
 from teleforce.experiments.cli import add_parsers as add_experiment_parsers
 from teleforce.experiments.cli import print_work
@@ -105,6 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_router_parser(sub)
     add_display_parser(sub)
     add_canlog_parser(sub)
+    add_bringup_parser(sub)
     add_identify_parsers(sub)
     add_safety_parsers(sub)
     add_soak_parsers(sub)

@@ -17,6 +17,7 @@ import sys
 import threading
 from pathlib import Path
 
+from common.axes import AXES
 from common.keys import DEFAULT_MACHINE, Keys
 from common.transport import ZenohConfig
 from master.controls import CONTROL_HELP, CONTROLS
@@ -53,13 +54,10 @@ def add_zenoh_flags(p: argparse.ArgumentParser, listens: bool, host_config: bool
     g.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
 
 
-def add_can_flags(p: argparse.ArgumentParser, profile: bool = True) -> None:
-    """The bus flags; ``profile``: and ``--profile``, the machine profile (else teleforce's own)."""
+def add_can_flags(p: argparse.ArgumentParser) -> None:
+    """The bus flags and ``--profile``, the machine profile."""
     g = p.add_argument_group("CAN (python-can) and the machine's devices")
-    if profile:
-        add_profile_flag(p, g)
-    else:
-        p.set_defaults(profile=None)
+    add_profile_flag(p, g)
     g.add_argument("--can-interface", default=None, choices=("udp_multicast", "socketcan", "virtual"),
                    help="python-can interface (default: the profile's; udp_multicast, for simulation on one "
                         "host, in the shipped ones)")
@@ -153,7 +151,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
     devices = machine_devices(args)
     run_sim(can_config(args, devices), zcfg, Keys(args.machine), stop_on_signals(), rate_hz=args.rate_hz,
             initial_object=args.object or "", seed=args.seed, faults=faults, plant=plant_or_default(args.plant),
-            devices=devices)
+            devices=devices, reversed_strokes=tuple(AXES.index(a) for a in args.reverse_stroke or ()),
+            reversed_valves=tuple(AXES.index(a) for a in args.reverse_valve or ()))
     return 0
 
 
@@ -260,6 +259,12 @@ def add_role_parsers(sub) -> None:
     sim.add_argument("--rate-hz", type=float, default=200.0, help="physics and sensor-frame rate (default 200)")
     sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
     sim.add_argument("--no-zenoh", action="store_true", help="CAN only: no object requests")
+    sim.add_argument("--reverse-stroke", action="append", choices=AXES, metavar="AXIS",
+                     help="wire this axis's stroke sensor backwards (it counts from the other end), repeatable: "
+                          "what `teleforce bringup` must find")
+    sim.add_argument("--reverse-valve", action="append", choices=AXES, metavar="AXIS",
+                     help="plumb this axis's valve the other way round (the piston moves against its command), "
+                          "repeatable: what `teleforce bringup` must find")
     add_plant_flag(sim)
     add_zenoh_flags(sim, listens=False)
     add_can_flags(sim)

@@ -13,7 +13,7 @@ import canopen
 from common.axes import AXES
 from slave.can_codec import FrameError, ValveCommand
 from slave.canopen_devices import mapped, profile_nodes
-from slave.devices import SENSORS, Frame
+from slave.readings import SENSORS, Frame
 from slave.profile import MachineProfile, object_ref
 from slave.sim.valve_driver import DriverConfig, ValveDriver
 
@@ -42,6 +42,7 @@ class SimulatedCanopen:
                     out_var, _ = mapped(profile, self.nodes, ref, f"{AXES[axis]}.{kind}", "tpdo")
                     self._outputs.append((out_var, kind, axis, object_ref(ref)[0]))
         self._now_s = 0.0
+        self._sent: dict[int, tuple[float, bytes]] = {}  # id(map) → when, and what, it last sent
         self.silent: set[int] = set()
         for node in self.nodes.values():
             node.nmt.send_command(0x80)  # boot: PRE-OPERATIONAL, its heartbeat started (0x1017)
@@ -71,28 +72,33 @@ class SimulatedCanopen:
         return out
 
     def frames(self, now_s: float, stroke_m, p_c_pa, p_r_pa, spools_actual) -> list[Frame]:
-        """What the devices send this cycle: their TPDOs if a SYNC came, their heartbeats when due."""
-        if self._sync:
-            self._sync = False
-            values = {"stroke": stroke_m, "p_cap": p_c_pa, "p_rod": p_r_pa}
-            states = self.states
-            maps = set()
-            for var, kind, axis, node_id in self._outputs:
-                if not self.operational(node_id):
-                    continue
-                io = self.profile.axes[axis]
-                if kind == "status":
-                    names = self.profile.canopen.status_names
-                    raw = self.profile.canopen.status_active + (names.index(states[axis]) if states[axis] in names else 1)
-                elif kind == "spool_actual":
-                    raw = spools_actual[axis] * io.command_full
-                elif kind == "stroke":
-                    raw = (float(values[kind][axis]) - io.stroke_offset_m) / io.stroke_m_per_unit
-                else:
-                    raw = float(values[kind][axis]) / io.pressure_pa_per_unit
-                var.raw = _clip(var, raw)
-                maps.add(var.pdo_parent)
-            for pdo_map in maps:
+        """What the devices send this cycle: the TPDOs due (a synchronous one on SYNC, an
+        event-driven one on a change or when its event timer runs out), heartbeats when due."""
+        sync, self._sync = self._sync, False
+        values = {"stroke": stroke_m, "p_cap": p_c_pa, "p_rod": p_r_pa}
+        states = self.states
+        for var, kind, axis, node_id in self._outputs:
+            if not self.operational(node_id):
+                continue
+            io = self.profile.axes[axis]
+            if kind == "status":
+                names = self.profile.canopen.status_names
+                raw = self.profile.canopen.status_active + (names.index(states[axis]) if states[axis] in names else 1)
+            elif kind == "spool_actual":
+                raw = spools_actual[axis] * io.command_full
+            elif kind == "stroke":
+                raw = (float(values[kind][axis]) - io.stroke_offset_m) / io.stroke_m_per_unit
+            else:
+                raw = float(values[kind][axis]) / io.pressure_pa_per_unit
+            var.raw = _clip(var, raw)
+        for pdo_map in {var.pdo_parent for var, _, _, node_id in self._outputs if self.operational(node_id)}:
+            if pdo_map.trans_type is not None and pdo_map.trans_type <= 240:
+                due = sync
+            else:  # event-driven: on a change, and at least every event timer
+                last_s, last_data = self._sent.get(id(pdo_map), (-1.0, None))
+                due = bytes(pdo_map.data) != last_data or now_s - last_s >= (pdo_map.event_timer or 0) * 1e-3
+            if due:
+                self._sent[id(pdo_map)] = (now_s, bytes(pdo_map.data))
                 pdo_map.transmit()
         self.net.tick(now_s)
         return self.net.take()

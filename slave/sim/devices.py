@@ -15,7 +15,8 @@ import functools
 import logging
 from typing import Protocol
 
-from slave.devices import DbcDevices, Frame, MachineDevices
+from slave.devices import DbcDevices
+from slave.readings import Frame, MachineDevices
 from slave.sim.valve_driver import DriverConfig, ValveDriver
 
 log = logging.getLogger("teleforce.sim")

@@ -25,7 +25,8 @@ from common.messages import DecodeError, SimObject
 from common.rate import Rate
 from common.transport import ZenohConfig, open_session
 from slave.can_bus import CanConfig, CanPort
-from slave.devices import MachineDevices, devices_for
+from slave.devices import devices_for
+from slave.readings import MachineDevices
 from slave.sim.machine import ObjectDoesNotFit, SimulatedMachine
 from slave.sim.plant import MachineConfig
 from slave.sim.devices import DeviceFaults, machine_side
@@ -36,7 +37,11 @@ log = logging.getLogger("teleforce.sim")
 def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop: threading.Event,
             rate_hz: float = 200.0, initial_object: str = "", seed: int = 0,
             faults: DeviceFaults | None = None, plant: MachineConfig | None = None,
-            devices: MachineDevices | None = None) -> dict:
+            devices: MachineDevices | None = None, reversed_strokes: tuple[int, ...] = (),
+            reversed_valves: tuple[int, ...] = ()) -> dict:
+    """``reversed_strokes``: axes whose stroke sensor is wired backwards (it counts from the other
+    end of the stroke); ``reversed_valves``: axes whose valve is plumbed the other way round: what
+    bring-up's direction check must find."""
     devices = devices or devices_for(None)
     machine = SimulatedMachine(plant, seed=seed)
     side = machine_side(devices)  # the profile's devices, as the machine carries them
@@ -58,12 +63,18 @@ def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop:
                 for frame_id, data, _ in port.drain():
                     side.on_frame(now, frame_id, data)
                 was = side.active
-                machine.command(side.spools(now))
+                spools = side.spools(now)
+                for axis in reversed_valves:
+                    spools[axis] = -spools[axis]
+                machine.command(spools)
                 if was and not side.active:  # (the soak reads when, on the shared monotonic clock)
                     log.info("valve drivers neutral (%s) at monotonic %.4f s", side.state, now)
                 machine.advance(min(max(now - last, machine.cfg.step_s), 0.05))
                 last = now
-                for frame in side.frames(now, *machine.sense(), tuple(machine.spool_positions)):
+                stroke, p_c, p_r = machine.sense()
+                for axis in reversed_strokes:
+                    stroke[axis] = machine.cfg.cylinders[axis].geometry.stroke_m - stroke[axis]
+                for frame in side.frames(now, stroke, p_c, p_r, tuple(machine.spool_positions)):
                     port.send(*frame)
                 for payload, _ in requests.take_all() if requests else ():
                     _place(machine, objects, payload)

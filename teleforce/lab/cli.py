@@ -9,7 +9,7 @@ import threading
 from pathlib import Path
 
 from master.controls import CONTROL_HELP, CONTROLS
-from teleforce.flags import add_out_dir, command
+from teleforce.flags import add_out_dir, add_profile_flag, command
 from teleforce.identify.cli import add_plant_flag
 from teleforce.roles import setup_logging, stop_on_signals
 
@@ -30,7 +30,7 @@ def cmd_faults(args: argparse.Namespace) -> int:
               f"{', '.join(f.name for f in FAULTS)}", file=sys.stderr)
         return 2
     plant_or_default(args.plant)  # a bad plant file stops here
-    body = run_campaign(args.out, args.trials, kinds, plant=args.plant, control=args.control)
+    body = run_campaign(args.out, args.trials, kinds, plant=args.plant, control=args.control, profile=args.profile)
     print(f"wrote {args.out}/faults.json and faults.md")
     return 0 if body["all_passed"] else 1
 
@@ -42,8 +42,9 @@ def add_faults_parser(sub) -> None:
         description="Each fault kind N times on real processes (a fresh namespace lab per kind), measured on "
                     "the CAN bus by an independent listener: master kill and freeze, slave kill and freeze, "
                     "link cut (veth down), router restart, 20 % loss, a delay spike beyond the stop budget, "
-                    "sensor silence, valve-driver power loss (time to neutral against a bound, and whether the "
-                    "machine stayed stopped until re-enabled at centre); malformed payloads, replayed "
+                    "sensor silence, valve-driver power loss, and on a CANopen machine a valve driver leaving "
+                    "OPERATIONAL or sending an emergency message (time to neutral against a bound, and whether "
+                    "the machine stayed stopped until re-enabled at centre); malformed payloads, replayed "
                     "commands, a second master (no effect allowed). Crashes must be 0. Writes "
                     "DIR/faults.json and DIR/faults.md; exits 1 when any bound is missed.")
     faults.add_argument("--trials", type=int, default=3, help="trials per fault kind (default 3)")
@@ -52,6 +53,7 @@ def add_faults_parser(sub) -> None:
     faults.add_argument("--control", choices=CONTROLS, default="improved",
                         help=f"the masters' control (default improved; {CONTROL_HELP})")
     add_plant_flag(faults)
+    add_profile_flag(faults)
 
 
 def cmd_relay(args: argparse.Namespace) -> int:

@@ -13,6 +13,11 @@ centres the stick and re-enables. Bad-input kinds (malformed payloads, replayed 
 second master) all ask to close the glove while the owning master opens it: no valve frame may
 follow them (a fail-safe stop meanwhile, say a stalled loop on a loaded host, is reported, not
 hidden). Any process that dies unasked, or logs a traceback, is a crash.
+
+``--profile`` runs it on a machine profile's devices (``slave.profile``): the valve commands and
+the drivers' reports are then the profile's frames, read by ``canlog`` as the profile says; a
+CANopen machine adds two device kinds of its own, a valve driver leaving OPERATIONAL and one
+sending an emergency message.
 """
 
 from __future__ import annotations
@@ -41,7 +46,8 @@ class Fault:
     bound_ms: float | None  # None: the fault must have no effect
     path: str = "direct"  # how the master reaches the slave: direct, relay or router
     relay: tuple[str, ...] = ()  # the relay's impairment flags (armed by SIGUSR1)
-    measure: str = "cmd"  # cmd: the slave's VALVE_CMD neutral; drivers: VALVE_STATUS neutral
+    measure: str = "cmd"  # cmd: the slave's valve commands neutral; drivers: a driver reporting neutral
+    canopen_only: bool = False  # a failure only a CANopen machine's devices have
 
 
 FAULTS = (
@@ -62,6 +68,9 @@ FAULTS = (
     Fault("estop", "the operator presses the e-stop (held 0.3 s)", 50.0),
     Fault("sensor_silence", "stroke and pressure modules silent (0.3 s)", 75.0),
     Fault("valve_driver_loss", "valve drivers lose power (0.3 s)", 75.0),
+    Fault("device_preop", "the glove's valve driver leaves OPERATIONAL (CANopen)", 75.0, canopen_only=True),
+    Fault("device_emergency", "the glove's valve driver sends an emergency message (CANopen)", 50.0,
+          canopen_only=True),
     Fault("malformed_payloads", "1 s of malformed commands at 1 kHz", None),
     Fault("stale_replayed_seq", "the master's own commands replayed (old seqs, twice each)", None),
     Fault("second_master", "a second master enables and pushes the other way", None),
@@ -103,12 +112,15 @@ class Result:
 
 
 class Bus:
-    """The machine host's valve traffic, as logged by ``teleforce canlog``."""
+    """The machine host's valve traffic, as logged by ``teleforce canlog``: each command row as the
+    whole machine's spools once every axis has been heard (a profile may command each axis in a
+    frame of its own)."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
         self._rows: list[dict] = []
         self._offset = 0
+        self._spools: dict[str, float] = {}
 
     def rows(self) -> list[dict]:
         """Every complete line logged so far (bytes, so the offset counts what the file holds)."""
@@ -120,19 +132,28 @@ class Bus:
                 chunk = fh.read()
             complete = chunk[: chunk.rfind(b"\n") + 1]
             self._offset += len(complete)
-            self._rows += [json.loads(line) for line in complete.decode().splitlines() if line.strip()]
+            for line in complete.decode().splitlines():
+                if line.strip():
+                    self._rows.append(self._whole(json.loads(line)))
         return self._rows
 
+    def _whole(self, row: dict) -> dict:
+        if row["frame"] == "cmd":
+            self._spools.update(row["spools"])
+            row["machine"] = [self._spools[k] for k in sorted(self._spools)] if len(self._spools) == 4 else None
+        return row
+
     def cmds(self, since: float) -> list[list[float]]:
-        return [r["spools"] for r in self.rows() if r["frame"] == "VALVE_CMD" and r["t"] >= since]
+        """The machine's spools (glove first) at each command frame since ``since``."""
+        return [r["machine"] for r in self.rows() if r["frame"] == "cmd" and r["machine"] and r["t"] >= since]
 
     def first(self, since: float, measure: str) -> float | None:
         for r in self.rows():
             if r["t"] < since:
                 continue
-            if measure == "cmd" and r["frame"] == "VALVE_CMD" and not any(r["spools"]):
+            if measure == "cmd" and r["frame"] == "cmd" and r["machine"] and not any(r["machine"]):
                 return r["t"]
-            if measure == "drivers" and r["frame"] == "VALVE_STATUS" and r["driver_state"] != 0:
+            if measure == "drivers" and r["frame"] == "status" and any(s != "active" for s in r["states"].values()):
                 return r["t"]
         return None
 
@@ -149,8 +170,9 @@ class Rig:
     """One fault kind's hosts and processes."""
 
     def __init__(self, lab: Lab, out: Path, fault: Fault, plant: Path | None = None,
-                 control: str = "improved") -> None:
+                 control: str = "improved", profile: str | None = None) -> None:
         self.lab, self.out, self.fault, self.control = lab, out, fault, control
+        self.profile_args = ["--profile", str(profile)] if profile else []
         self.addr = lab.address
         self.procs: dict[str, subprocess.Popen] = {}
         self.notes: list[str] = []
@@ -163,8 +185,9 @@ class Rig:
             self.procs["router"] = lab.start_router("router", ["--listen", f"tcp/{self.addr['router']}:{SLAVE_PORT}"],
                                                     out / "router.log")
         self.start_slave()
-        self.start("sim", "machine", ["sim", "--no-zenoh", *(["--plant", str(plant)] if plant else [])])
-        self.start("canlog", "machine", ["canlog", "--out", str(out / "can.jsonl")])
+        self.start("sim", "machine", ["sim", "--no-zenoh", *(["--plant", str(plant)] if plant else []),
+                                      *self.profile_args])
+        self.start("canlog", "machine", ["canlog", "--out", str(out / "can.jsonl"), *self.profile_args])
         if fault.path == "relay":
             self.start("relay", "operator", ["relay", "--listen", f"127.0.0.1:{RELAY_PORT}", "--target",
                                              f"{self.addr['machine']}:{SLAVE_PORT}", "--on-signal", *fault.relay])
@@ -184,7 +207,8 @@ class Rig:
 
     def start_slave(self) -> None:
         listen = [] if self.fault.path == "router" else ["--listen", f"tcp/{self.addr['machine']}:{SLAVE_PORT}"]
-        self.start("slave", "machine", ["slave", *listen, *self.zenoh_args(), "--stats", str(self.out / "slave.json")])
+        self.start("slave", "machine", ["slave", *listen, *self.zenoh_args(), "--stats", str(self.out / "slave.json"),
+                                        *self.profile_args])
 
     def master_endpoint(self, host: str) -> list[str]:
         if self.fault.path == "router":
@@ -263,12 +287,12 @@ def _signal(proc: subprocess.Popen, sig: int) -> None:
 
 
 def run_fault(fault: Fault, trials: int, out: Path, subnet: int, plant: Path | None = None,
-              control: str = "improved") -> Result:
+              control: str = "improved", profile: str | None = None) -> Result:
     result = Result(fault)
     out.mkdir(parents=True, exist_ok=True)
     segments = {"site": ("operator", "machine", "rogue", "router")}
     with Lab(subnet=subnet, segments=segments) as lab:
-        rig = Rig(lab, out, fault, plant, control)
+        rig = Rig(lab, out, fault, plant, control, profile)
         time.sleep(1.0)
         killed: set[str] = set()
         for trial in range(trials):
@@ -352,6 +376,9 @@ def _inject(rig: Rig, fault: Fault, lab: Lab) -> Callable[[], None]:
         sig = signal.SIGUSR1 if name == "sensor_silence" else signal.SIGUSR2
         _signal(rig.procs["sim"], sig)
         return lambda: _signal(rig.procs["sim"], sig)
+    if name in ("device_preop", "device_emergency"):  # one shot; the slave restarts the node once stopped
+        _signal(rig.procs["sim"], signal.SIGRTMIN if name == "device_preop" else signal.SIGRTMIN + 1)
+        return lambda: None
     raise ValueError(f"unknown fault {name}")
 
 
@@ -388,9 +415,10 @@ def _bad_input(rig: Rig, fault: Fault, trial: int) -> bool:
     return len(frames) > 50 and not followed_bad
 
 
-def write_report(results: list[Result], out: Path, trials: int, control: str = "improved") -> dict:
-    body = {"trials": trials, "control": control, "host": _host(), "faults": {r.fault.name: r.as_dict() for r in results},
-            "all_passed": all(r.passed for r in results)}
+def write_report(results: list[Result], out: Path, trials: int, control: str = "improved",
+                 profile: str | None = None) -> dict:
+    body = {"trials": trials, "control": control, "profile": str(profile or "teleforce"), "host": _host(),
+            "faults": {r.fault.name: r.as_dict() for r in results}, "all_passed": all(r.passed for r in results)}
     (out / "faults.json").write_text(json.dumps(body, indent=2) + "\n")
     lines = ["| fault | bound | median | max | stopped until re-enable at centre | crashes | result |",
              "|---|---:|---:|---:|---|---:|---|"]
@@ -403,7 +431,8 @@ def write_report(results: list[Result], out: Path, trials: int, control: str = "
             lines.append(f"| {r.fault.what} | {r.fault.bound_ms:.0f} ms | {d['median_ms']} ms | {d['max_ms']} ms | "
                          f"{sum(r.latched)}/{len(r.latched)} | {r.crashes} | {'pass' if r.passed else 'FAIL'} |")
     notes = [f"- {r.fault.name}: {n}" for r in results for n in r.notes]
-    text = (f"# Fault campaign: {trials} trials per fault, control {control}\n\n{body['host']}\n\n"
+    text = (f"# Fault campaign: {trials} trials per fault, control {control}, machine profile {body['profile']}"
+            f"\n\n{body['host']}\n\n"
             + "\n".join(lines) + "\n"
             + ("\nNotes:\n" + "\n".join(notes) + "\n" if notes else ""))
     (out / "faults.md").write_text(text)
@@ -419,13 +448,16 @@ def _host() -> str:
 
 def run_campaign(out: Path, trials: int, kinds: list[str] | None = None,
                  progress: Callable[[str], None] = print, plant: Path | None = None,
-                 control: str = "improved") -> dict:
-    chosen = [f for f in FAULTS if kinds is None or f.name in kinds]
+                 control: str = "improved", profile: str | None = None) -> dict:
+    from slave.devices import devices_for
+
+    canopen = devices_for(profile).profile.canopen is not None  # a bad profile stops here
+    chosen = [f for f in FAULTS if (kinds is None or f.name in kinds) and (canopen or not f.canopen_only)]
     results = []
     for k, fault in enumerate(chosen):
-        r = run_fault(fault, trials, out / fault.name, subnet=90 + k, plant=plant, control=control)
+        r = run_fault(fault, trials, out / fault.name, subnet=90 + k, plant=plant, control=control, profile=profile)
         d = r.as_dict()
         progress(f"{fault.name:20s} {'pass' if r.passed else 'FAIL'}  median {d['median_ms']} ms, max {d['max_ms']} ms"
                  f"  (bound {fault.bound_ms} ms), crashes {r.crashes}" + (f"; {'; '.join(r.notes)}" if r.notes else ""))
         results.append(r)
-    return write_report(results, out, trials, control)
+    return write_report(results, out, trials, control, profile)

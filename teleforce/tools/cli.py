@@ -11,7 +11,8 @@ from pathlib import Path
 from common.config import ConfigError
 from common.keys import DEFAULT_MACHINE, Keys
 from teleforce.flags import command
-from teleforce.roles import add_can_flags, add_zenoh_flags, can_config, setup_logging, stop_on_signals, zenoh_config
+from teleforce.roles import (add_can_flags, add_zenoh_flags, can_config, machine_devices, setup_logging,
+                             stop_on_signals, zenoh_config)
 
 
 def cmd_record(args: argparse.Namespace) -> int:
@@ -74,19 +75,21 @@ def cmd_canlog(args: argparse.Namespace) -> int:
     from teleforce.tools.canlog import run_canlog
 
     setup_logging(args, "canlog")
-    run_canlog(can_config(args), args.out, stop_on_signals())
+    devices = machine_devices(args)
+    run_canlog(can_config(args, devices), args.out, stop_on_signals(), devices.profile)
     return 0
 
 
 def add_canlog_parser(sub) -> None:
     canlog = command(
         sub, "canlog", cmd_canlog, help="log the valve commands and valve-driver status on the CAN bus (JSON lines)",
-        description="An independent listener: every VALVE_CMD and VALVE_STATUS frame on the bus, decoded with "
-                    "the DBC by cantools, one JSON line each with its receive stamp (wall clock). The fault "
-                    "campaign measures times to neutral with it.")
+        description="An independent listener: every valve command and valve-driver report on the bus, decoded "
+                    "as the machine profile describes them (by cantools from its DBC, or by python-canopen from "
+                    "its EDS files), not by the slave's decoders; one JSON line each with its receive stamp (wall "
+                    "clock) and the axes it carries. The fault campaign measures times to neutral with it.")
     canlog.add_argument("--out", type=Path, required=True, metavar="FILE", help="the JSON-lines file to write")
     canlog.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
-    add_can_flags(canlog, profile=False)  # teleforce's own frames (slave/teleforce.dbc)
+    add_can_flags(canlog)
 
 
 def cmd_display(args: argparse.Namespace) -> int:

@@ -1,0 +1,1 @@
+"""Bring-up of a real machine (``teleforce bringup``): the checklist from a new machine to a checked one."""
