@@ -121,6 +121,7 @@ class SlaveCore:
         self.commanded_spools = NEUTRAL  # what the servos asked this cycle, before the guard
         self.devices_named = devices.names
         self.device_faults: dict[str, int] = {}  # by cause and device: each onset counted once
+        self.stops: dict[str, int] = {}  # the latch's stops, by their first reason
         self._device_levels: tuple[str, ...] = ()
         self._device_held: set[tuple[int, str]] = set()
         self._devices_up = False  # every device heard and in its state once
@@ -280,6 +281,8 @@ class SlaveCore:
         if self.ownership.expire(now_ns):
             self.latch.trigger("owner_lost")
         transition = self.latch.update(self._active_faults(now_ns), cmd, self.accepted if cmd else -1)
+        if transition is not None and transition.state != RUNNING:
+            self.stops[transition.reasons[0]] = self.stops.get(transition.reasons[0], 0) + 1
         ydot = tuple(est.ydot_mps for est in self.estimators)
         d_m = self._observe_grasp(now_ns, ydot[GLOVE])
         if self.latch.state == RUNNING:
@@ -353,5 +356,6 @@ class SlaveCore:
                                      "deepest": round(self.playout.deepest_s * 1e3, 1)},
                 "master_rtt_ms": self.cmd.rtt_ms if self.cmd else -1.0, "owner": self.owner or "",
                 "refused": self.ownership.refused, "device_faults": dict(self.device_faults),
+                "stops": dict(self.stops),
                 "safety": self.latch.state, "faults": list(self.faults), "guard_held_cycles": self.guard.held,
                 "states_published": self.seq}

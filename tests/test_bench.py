@@ -23,7 +23,7 @@ def test_quick_bench_json_has_every_figure(tmp_path, capsys):
         assert {"p50", "p99", "max"} <= set(rates[loop]["period_ms"])
     assert set(rates["cpu_percent_of_one_core"]) == {"slave", "sim", "master"}
     assert all(v > 0 for v in rates["cpu_percent_of_one_core"].values())
-    assert 0 < rates["can_bus_load"]["share_of_500_kbit_s"] < 1
+    assert 0 < rates["can_bus_load"]["share_of_bitrate"] < 1
     assert b["simulator"]["simulator_x_real_time"] > 1
     scale = b["scale"]
     assert scale["one_pair"]["pairs"] == 1 and scale["10_pairs"]["pairs"] == 10

@@ -26,7 +26,8 @@ def test_fault_campaign(tmp_path, capsys, control, trials):
     with capsys.disabled():
         print("\n" + proc.stdout)
     body = json.loads((tmp_path / "faults.json").read_text())
-    assert set(body["faults"]) == {f.name for f in FAULTS}
+    kinds = [f for f in FAULTS if not f.canopen_only]  # teleforce's own devices have no NMT, no EMCY
+    assert set(body["faults"]) == {f.name for f in kinds}
     for name, r in body["faults"].items():
         assert r["crashes"] == 0, (name, r)
         assert r["passed"], (name, r)
@@ -35,4 +36,26 @@ def test_fault_campaign(tmp_path, capsys, control, trials):
         else:
             assert r["unaffected"] and r["trials"] == trials, (name, r)
     assert proc.returncode == 0 and body["all_passed"] and body["control"] == control
-    assert (tmp_path / "faults.md").read_text().count("| pass |") == len(FAULTS)
+    assert (tmp_path / "faults.md").read_text().count("| pass |") == len(kinds)
+
+
+DEVICE_KINDS = ("slave_kill", "sensor_silence", "valve_driver_loss")
+
+
+@pytest.mark.long
+@pytest.mark.parametrize("profile, extra", [("j1939", ()), ("canopen", ("device_preop", "device_emergency"))])
+def test_the_device_loss_kinds_on_each_machine_profile(tmp_path, capsys, profile, extra):
+    """The shipped profiles' devices fail as their kind of device does, within the same bounds,
+    and the stop holds until the operator re-enables at centre."""
+    kinds = (*DEVICE_KINDS, *extra)
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "faults", "--trials", "3", "--profile", profile,
+                           "--only", ",".join(kinds), "--out", str(tmp_path)], capture_output=True, text=True,
+                          timeout=900)
+    with capsys.disabled():
+        print("\n" + proc.stdout)
+    body = json.loads((tmp_path / "faults.json").read_text())
+    assert body["profile"] == profile and set(body["faults"]) == set(kinds)
+    for name, r in body["faults"].items():
+        assert r["passed"] and r["crashes"] == 0 and len(r["times_ms"]) == 3, (name, r)
+        assert r["max_ms"] <= r["bound_ms"] and r["latched_until_reenable"], (name, r)
+    assert proc.returncode == 0

@@ -19,9 +19,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
     elif args.what == "cpu":
         from teleforce.bench import cpu as bench_cpu
 
+        profiles = args.profiles.split(",") if args.profiles else None
+        if profiles:
+            from slave.devices import devices_for
+
+            for p in profiles:
+                devices_for(p)  # a bad profile stops here
         result = bench_cpu.run(args.against, args.rounds, 5.0 if args.quick else 20.0,
                                progress=lambda line: print(f"bench cpu: {line}", file=sys.stderr),
-                               deployed=args.deployed)
+                               deployed=args.deployed, profiles=profiles)
     else:
         from slave.sim.plant import plant_or_default
         from teleforce.bench import run_bench
@@ -56,6 +62,10 @@ def add_parser(sub) -> None:
                             "permitted, as teleforce demo, soak and the systemd units start them), round by round "
                             "beside it at this process's priority")
     bench.add_argument("--rounds", type=int, default=3, metavar="N", help="cpu: rounds per side (default 3)")
+    bench.add_argument("--profiles", metavar="NAME,...",
+                       help="cpu: this code on each of these machine profiles (files or shipped names, e.g. "
+                            "teleforce,j1939,canopen), round by round, the first the reference of the CPU ratios: "
+                            "RTT, CPU per node, loops, bus load and the slave's fail-safe stops")
     bench.add_argument("--quick", action="store_true", help="shorter runs")
     bench.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")
     add_plant_flag(bench)

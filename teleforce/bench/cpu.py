@@ -57,6 +57,8 @@ def _check_runs_there(code_dir: Path) -> None:
 def _figures(run: dict) -> dict:
     per_k = {loop: 1000.0 * run[loop]["overruns"] / max(1, run[loop]["cycles"]) for loop in ("slave_loop", "master_loop")}
     return {"cpu_percent_of_one_core": run["cpu_percent_of_one_core"],
+            "can_bus_load": run["can_bus_load"]["share_of_bitrate"],
+            "slave_stops_after_start": sum(n for cause, n in run["slave_stops"].items() if cause != "startup"),
             "slave_period_p99_ms": run["slave_loop"]["period_ms"].get("p99", -1.0),
             "master_period_p99_ms": run["master_loop"]["period_ms"].get("p99", -1.0),
             "slave_overruns_per_1000": round(per_k["slave_loop"], 2),
@@ -74,10 +76,32 @@ def _median(rounds: list[dict]) -> dict:
     return out
 
 
+def _profiles(profiles: list[str], rounds: int, duration_s: float, progress) -> dict:
+    sides: dict[str, list[dict]] = {p: [] for p in profiles}
+    for k in range(rounds):
+        for n, profile in enumerate(profiles):
+            progress(f"round {k + 1}/{rounds}: profile {profile}")
+            can_port = 40000 + (os.getpid() + len(profiles) * k + n) % 20000
+            sides[profile].append(_figures(rates.default_rates(duration_s, rtt.free_port, can_port, profile=profile)))
+    result = {"rounds": rounds, "duration_s_per_round": duration_s,
+              "note": "medians over the rounds, each profile's run beside the others'; CPU from /proc/<pid>/stat "
+                      "after start-up, % of one core; the bus load at each profile's bit rate",
+              "profiles": {p: _median(r) for p, r in sides.items()}}
+    ref = result["profiles"][profiles[0]]["cpu_percent_of_one_core"]
+    result[f"cpu_ratio_over_{profiles[0]}"] = {
+        p: {n: round(v / ref[n], 3) for n, v in m["cpu_percent_of_one_core"].items() if ref.get(n)}
+        for p, m in result["profiles"].items() if p != profiles[0]}
+    return result
+
+
 def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, progress=lambda line: None,
-        deployed: bool = False) -> dict:
+        deployed: bool = False, profiles: list[str] | None = None) -> dict:
+    """``profiles``: this code on each machine profile instead, round by round (the first the
+    reference of the ratios)."""
     if rounds < 1 or duration_s <= 0.0:
         raise ValueError("rounds must be at least 1 and the duration > 0")
+    if profiles:
+        return _profiles(profiles, rounds, duration_s, progress)
     with tempfile.TemporaryDirectory(prefix="teleforce-bench-") as tmp:
         old_dir, old_rev = (Path(tmp), export_revision(against, Path(tmp))) if against else (None, None)
         if old_dir is not None:

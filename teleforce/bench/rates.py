@@ -84,11 +84,12 @@ class Processes:
 
 
 def default_rates(duration_s: float, free_port, can_port: int, plant: Path | None = None,
-                  code_dir: Path | None = None, deployed: bool = False) -> dict:
-    """sim + slave + master at their default rates (200 Hz sim and slave, 500 Hz master): the
-    loops' period statistics and overruns, CPU per process, the CAN bus load, the master's RTT."""
+                  code_dir: Path | None = None, deployed: bool = False, profile: str | None = None) -> dict:
+    """sim + slave + master at their default rates (200 Hz sim and slave, 500 Hz master), on the
+    machine profile ``profile`` (None: teleforce's own): the loops' period statistics and overruns,
+    CPU per process, the CAN bus load, the master's RTT, the slave's fail-safe stops."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    can = ["--can-port", str(can_port)]
+    can = ["--can-port", str(can_port), *(["--profile", profile] if profile else [])]
     with tempfile.TemporaryDirectory() as tmp, Processes(code_dir, deployed) as ps:
         stats = {role: Path(tmp) / f"{role}.json" for role in ("slave", "master")}
         ps.start("slave", ["slave", "--listen", endpoint, *can, "--stats", str(stats["slave"])])
@@ -101,9 +102,10 @@ def default_rates(duration_s: float, free_port, can_port: int, plant: Path | Non
         slave, master = (json.loads(stats[r].read_text()) for r in ("slave", "master"))
     return {"cpu_percent_of_one_core": cpu,
             "slave_loop": slave["loop"], "master_loop": master["loop"], "rtt_ms": master["rtt_ms"],
-            "can_bus_load": {"share_of_500_kbit_s": slave["bus_load"],
-                             "note": "frames the slave sent and saw over its last second, 8-byte frames with "
-                                     "worst-case bit stuffing"}}
+            "slave_stops": slave.get("stops", {}), "device_faults": slave.get("device_faults", {}),
+            "can_bus_load": {"share_of_bitrate": slave["bus_load"],
+                             "note": "frames the slave sent and saw over its last second, at the profile's bit "
+                                     "rate, with worst-case bit stuffing"}}
 
 
 def pairs(n: int, duration_s: float, free_port) -> dict:
