@@ -148,11 +148,14 @@ class CanopenDevices:
         self._fields = fields
         self._hb_state: dict[int, int] = {}  # each node's NMT state as its heartbeat says (0x05 OPERATIONAL)
         for node_id, node in self.nodes.items():
-            node.emcy.add_callback(lambda err, node_id=node_id: self._readings.append(
-                Reading("fault", node_id, "emergency")))
+            node.emcy.add_callback(lambda err, node_id=node_id: self._on_emcy(node_id, err))
             node.nmt.add_heartbeat_callback(lambda state, node_id=node_id: self._hb_state.__setitem__(node_id, state))
         self._started = False
         self._start_asked: dict[int, float] = {}
+
+    def _on_emcy(self, node_id: int, err) -> None:
+        if err.code & 0xFF00:  # 0x00xx: the device's "error reset / no error"
+            self._readings.append(Reading("fault", node_id, "emergency"))
 
     def _on_tpdo(self, pdo_map) -> None:
         for var, kind, axis in self._fields[id(pdo_map)]:

@@ -23,6 +23,7 @@ from slave.can_codec import FrameError, FrameLayout, ValveCommand, crc8_j1850
 from slave.profile import MachineProfile, load_profile, resolve_profile
 from slave.readings import SENSORS, Frame, MachineDevices, Reading
 
+
 class _CantoolsLayout:
     """cantools' own packing, for frames ``FrameLayout`` does not handle (big-endian, floats)."""
 
@@ -91,8 +92,8 @@ class _Message:
 
 
 class DbcDevices:
-    """The devices of one profile: built from it, refusing (ConfigError) a message or signal the
-    DBC lacks, naming it."""
+    """The devices of a DBC profile (``slave.readings.MachineDevices``): built from it, refusing
+    (ConfigError) a message or signal the DBC lacks, naming it."""
 
     def __init__(self, profile: MachineProfile) -> None:
         self.profile = profile

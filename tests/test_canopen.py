@@ -121,3 +121,17 @@ def _canopen_profile(tmp_path, edit):
 def test_a_bad_canopen_profile_is_refused_naming_what_is_wrong(tmp_path, edit, named):
     with pytest.raises(ConfigError, match=named):
         devices_for(_canopen_profile(tmp_path, edit))
+
+
+def test_malformed_frames_are_refused_and_counted_on_both_sides():
+    """A short PDO, an EMCY of the wrong length, a frame for a node nobody has: the slave counts
+    them as frame errors, the simulated devices refuse them; nothing crashes, no valve moves."""
+    rig = Rig()
+    rig.run(0.3)
+    for frame_id, data in ((0x190, b"\x01"), (0x1B0, b"\x00\x01\x02"), (0x90, b"\x01\x02"), (0x1FF, b"\x00" * 8)):
+        rig.core.on_frame(rig.t_ns, frame_id, data, rig.t_ns * 1e-9)
+    assert sum(rig.core.frame_errors.by_reason.values()) >= 2
+    for frame_id, data in ((0x210, b"\x01"), (0x27F, b"\x00" * 8), (0x000, b"\x01")):
+        rig.side.on_frame(rig.t_ns * 1e-9, frame_id, data)
+    rig.run(0.05)
+    assert rig.spools == [0.0] * 4 and rig.side.rejected >= 1

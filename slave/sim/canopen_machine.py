@@ -1,12 +1,15 @@
 """The simulated devices of a CANopen profile: python-canopen's local nodes with the profile's EDS
 files, on the loop network of ``slave.canopen_devices``.
 
-They boot to PRE-OPERATIONAL and send their heartbeat (0x1017), answer NMT and SDO, send their
-TPDOs on every SYNC while OPERATIONAL, and each valve driver holds neutral when its RPDO misses
-the deadline of its event timer (0x1400:5, CiA 301's RPDO deadline monitoring).
+They boot to PRE-OPERATIONAL and send their heartbeat (0x1017), answer NMT and SDO, and while
+OPERATIONAL send their synchronous TPDOs on every SYNC and their event-driven ones on a change
+and at their event timer; each valve driver holds neutral when its RPDO misses the deadline of
+its event timer (0x1400:5, CiA 301's RPDO deadline monitoring).
 """
 
 from __future__ import annotations
+
+import logging
 
 import canopen
 
@@ -17,6 +20,8 @@ from slave.readings import SENSORS, Frame
 from slave.profile import MachineProfile, object_ref
 from slave.sim.valve_driver import DriverConfig, ValveDriver
 
+log = logging.getLogger("teleforce.sim")
+
 
 class SimulatedCanopen:
     """The devices of a CANopen profile, for the simulated machine (``slave.sim.devices.MachineSide``)."""
@@ -26,7 +31,7 @@ class SimulatedCanopen:
         self.net, self.nodes = profile_nodes(profile, local=True)
         self.n = len(AXES)
         self._sync = False
-        self._drivers = []  # (driver, node id, setpoint variable, axis)
+        self._drivers = []  # (driver, node id, axis)
         self._outputs = []  # (variable, kind, axis, node id)
         for axis, io in enumerate(profile.axes):
             var, pdo_map = mapped(profile, self.nodes, io.command, f"{AXES[axis]}.command", "rpdo")
@@ -44,11 +49,15 @@ class SimulatedCanopen:
         self._now_s = 0.0
         self._sent: dict[int, tuple[float, bytes]] = {}  # id(map) → when, and what, it last sent
         self.silent: set[int] = set()
+        self.malformed = 0
         for node in self.nodes.values():
             node.nmt.send_command(0x80)  # boot: PRE-OPERATIONAL, its heartbeat started (0x1017)
 
     def _setpoint(self, var, axis: int) -> ValveCommand:
-        u = var.raw / self.profile.axes[axis].command_full
+        try:
+            u = var.raw / self.profile.axes[axis].command_full
+        except Exception:  # a short or malformed RPDO: refused and counted by the driver
+            raise FrameError("bad length") from None
         if not -1.0 - 1e-9 <= u <= 1.0 + 1e-9:
             raise FrameError("out of range", repr(u))
         return ValveCommand((max(-1.0, min(1.0, u)),), None)
@@ -61,9 +70,15 @@ class SimulatedCanopen:
         if frame_id == 0x80:
             self._sync = True
             return
-        if 0x200 <= frame_id < 0x580 and not self.operational(frame_id & 0x7F):
+        node_id = frame_id & 0x7F
+        if 0x180 <= frame_id < 0x580 and node_id in self.nodes and not self.operational(node_id):
             return  # PDOs only in OPERATIONAL
-        self.net.notify(frame_id, bytearray(data), now_s)
+        try:
+            self.net.notify(frame_id, bytearray(data), now_s)
+        except Exception as exc:  # a malformed NMT or SDO request: ignored, as a device would
+            self.malformed += 1
+            if self.malformed == 1:
+                log.warning("malformed frame 0x%X: %s", frame_id, exc)
 
     def spools(self, now_s: float) -> list[float]:
         out = [0.0] * self.n
