@@ -58,7 +58,9 @@ def _figures(run: dict) -> dict:
     per_k = {loop: 1000.0 * run[loop]["overruns"] / max(1, run[loop]["cycles"]) for loop in ("slave_loop", "master_loop")}
     return {"cpu_percent_of_one_core": run["cpu_percent_of_one_core"],
             "can_bus_load": run["can_bus_load"]["share_of_bitrate"],
-            "slave_stops_after_start": sum(n for cause, n in run["slave_stops"].items() if cause != "startup"),
+            # the slave's fail-safe stops while running: not the start's, nor the master's release as it exits
+            "slave_stops_while_running": sum(n for cause, n in run["slave_stops"].items()
+                                             if cause not in ("startup", "released")),
             "slave_period_p99_ms": run["slave_loop"]["period_ms"].get("p99", -1.0),
             "master_period_p99_ms": run["master_loop"]["period_ms"].get("p99", -1.0),
             "slave_overruns_per_1000": round(per_k["slave_loop"], 2),
