@@ -11,13 +11,14 @@ doubt ends in neutral valves, latched until the operator re-enables at centre (`
 no valid command for the command timeout (``cmd_timeout_s``, which a jittery link may lengthen
 up to ``cmd_timeout_max_s``: ``slave.cmd_timeout``), enable released, e-stop, the owning master
 gone, any axis's stroke or pressure older than ``sensor_timeout_s`` or out of range, no state
-report from any valve driver for as long, the master's round trip above
+report from any valve driver for as long, a device the profile's protocol reports lost, out of
+its operating state or in emergency (a CANopen node), the master's round trip above
 ``rtt_stop_budget_ms``, the valve drivers reporting they went neutral on their own, or the loop
-itself stalled longer than the drivers' timeout. The swing may ramp to neutral over ``swing_ramp_s`` (at most 0.2 s) instead of stopping
-at once; every other axis stops at once. A command that asks for the grasp guard
-(``Command.guard``) has the glove's closing held at neutral while a contact the master has not
-yet seen is past the guard's allowance (``slave.grasp_guard``), and the state says so
-(``State.guard_holding``).
+itself stalled longer than the drivers' timeout. The swing may ramp to neutral over
+``swing_ramp_s`` (at most 0.2 s) instead of stopping at once; every other axis stops at once. A
+command that asks for the grasp guard (``Command.guard``) has the glove's closing held at neutral
+while a contact the master has not yet seen is past the guard's allowance (``slave.grasp_guard``),
+and the state says so (``State.guard_holding``).
 """
 
 from __future__ import annotations
@@ -30,17 +31,16 @@ from common.law_config import ControlLawConfig
 from common.latency import SequenceTracker, Window
 from common.messages import Command, DecodeError, EStop, RejectCounter, State
 from slave.can_codec import FrameError
-from slave.readings import MachineDevices
 from slave.geometry import CylinderGeometry, GloveGeometry, default_cylinders
 from slave.grasp_guard import GraspGuard, GuardConfig, guarded_spool
 from slave.ownership import Notice, Ownership
 from slave.safety import RUNNING, SafetyLatch, Transition
 from slave.cmd_timeout import CommandTimeout, CommandTimeoutConfig
 from slave.playout import PlayoutBuffer, PlayoutConfig
+from slave.readings import SENSORS, MachineDevices
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
 
 NEUTRAL = (0.0,) * len(AXES)
-SENSOR_FRAMES = ("stroke", "p_cap", "p_rod")
 SWING = AXES.index("swing")
 STROKE_MARGIN_M = 0.005  # a stroke reading this far beyond the cylinder's stroke is a sensor fault
 PRESSURE_LIMIT_PA = 60e6  # at or above: a saturated or broken transmitter
@@ -106,9 +106,9 @@ class SlaveCore:
         n = len(AXES)
         # Per quantity and axis: its newest value, when it came (None: never) and whether it is in
         # range. A profile may carry all axes in one frame or each in its own: each is watched.
-        self._sensors: dict[str, list[float]] = {k: [0.0] * n for k in SENSOR_FRAMES}
-        self._sensor_ns: dict[str, list[int | None]] = {k: [None] * n for k in SENSOR_FRAMES}
-        self._range_ok: dict[str, list[bool]] = {k: [True] * n for k in SENSOR_FRAMES}
+        self._sensors: dict[str, list[float]] = {k: [0.0] * n for k in SENSORS}
+        self._sensor_ns: dict[str, list[int | None]] = {k: [None] * n for k in SENSORS}
+        self._range_ok: dict[str, list[bool]] = {k: [True] * n for k in SENSORS}
         self._stroke_stamp_s: list[float | None] = [None] * n
         self._status_ns: list[int | None] = [None] * n  # each valve driver's last report of its state
         self.spools = NEUTRAL
@@ -321,7 +321,7 @@ class SlaveCore:
 
     def _observe_grasp(self, now_ns: int, ydot_mps: float) -> float | None:
         """Feed the grasp guard this cycle's glove data (it carries the next state's seq); d, or None."""
-        if any(self._sensor_ns[k][GLOVE] is None for k in SENSOR_FRAMES):
+        if any(self._sensor_ns[k][GLOVE] is None for k in SENSORS):
             return None
         glove = self.cfg.cylinders[GLOVE]
         f_s = glove.driving_force_n(self._sensors["p_cap"][GLOVE], self._sensors["p_rod"][GLOVE])
@@ -332,7 +332,7 @@ class SlaveCore:
     def state(self, send_ns: int) -> State:
         """The state to publish, stamped ``send_ns`` (take it just before sending)."""
         ydot = tuple(est.ydot_mps for est in self.estimators)
-        stroke, p_c, p_r = (self._sensors[k] for k in SENSOR_FRAMES)  # zeros until a sensor is heard
+        stroke, p_c, p_r = (self._sensors[k] for k in SENSORS)  # zeros until a sensor is heard
         f_s = tuple(c.driving_force_n(pc, pr) for c, pc, pr in zip(self.cfg.cylinders, p_c, p_r))
         cmd = self.cmd
         self.seq += 1
