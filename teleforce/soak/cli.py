@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from teleforce.flags import add_out_dir, command
+from teleforce.flags import add_out_dir, add_profile_flag, command
 
 
 def add_parsers(sub) -> None:
@@ -45,6 +45,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--port", type=int, default=7457, help="the slave's Zenoh port on 127.0.0.1 (default 7457)")
     p.add_argument("--can-port", type=int, default=43131, help="the CAN bus's udp_multicast port (default 43131)")
     p.add_argument("--http-port", type=int, default=8091, help="the display's port (default 8091)")
+    add_profile_flag(p)
 
 
 def _cmd(args: argparse.Namespace) -> int:
@@ -75,7 +76,12 @@ def _cmd(args: argparse.Namespace) -> int:
     warmup = args.warmup_s if args.warmup_s is not None else min(600.0, duration_s / 10.0)
     cfg = SoakConfig(duration_s, args.chaos, args.seed, chaos_every_s=args.chaos_every_s, warmup_s=warmup,
                      window_s=args.window_s, port=args.port, can_port=args.can_port, http_port=args.http_port,
-                     split_mb=args.split_mb, kill_recorder_at_s=args.kill_recorder_at_s)
+                     split_mb=args.split_mb, kill_recorder_at_s=args.kill_recorder_at_s,
+                     profile=str(args.profile or ""))
+    if cfg.profile:
+        from slave.devices import devices_for
+
+        devices_for(cfg.profile)  # a bad profile stops here, before any process starts
     sigterm_interrupts()
     raw = run_soak(args.out, cfg, progress=_progress)
     sys.stderr.write("\n")

@@ -55,6 +55,7 @@ class SoakConfig:
     machine: str = "ex5"
     split_mb: float = 100.0  # the recording rotates (run-0000.mcap, run-0001.mcap, ...)
     kill_recorder_at_s: float | None = None  # SIGKILL the recorder then: the machine must not notice
+    profile: str = ""  # the machine profile (slave.profile; "": teleforce's own)
 
 
 @dataclass
@@ -128,7 +129,7 @@ def run_soak(out: Path, cfg: SoakConfig, progress=None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/127.0.0.1:{cfg.port}"
     common = ["--machine", cfg.machine, "--log-level", "INFO"]
-    can = ["--can-port", str(cfg.can_port)]
+    can = ["--can-port", str(cfg.can_port), *(["--profile", cfg.profile] if cfg.profile else [])]
     argv = {
         "record": [*role_argv("record"), "--connect", endpoint, *common, "--out", str(out / "run.mcap"),
                    "--split-mb", str(cfg.split_mb)],
