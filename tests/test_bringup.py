@@ -30,7 +30,7 @@ def bringup(tmp_path, name, profile=None, sim_flags=(), bringup_profile=None):
     return proc.returncode, report, proc.stdout + proc.stderr, out
 
 
-@pytest.mark.parametrize("profile", [None, "j1939", "canopen"])
+@pytest.mark.parametrize("profile", ["j1939", "canopen"])  # teleforce's own: the corrected runs below
 def test_the_whole_checklist_passes_on_each_shipped_profile(tmp_path, profile):
     code, report, output, out = bringup(tmp_path, "run", profile)
     assert code == 0 and report["passed"], output
@@ -55,4 +55,4 @@ def test_a_miswired_axis_stops_the_checklist_and_its_correction_makes_the_next_r
     assert report["corrections"] == [report["corrections"][0]] and report["corrections"][0].startswith("boom: " + finds)
     assert "boom" in report["steps"][-1]["check"]
     code, report, output, _ = bringup(tmp_path, "again", sim_flags=(flag, "boom"), bringup_profile=out / "profile.toml")
-    assert code == 0 and report["passed"], output
+    assert code == 0 and report["passed"] and len(report["steps"]) == 8, output  # the whole checklist
