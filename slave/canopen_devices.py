@@ -211,6 +211,21 @@ class CanopenDevices:
             u = spools[axis]
             if not math.isfinite(u):
                 raise FrameError("out of range", repr(u))
-            var.raw = int(round(max(-1.0, min(1.0, u)) * self.profile.axes[axis].command_full))
+            var.raw = clip(var, max(-1.0, min(1.0, u)) * self.profile.axes[axis].command_full)
             pdo_map.transmit()
         return self.net.take()
+
+
+def clip(var, raw: float) -> int:
+    """``raw`` rounded into what the PDO variable may hold: its EDS limits and its data type."""
+    od = var.od
+    lo = od.min if od.min is not None else -(1 << 31)
+    hi = od.max if od.max is not None else (1 << 32) - 1
+    if od.data_type in (canopen.objectdictionary.UNSIGNED8, canopen.objectdictionary.UNSIGNED16,
+                        canopen.objectdictionary.UNSIGNED32):
+        lo = max(lo, 0)
+        hi = min(hi, (1 << len(od)) - 1)
+    else:
+        lo = max(lo, -(1 << (len(od) - 1)))
+        hi = min(hi, (1 << (len(od) - 1)) - 1)
+    return int(round(min(max(raw, lo), hi)))

@@ -11,11 +11,9 @@ from __future__ import annotations
 
 import logging
 
-import canopen
-
 from common.axes import AXES
 from slave.can_codec import FrameError, ValveCommand
-from slave.canopen_devices import mapped, profile_nodes
+from slave.canopen_devices import clip, mapped, profile_nodes
 from slave.readings import SENSORS, Frame
 from slave.profile import MachineProfile, object_ref
 from slave.sim.valve_driver import DriverConfig, ValveDriver
@@ -105,7 +103,7 @@ class SimulatedCanopen:
                 raw = (float(values[kind][axis]) - io.stroke_offset_m) / io.stroke_m_per_unit
             else:
                 raw = float(values[kind][axis]) / io.pressure_pa_per_unit
-            var.raw = _clip(var, raw)
+            var.raw = clip(var, raw)
         for pdo_map in {var.pdo_parent for var, _, _, node_id in self._outputs if self.operational(node_id)}:
             if pdo_map.trans_type is not None and pdo_map.trans_type <= 240:
                 due = sync
@@ -172,17 +170,3 @@ class SimulatedCanopen:
     def emergency(self, node_id: int, code: int = 0x5000) -> None:
         """A device reports an emergency (EMCY; 0x5000: device hardware)."""
         self.nodes[node_id].emcy.send(code, 0x01)
-
-
-def _clip(var, raw: float) -> int:
-    od = var.od
-    lo = od.min if od.min is not None else -(1 << 31)
-    hi = od.max if od.max is not None else (1 << 32) - 1
-    if od.data_type in (canopen.objectdictionary.UNSIGNED8, canopen.objectdictionary.UNSIGNED16,
-                        canopen.objectdictionary.UNSIGNED32):
-        lo = max(lo, 0)
-        hi = min(hi, (1 << len(od)) - 1)
-    else:
-        lo = max(lo, -(1 << (len(od) - 1)))
-        hi = min(hi, (1 << (len(od) - 1)) - 1)
-    return int(round(min(max(raw, lo), hi)))
