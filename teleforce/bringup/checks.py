@@ -152,7 +152,7 @@ def _jog(link: MachineLink, out: Outcome, axis: int, cylinder, step: Step) -> No
     y2 = link.mean("stroke", axis)
     moved = (y1 - y0) if isinstance(y1, float) and y0 is not None else 0.0
     after = (y2 - y1) if isinstance(y1, float) and y2 is not None else 0.0
-    force = cylinder.driving_force_n(peak["p_cap"], peak["p_rod"]) - cylinder.driving_force_n(0.0, 0.0)
+    force = cylinder.driving_force_n(peak["p_cap"], peak["p_rod"])  # the pressures' push, from rest
     step.measured = {"command": sign * JOG_OPENING, "moved_m": round(moved, 5), "after_release_m": round(after, 5),
                      "dp_cap_pa": round(peak["p_cap"]), "dp_rod_pa": round(peak["p_rod"]), "force_n": round(force)}
     if abs(moved) < MOVED_M:
