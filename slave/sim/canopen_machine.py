@@ -16,12 +16,12 @@ from slave.can_codec import FrameError, ValveCommand
 from slave.canopen_devices import clip, mapped, profile_nodes
 from slave.readings import SENSORS, Frame
 from slave.profile import MachineProfile, object_ref
-from slave.sim.valve_driver import DriverConfig, ValveDriver
+from slave.sim.valve_driver import DriverConfig, DriverStates, ValveDriver
 
 log = logging.getLogger("teleforce.sim")
 
 
-class SimulatedCanopen:
+class SimulatedCanopen(DriverStates):
     """The devices of a CANopen profile, for the simulated machine (``slave.sim.devices.MachineSide``)."""
 
     def __init__(self, profile: MachineProfile) -> None:
@@ -122,14 +122,6 @@ class SimulatedCanopen:
         for driver, node_id, axis in self._drivers:
             out[axis] = driver.state if self.operational(node_id) else "neutral_timeout"
         return out
-
-    @property
-    def active(self) -> bool:
-        return all(s == "active" for s in self.states)
-
-    @property
-    def state(self) -> str:
-        return next((s for s in self.states if s != "active"), "active")
 
     @property
     def rejected(self) -> int:

@@ -17,7 +17,7 @@ from typing import Protocol
 
 from slave.devices import DbcDevices
 from slave.readings import Frame, MachineDevices
-from slave.sim.valve_driver import DriverConfig, ValveDriver
+from slave.sim.valve_driver import DriverConfig, DriverStates, ValveDriver
 
 log = logging.getLogger("teleforce.sim")
 
@@ -75,7 +75,7 @@ def machine_side(devices: MachineDevices) -> MachineSide:
     return DbcMachine(devices)
 
 
-class DbcMachine:
+class DbcMachine(DriverStates):
     """A DBC profile's devices: one valve driver per command frame, each driving the spools that
     frame carries with its own timeout; sensor modules and the drivers' status frames."""
 
@@ -123,15 +123,6 @@ class DbcMachine:
             for axis in axes:
                 out[axis] = driver.state
         return out
-
-    @property
-    def active(self) -> bool:
-        return all(d.state == "active" for d, _ in self._drivers.values())
-
-    @property
-    def state(self) -> str:
-        """The first driver state that is not active ("active" when all are)."""
-        return next((d.state for d, _ in self._drivers.values() if d.state != "active"), "active")
 
     @property
     def rejected(self) -> int:

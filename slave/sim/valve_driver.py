@@ -23,6 +23,21 @@ class DriverConfig:
     stall_frames: int = 3
 
 
+class DriverStates:
+    """What a machine's valve drivers report as a whole, from ``states`` (each axis's driver state)."""
+
+    states: list[str]
+
+    @property
+    def active(self) -> bool:
+        return all(s == "active" for s in self.states)
+
+    @property
+    def state(self) -> str:
+        """The first driver state that is not active ("active" when all are)."""
+        return next((s for s in self.states if s != "active"), "active")
+
+
 class ValveDriver:
     """``decode``: the command frame's bytes to its spools and alive counter (FrameError if bad)."""
 
