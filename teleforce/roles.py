@@ -149,8 +149,13 @@ def cmd_sim(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGRTMIN, lambda *_: faults.request_leave_operational())
     signal.signal(signal.SIGRTMIN + 1, lambda *_: faults.request_emergency())
     devices = machine_devices(args)
+    plant = plant_or_default(args.plant)
+    if args.free_space:
+        from teleforce.experiments.calibrate_axes import in_free_space
+
+        plant = in_free_space(plant)
     run_sim(can_config(args, devices), zcfg, Keys(args.machine), stop_on_signals(), rate_hz=args.rate_hz,
-            initial_object=args.object or "", seed=args.seed, faults=faults, plant=plant_or_default(args.plant),
+            initial_object=args.object or "", seed=args.seed, faults=faults, plant=plant,
             devices=devices, reversed_strokes=tuple(AXES.index(a) for a in args.reverse_stroke or ()),
             reversed_valves=tuple(AXES.index(a) for a in args.reverse_valve or ()))
     return 0
@@ -265,6 +270,9 @@ def add_role_parsers(sub) -> None:
     sim.add_argument("--reverse-valve", action="append", choices=AXES, metavar="AXIS",
                      help="plumb this axis's valve the other way round (the piston moves against its command), "
                           "repeatable: what `teleforce bringup` must find")
+    sim.add_argument("--free-space", action="store_true",
+                     help="nothing in reach: the ground and the wall out of the way, as for the free grasping "
+                          "experiment (a real machine on its stand; `teleforce bringup`'s f_pre steps)")
     add_plant_flag(sim)
     add_zenoh_flags(sim, listens=False)
     add_can_flags(sim)

@@ -1,5 +1,7 @@
 """`teleforce bringup --yes` against the simulated machine, as a technician would run it on iron:
-the whole checklist on each shipped profile, and a miswired machine found, named and corrected."""
+the whole checklist on each shipped profile, a miswired machine found, named and corrected, and
+f_pre fitted on the machine through the corrected profile. The simulated machine plays one on its
+stand (``--free-space``); the free grasping sweeps run at three openings to keep the tests short."""
 
 import json
 import subprocess
@@ -11,18 +13,23 @@ import pytest
 from conftest import ENV, free_can_port
 
 
-def bringup(tmp_path, name, profile=None, sim_flags=(), bringup_profile=None):
-    """Run the simulated machine (``sim_flags``) and the bring-up against it; (exit code, report, stdout)."""
+FAST_F_PRE = ("--f-pre-speeds", "0.5,0.75,1")
+GLOVE_ONLY = ("--f-pre", "glove", *FAST_F_PRE)
+
+
+def bringup(tmp_path, name, profile=None, sim_flags=(), bringup_profile=None, flags=GLOVE_ONLY, timeout_s=120):
+    """Run the simulated machine (``sim_flags``) and the bring-up (``flags``) against it; (exit code,
+    report, stdout, the output directory)."""
     port = str(free_can_port())
     prof = ["--profile", profile] if profile else []
-    sim = subprocess.Popen([sys.executable, "-m", "teleforce.cli", "sim", "--no-zenoh", "--can-port", port, *prof,
-                            *sim_flags], stderr=subprocess.DEVNULL, env=ENV)
+    sim = subprocess.Popen([sys.executable, "-m", "teleforce.cli", "sim", "--no-zenoh", "--free-space", "--can-port", port,
+                            *prof, *sim_flags], stderr=subprocess.DEVNULL, env=ENV)
     out = tmp_path / name
     try:
         time.sleep(1.5)
         used = ["--profile", str(bringup_profile)] if bringup_profile else prof
         proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "bringup", "--yes", "--can-port", port, *used,
-                               "--out", str(out)], capture_output=True, text=True, timeout=120, env=ENV)
+                               "--out", str(out), *flags], capture_output=True, text=True, timeout=timeout_s, env=ENV)
     finally:
         sim.terminate()
         sim.wait(timeout=15)
@@ -36,7 +43,7 @@ def test_the_whole_checklist_passes_on_each_shipped_profile(tmp_path, profile):
     assert code == 0 and report["passed"], output
     steps = {s["step"]: s for s in report["steps"]}
     assert list(steps) == ["bus", "devices", "sensors", "jog glove", "jog swing", "jog boom", "jog arm",
-                           "driver timeouts"]
+                           "driver timeouts", "f_pre glove"]
     assert steps["bus"]["measured"]["error_frames"] == 0
     for axis in ("glove", "swing", "boom", "arm"):
         jog = steps[f"jog {axis}"]["measured"]
@@ -44,15 +51,51 @@ def test_the_whole_checklist_passes_on_each_shipped_profile(tmp_path, profile):
     assert all(20.0 < t <= steps["driver timeouts"]["measured"]["limit_ms"]
                for t in steps["driver timeouts"]["measured"]["neutral_after_ms"].values())
     assert (out / "bringup.md").read_text().startswith("# Bring-up of") and report["corrections"] == []
+    assert steps["f_pre glove"]["measured"]["trips_per_offset_step"][-1] == 0
+    assert "[law.f_pre]" in (out / "law.toml").read_text()
 
 
 @pytest.mark.parametrize("flag, finds", [("--reverse-stroke", "the stroke sensor counts backwards"),
                                          ("--reverse-valve", "the valve is plumbed reversed")])
 def test_a_miswired_axis_stops_the_checklist_and_its_correction_makes_the_next_run_pass(tmp_path, flag, finds):
-    code, report, output, out = bringup(tmp_path, "first", sim_flags=(flag, "boom"))
+    code, report, output, out = bringup(tmp_path, "first", sim_flags=(flag, "boom"), flags=("--f-pre", "none"))
     assert code == 1 and not report["passed"], output
     assert report["steps"][-1]["step"] == "jog boom" and not report["steps"][-1]["passed"]
     assert report["corrections"] == [report["corrections"][0]] and report["corrections"][0].startswith("boom: " + finds)
     assert "boom" in report["steps"][-1]["check"]
-    code, report, output, _ = bringup(tmp_path, "again", sim_flags=(flag, "boom"), bringup_profile=out / "profile.toml")
-    assert code == 0 and report["passed"] and len(report["steps"]) == 8, output  # the whole checklist
+    again = ("--f-pre", "glove,boom", *FAST_F_PRE) if flag == "--reverse-stroke" else ("--f-pre", "none")
+    code, report, output, out = bringup(tmp_path, "again", sim_flags=(flag, "boom"), bringup_profile=out / "profile.toml",
+                                        flags=again, timeout_s=240)
+    assert code == 0 and report["passed"], output  # the whole checklist
+    assert [s["step"] for s in report["steps"]][-3:] == (["driver timeouts", "f_pre glove", "f_pre boom"]
+                                                         if flag == "--reverse-stroke" else
+                                                         ["jog boom", "jog arm", "driver timeouts"])
+    if flag == "--reverse-stroke":
+        the_fit_on_the_machine_is_the_machines(report, out)
+
+
+def the_fit_on_the_machine_is_the_machines(report, out):
+    """f_pre fitted through the corrected profile: the glove's fitted curve the simulated machine's
+    friction over the speeds swept, the boom's gravity its masses, T 0 over the whole sweep with
+    the offsets raised, and the law written loads as the master's config."""
+    from common.axes import GLOVE
+    from slave.sim.plant import default_plant
+    from teleforce.configs import law_config
+
+    steps = {s["step"]: s["measured"] for s in report["steps"]}
+    friction, fitted = default_plant().cylinders[GLOVE].friction, steps["f_pre glove"]["fitted_n"]
+
+    def at(c, ydot):
+        return c[0] * ydot * ydot + c[1] * ydot + c[2]
+
+    for w in (0.05, 0.06, 0.07):  # m/s: sticks 0.5 to 1 through the servo, both ways
+        assert abs(at(fitted["expand"], w) - friction.magnitude_n(w)) < 100.0, (fitted, friction)
+        assert abs(at(fitted["contract"], -w) + friction.magnitude_n(-w)) < 100.0, (fitted, friction)
+    b = default_plant().boom_arm
+    q_boom, q_arm = b.boom_mass_kg * b.boom_com_m + b.arm_mass_kg * b.boom_m, b.arm_mass_kg * b.arm_com_m
+    q = steps["f_pre boom"]["q_kgm"]
+    assert abs(q["boom"] - q_boom) < 0.05 * q_boom and abs(q["arm"] - q_arm) < 0.1 * q_arm, (q, q_boom, q_arm)
+    assert all(steps[s]["trips_per_offset_step"][-1] == 0 for s in ("f_pre glove", "f_pre boom"))
+    law = law_config(out / "law.toml")
+    assert law.boom.enabled and law.boom.gravity == "compensated"
+    assert law.f_pre.expand_n[2] > steps["f_pre glove"]["fitted_n"]["expand"][2] - 1e-6

@@ -6,7 +6,8 @@ is up and error-free; every device in the profile answers (its frames seen; a CA
 heartbeat, and OPERATIONAL once started); every sensor reads a plausible value at rest (stroke
 within the cylinder's, pressures within range) and every valve driver follows its commands; each
 axis jogged at a small opening and back to neutral, its stroke moving the way the command says
-and both its pressures responding; each valve driver's own command timeout seen to act.
+and both its pressures responding; each valve driver's own command timeout seen to act; then the
+free grasping experiment per axis, f_pre fitted on the machine itself (``teleforce.bringup.f_pre``).
 
 A jog whose stroke moves against the command is told apart by the force the pressures make
 (a_c·Δp_cap − a_r·Δp_rod): if the valve pushed the way it was asked, the stroke sensor counts
@@ -20,11 +21,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
-from common.axes import AXES
+from common.axes import ARM, AXES, BOOM
+from common.law_config import ControlLawConfig
 from slave.core import PRESSURE_LIMIT_PA, STROKE_MARGIN_M, SlaveConfig
 from slave.readings import SENSORS
 from slave.profile import MachineProfile
+from teleforce.bringup.f_pre import SweepFailed, calibrate_on_machine
 from teleforce.bringup.link import NEUTRAL, MachineLink
+from teleforce.experiments.calibrate_axes import SPEEDS
 
 JOG_OPENING = 0.15  # the spool opening of a jog: slow, whatever the valve
 JOG_S = 1.0  # at most: a jog stops once the piston has moved 2 cm
@@ -47,6 +51,8 @@ class Outcome:
     steps: list[Step] = field(default_factory=list)
     profile: MachineProfile | None = None  # the profile with the corrections found
     corrections: list[str] = field(default_factory=list)
+    law: ControlLawConfig | None = None  # the master's law with the thresholds fitted on the machine
+    calibrated: list[str] = field(default_factory=list)  # the axes whose f_pre was fitted
 
     @property
     def passed(self) -> bool:
@@ -54,11 +60,13 @@ class Outcome:
 
 
 def run_checklist(link: MachineLink, profile: MachineProfile, confirm: Callable[[Step], bool],
-                  report: Callable[[Step], None] = lambda s: None) -> Outcome:
+                  report: Callable[[Step], None] = lambda s: None, law: ControlLawConfig | None = None,
+                  f_pre_axes: tuple[int, ...] = tuple(range(len(AXES))), speeds=SPEEDS) -> Outcome:
     """The steps in order, each confirmed first (``confirm`` False: the technician stopped), until
-    the first that fails."""
+    the first that fails. ``law``: the master's, whose thresholds the f_pre steps of ``f_pre_axes``
+    fit at the stick commands ``speeds``."""
     cylinders = SlaveConfig().cylinders
-    out = Outcome(profile=profile)
+    out = Outcome(profile=profile, law=law or ControlLawConfig())
     steps = [("bus", "The bus is up: listen for 1 s", lambda s: _bus(link, s)),
              ("devices", "Every device answers: 2 s, the machine at rest", lambda s: _devices(link, profile, s)),
              ("sensors", "Every sensor reads a plausible value at rest", lambda s: _sensors(link, cylinders, s))]
@@ -68,6 +76,10 @@ def run_checklist(link: MachineLink, profile: MachineProfile, confirm: Callable[
                       lambda s, axis=axis: _jog(link, out, axis, cylinders[axis], s)))
     steps.append(("driver timeouts", "Each valve driver's own command timeout: commands stop for 0.3 s",
                   lambda s: _timeouts(link, profile, s)))
+    for axis in f_pre_axes:
+        steps.append((f"f_pre {AXES[axis]}", f"Free grasping experiment, the {AXES[axis]}: swept at {len(speeds)} "
+                      "speeds each way through the velocity servo, nothing within its reach (hold the enable: answer y)",
+                      lambda s, axis=axis: _f_pre(link, out, axis, speeds, s)))
     for name, prompt, run in steps:
         step = Step(name, prompt)
         out.steps.append(step)
@@ -211,3 +223,27 @@ def _timeouts(link: MachineLink, profile: MachineProfile, step: Step) -> None:
     if not step.passed:
         step.check = (f"never neutral: {', '.join(never)}; " if never else "") + \
             (f"late: {late}; " if late else "") + "the valve driver's command timeout (its own configuration)"
+
+
+def _f_pre(link: MachineLink, out: Outcome, axis: int, speeds, step: Step) -> None:
+    name = AXES[axis]
+    try:
+        result = calibrate_on_machine(link, axis, out.law, speeds)
+    except (SweepFailed, ValueError) as exc:
+        link.run(0.3)
+        step.check = f"{exc}: the {name} must move freely over the middle of its stroke, nothing in its reach"
+        return
+    out.law = result.law
+    out.calibrated.append(name)
+    step.measured = {"samples": result.samples, "cycles": result.cycles, "rms_residual_n": round(result.rms_residual_n),
+                     "fitted_n": {"expand": _rounded(result.fitted.expand_n), "contract": _rounded(result.fitted.contract_n)},
+                     "f_pre_n": {"expand": _rounded(result.curve.expand_n), "contract": _rounded(result.curve.contract_n)},
+                     "trips_per_offset_step": list(result.trips_per_iteration)}
+    if axis in (BOOM, ARM):  # gravity's mass moments, fitted with the threshold
+        fitted = result.law.axis_law(axis)
+        step.measured["q_kgm"] = {"boom": round(fitted.q_boom_kgm, 1), "arm": round(fitted.q_arm_kgm, 1)}
+    step.passed = True
+
+
+def _rounded(c: tuple[float, float, float]) -> list[float]:
+    return [round(x, 1) for x in c]
