@@ -29,7 +29,7 @@ class SimulatedMachine:
     def __init__(self, cfg: MachineConfig | None = None, seed: int = 0) -> None:
         self.cfg = cfg if cfg is not None else default_plant()
         self._sensors = SensorModel(self.cfg.sensors, np.random.default_rng(seed))
-        self._stroke_max = np.array([c.geometry.stroke_m for c in self.cfg.cylinders])
+        self._stroke_max = [c.geometry.stroke_m for c in self.cfg.cylinders]
         self.t_s = 0.0
         self.object: GraspObject | None = None
         self._object_compression_m = 0.0  # the object's own share of the closing (forks in series)
@@ -40,6 +40,8 @@ class SimulatedMachine:
         self.ground_normal_n = 0.0  # what the ground pushes back on the glove with
         self.grip_n = 0.0  # the forks' squeeze on the object
         self._linkage_gravity_n = [0.0] * len(AXES)
+        self._gravity_pose: tuple[float, float, float] | None = None
+        self._locked: list[tuple | None] = [None] * len(AXES)  # per axis: the last locked step's inputs and result
         self._update_linkage_gravity()
         for i in range(len(AXES)):  # settle the locked chambers onto their loads
             self.states[i] = self._step_axis(i, 0.0, self.cfg.step_s)
@@ -78,13 +80,44 @@ class SimulatedMachine:
             alpha = dt / (dt + p.spool_time_constant_s)
             if hy.effective_opening(p, spool) == 0.0 and hy.effective_opening(p, command) == 0.0:
                 self.spool_positions[i] = spool + (1.0 - (1.0 - alpha) ** n) * (command - spool)
-                self.states[i] = self._step_axis(i, 0.0, dt)  # locked: one step is all
+                self._step_locked(i, dt)  # locked: one step is all
                 continue
             for _ in range(n):
                 spool += alpha * (command - spool)
                 self.states[i] = self._step_axis(i, spool, dt)
             self.spool_positions[i] = spool
         self.t_s += n * dt
+
+    def _step_locked(self, i: int, dt: float) -> None:
+        """A locked axis's step, remembered: with the same inputs (its state, the gravity on it,
+        the axes its loads couple it to, the object) it gives the same state, and most axes stand
+        locked most of the time."""
+        if i in (BOOM, ARM):
+            coupled = (self.states[BOOM], self.states[ARM])
+        elif i == GLOVE:
+            coupled = (self.object, self._object_compression_m, self.grip_n)
+        else:
+            coupled = ()
+        key = (dt, self.states[i], self._linkage_gravity_n[i], coupled)
+        memo = self._locked[i]
+        if memo is not None and memo[0] == key:
+            self.states[i] = memo[1]
+            self._set_side_effects(i, memo[2])
+            return
+        self.states[i] = self._step_axis(i, 0.0, dt)
+        self._locked[i] = (key, self.states[i], self._side_effects(i))
+
+    def _side_effects(self, i: int) -> tuple[float, ...]:
+        """What an axis's step sets beside its state: the ground's push (boom, arm), the grip (glove)."""
+        if i in (BOOM, ARM):
+            return (self.ground_normal_n,)
+        return (self.grip_n, self._object_compression_m) if i == GLOVE else ()
+
+    def _set_side_effects(self, i: int, values: tuple[float, ...]) -> None:
+        if i in (BOOM, ARM):
+            (self.ground_normal_n,) = values
+        elif i == GLOVE:
+            self.grip_n, self._object_compression_m = values
 
     def _step_axis(self, i: int, spool: float, dt: float) -> hy.CylinderState:
         p = self.cfg.cylinders[i]
@@ -122,8 +155,10 @@ class SimulatedMachine:
         held = self.object is not None and self.object.name == "concrete" and self.grip_n > self.LIFT_GRIP_N
         self.payload_kg = self.cfg.environment.block_mass_kg if held and self.ground_normal_n == 0.0 else 0.0
         if k.boom_mass_kg or k.arm_mass_kg or self.payload_kg:
-            boom, arm = k.gravity_n(self.states[BOOM].y_m, self.states[ARM].y_m, self.payload_kg)
-            self._linkage_gravity_n[BOOM], self._linkage_gravity_n[ARM] = boom, arm
+            pose = (self.states[BOOM].y_m, self.states[ARM].y_m, self.payload_kg)
+            if pose != self._gravity_pose:  # boom and arm locked: the same pose, the same gravity
+                self._gravity_pose = pose
+                self._linkage_gravity_n[BOOM], self._linkage_gravity_n[ARM] = k.gravity_n(*pose)
 
     def _contact(self, closing_m: float) -> tuple[float, float, float]:
         """(tip force, its stiffness, the object's share of a closing increment) for a closing δ.
@@ -144,9 +179,8 @@ class SimulatedMachine:
         share = k_f / (k_o + k_f)
         return force, k_o * share, share
 
-    def sense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def sense(self) -> tuple[list[float], list[float], list[float]]:
         """(stroke_m, p_c_pa, p_r_pa) per axis, as the sensors report them."""
-        y = np.array([s.y_m for s in self.states])
-        pc = np.array([s.p_c_pa for s in self.states])
-        pr = np.array([s.p_r_pa for s in self.states])
-        return self._sensors.read(y, pc, pr, self._stroke_max)
+        states = self.states
+        return self._sensors.read([s.y_m for s in states], [s.p_c_pa for s in states], [s.p_r_pa for s in states],
+                                  self._stroke_max)

@@ -27,24 +27,37 @@ class SensorParams:
         require(self.stroke_lsb_m > 0.0 and self.pressure_lsb_pa > 0.0, "sensor steps must be > 0")
 
 
-def quantise(value: np.ndarray, lsb: float) -> np.ndarray:
-    return np.round(value / lsb) * lsb
-
-
 class SensorModel:
-    """Reads true strokes and pressures as the sensors would report them."""
+    """Reads true strokes and pressures as the sensors would report them.
+
+    Plain floats for the four axes (numpy's per-call overhead on four elements was most of a
+    read's cost), the noise drawn ``BLOCK`` reads at a time: the generator's stream is the same
+    whatever the size of the draws, so the readings are those of one draw per read.
+    """
+
+    BLOCK = 512
 
     def __init__(self, params: SensorParams, rng: np.random.Generator) -> None:
         self._p = params
         self._rng = rng
+        self._noise: list[float] = []
+        self._next = 0
 
-    def read(self, stroke_m: np.ndarray, p_c_pa: np.ndarray, p_r_pa: np.ndarray,
-             stroke_max_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _draw(self, k: int) -> list[float]:
+        if self._next + k > len(self._noise):
+            self._noise = self._noise[self._next:] + self._rng.standard_normal(k * self.BLOCK).tolist()
+            self._next = 0
+        out = self._noise[self._next:self._next + k]
+        self._next += k
+        return out
+
+    def read(self, stroke_m, p_c_pa, p_r_pa, stroke_max_m) -> tuple[list[float], list[float], list[float]]:
         p = self._p
         n = len(stroke_m)
-        noise = self._rng.standard_normal(3 * n)
-        y = quantise(stroke_m + p.stroke_noise_m * noise[:n], p.stroke_lsb_m)
-        pc = quantise(p_c_pa + p.pressure_noise_pa * noise[n:2 * n], p.pressure_lsb_pa)
-        pr = quantise(p_r_pa + p.pressure_noise_pa * noise[2 * n:], p.pressure_lsb_pa)
-        return (np.clip(y, 0.0, stroke_max_m), np.clip(pc, 0.0, p.pressure_max_pa),
-                np.clip(pr, 0.0, p.pressure_max_pa))
+        noise = self._draw(3 * n)  # then quantised: round() is half to even, as numpy's
+        sy, lsb_y, sp, lsb_p, p_max = p.stroke_noise_m, p.stroke_lsb_m, p.pressure_noise_pa, p.pressure_lsb_pa, \
+            p.pressure_max_pa
+        y = [min(max(round((stroke_m[i] + sy * noise[i]) / lsb_y) * lsb_y, 0.0), stroke_max_m[i]) for i in range(n)]
+        pc = [min(max(round((p_c_pa[i] + sp * noise[n + i]) / lsb_p) * lsb_p, 0.0), p_max) for i in range(n)]
+        pr = [min(max(round((p_r_pa[i] + sp * noise[2 * n + i]) / lsb_p) * lsb_p, 0.0), p_max) for i in range(n)]
+        return y, pc, pr
