@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from common.law_config import ControlLawConfig, FPreCurve
 
 Array = NDArray[np.float64]
+_ARRAYS = (np.ndarray, list, tuple)
 
 
 def _elementwise(fn: Callable[..., float]) -> Callable[..., float | Array]:
@@ -29,12 +30,21 @@ def _elementwise(fn: Callable[..., float]) -> Callable[..., float | Array]:
     vec = np.vectorize(fn, otypes=[float], excluded={"curve", "cfg"})
     signature = inspect.signature(fn)
 
+    def vectorised(args, kwargs):
+        bound = signature.bind(*args, **kwargs)
+        bound.apply_defaults()
+        return vec(**bound.arguments)
+
     @functools.wraps(fn)
     def call(*args, **kwargs):
-        if any(isinstance(v, (np.ndarray, list, tuple)) for v in (*args, *kwargs.values())):
-            bound = signature.bind(*args, **kwargs)
-            bound.apply_defaults()
-            return vec(**bound.arguments)
+        # A loop in plain code, not any() over a generator: this check runs on every call of the
+        # control loop, and was a third of the law's cost.
+        for v in args:
+            if isinstance(v, _ARRAYS):
+                return vectorised(args, kwargs)
+        for v in kwargs.values():
+            if isinstance(v, _ARRAYS):
+                return vectorised(args, kwargs)
         return fn(*args, **kwargs)
 
     return call

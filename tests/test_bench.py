@@ -56,6 +56,23 @@ def test_bench_cpu_beside_another_revision_and_the_deployed_priorities(tmp_path)
     assert bad.returncode != 0 and "not a revision" in bad.stderr and "Traceback" not in bad.stderr
 
 
+def test_bench_sim_beside_another_revision(tmp_path):
+    """`bench sim --against REV`: the simulator's, the closed loop's and the paper experiment's
+    speed on both sides with their ratios, and each side's paper figures (printed, not judged)."""
+    out = tmp_path / "sim.json"
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "bench", "sim", "--quick", "--rounds", "1",
+                           "--against", "HEAD", "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    b = json.loads(out.read_text())
+    assert len(b["against"]["revision"]) == 40
+    speeds = {"simulator_x_real_time", "closed_loop_x_real_time", "paper_x_real_time"}
+    assert set(b["speed_ratio_this_over_against"]) == speeds and all(b["this"][k] > 1 for k in speeds)
+    for side in (b["this"], b["against"]):
+        assert set(side["paper_figures"]) == {f"{c} {o}" for c in ("conventional", "improved")
+                                              for o in ("concrete", "tyre", "foam", "foam_stepwise")}
+        assert side["paper_figures"]["improved foam"]["k_tm"] > side["paper_figures"]["improved concrete"]["k_tm"]
+
+
 def test_udp_ping_waits_for_an_echo_that_binds_late():
     """The raw-UDP ping-pong starts measuring only once its echo answers (a loaded host starts the
     echo process late, and a datagram sent before its bind is lost), and pairs each ping with its

@@ -1,13 +1,15 @@
 """The simulated mini excavator: four valve-driven cylinders, the fork glove and an object.
 
 Built from a plant (``slave.sim.plant.MachineConfig``, the machine as data; the default is the
-paper's machine as identified), it steps in simulated time at ``step_s`` (1 ms by default) and
-reports what the real machine's sensors would: strokes and chamber pressures, with noise and
-quantisation. It takes spool commands in [−1, 1] per axis (0 = neutral), as the real valve
+paper's machine as identified), it steps in simulated time at ``step_s`` (2.5 ms by default; boom
+and arm at ``contact_step_s`` while the glove presses on the ground) and reports what the real
+machine's sensors would: strokes and chamber pressures, with noise and quantisation. It takes spool commands in [−1, 1] per axis (0 = neutral), as the real valve
 drivers do.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -29,7 +31,8 @@ class SimulatedMachine:
     def __init__(self, cfg: MachineConfig | None = None, seed: int = 0) -> None:
         self.cfg = cfg if cfg is not None else default_plant()
         self._sensors = SensorModel(self.cfg.sensors, np.random.default_rng(seed))
-        self._stroke_max = [c.geometry.stroke_m for c in self.cfg.cylinders]
+        self._cylinders = self.cfg.cylinders  # a property that builds its tuple: once, not per step
+        self._stroke_max = [c.geometry.stroke_m for c in self._cylinders]
         self.t_s = 0.0
         self.object: GraspObject | None = None
         self._object_compression_m = 0.0  # the object's own share of the closing (forks in series)
@@ -63,48 +66,58 @@ class SimulatedMachine:
         return self.cfg.linkage.finger_distance_m(self.states[GLOVE].y_m)
 
     def driving_force_n(self, axis: int) -> float:
-        return self.states[axis].driving_force_n(self.cfg.cylinders[axis].geometry)
+        return self.states[axis].driving_force_n(self._cylinders[axis].geometry)
 
     def object_compression_m(self) -> float:
         """How far the object itself is squeezed (the forks' deflection not included)."""
         return self._object_compression_m if self.object is not None else 0.0
 
     def advance(self, duration_s: float) -> None:
-        """Step the plant for ``duration_s`` (a whole number of steps, at least one)."""
-        n = max(1, round(duration_s / self.cfg.step_s))
-        dt = duration_s / n
+        """Step the plant for ``duration_s``: each axis in whole steps, at least one, of
+        ``step_s``, or of ``contact_step_s`` while a contact needs the finer step (``_in_contact``)."""
         self._update_linkage_gravity()  # once per advance: the pose moves little in a few ms
         for i, command in enumerate(self.spools):
-            p = self.cfg.cylinders[i]
+            p = self._cylinders[i]
             spool = self.spool_positions[i]
-            alpha = dt / (dt + p.spool_time_constant_s)
+            n = max(1, round(duration_s / (self.cfg.contact_step_s if self._in_contact(i) else self.cfg.step_s)))
+            dt = duration_s / n
+            # the lag's exact step for a command held over the step: right at any step size
+            tau = p.spool_time_constant_s
+            alpha = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
             if hy.effective_opening(p, spool) == 0.0 and hy.effective_opening(p, command) == 0.0:
                 self.spool_positions[i] = spool + (1.0 - (1.0 - alpha) ** n) * (command - spool)
-                self._step_locked(i, dt)  # locked: one step is all
+                self._step_locked(i)  # locked: one step is all
                 continue
             for _ in range(n):
                 spool += alpha * (command - spool)
                 self.states[i] = self._step_axis(i, spool, dt)
             self.spool_positions[i] = spool
-        self.t_s += n * dt
+        self.t_s += duration_s
 
-    def _step_locked(self, i: int, dt: float) -> None:
+    def _in_contact(self, i: int) -> bool:
+        """Boom and arm while the ground pushes on the glove: the ground couples the two, each
+        stepped with the other's state from before its step, and a coarse step lets the pair
+        chatter on the soil. The other contacts (object, wall, end stops) load one axis alone,
+        whose implicit step holds them at any step size."""
+        return i in (BOOM, ARM) and self.ground_normal_n > 0.0
+
+    def _step_locked(self, i: int) -> None:
         """A locked axis's step, remembered: with the same inputs (its state, the gravity on it,
         the axes its loads couple it to, the object) it gives the same state, and most axes stand
-        locked most of the time."""
+        locked most of the time. (A locked step's result does not depend on its length.)"""
         if i in (BOOM, ARM):
             coupled = (self.states[BOOM], self.states[ARM])
         elif i == GLOVE:
             coupled = (self.object, self._object_compression_m, self.grip_n)
         else:
             coupled = ()
-        key = (dt, self.states[i], self._linkage_gravity_n[i], coupled)
+        key = (self.states[i], self._linkage_gravity_n[i], coupled)
         memo = self._locked[i]
         if memo is not None and memo[0] == key:
             self.states[i] = memo[1]
             self._set_side_effects(i, memo[2])
             return
-        self.states[i] = self._step_axis(i, 0.0, dt)
+        self.states[i] = self._step_axis(i, 0.0, self.cfg.step_s)
         self._locked[i] = (key, self.states[i], self._side_effects(i))
 
     def _side_effects(self, i: int) -> tuple[float, ...]:
@@ -120,7 +133,7 @@ class SimulatedMachine:
             self.grip_n, self._object_compression_m = values
 
     def _step_axis(self, i: int, spool: float, dt: float) -> hy.CylinderState:
-        p = self.cfg.cylinders[i]
+        p = self._cylinders[i]
         s = self.states[i]
         load, stiffness, damping = hy.end_stop_load(p, s.y_m)
         load += hy.gravity_load(p, s.y_m) + self._linkage_gravity_n[i]

@@ -91,7 +91,8 @@ class MachineConfig:
     concrete: RigidBlock = field(default_factory=RigidBlock)
     tyre: Tyre = field(default_factory=Tyre)
     foam: Foam = field(default_factory=Foam)
-    step_s: float = bounded(0.001, 1e-5, 0.01)
+    step_s: float = bounded(0.0025, 1e-5, 0.01)  # the integration step in free motion (the integrator is implicit)
+    contact_step_s: float = bounded(0.001, 1e-5, 0.01)  # boom and arm, while the glove presses on the ground
     initial_stroke_m: tuple[float, float, float, float] = (0.0, 0.125, 0.175, 0.15)
 
     def __post_init__(self) -> None:

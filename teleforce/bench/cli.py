@@ -28,6 +28,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
         result = bench_cpu.run(args.against, args.rounds, 5.0 if args.quick else 20.0,
                                progress=lambda line: print(f"bench cpu: {line}", file=sys.stderr),
                                deployed=args.deployed, profiles=profiles)
+    elif args.what == "sim":
+        from teleforce.bench import sim as bench_sim
+
+        result = bench_sim.run(args.against, args.rounds, 20.0 if args.quick else 60.0,
+                               progress=lambda line: print(f"bench sim: {line}", file=sys.stderr))
     else:
         from slave.sim.plant import plant_or_default
         from teleforce.bench import run_bench
@@ -52,16 +57,19 @@ def add_parser(sub) -> None:
                                        "machine/station pairs on one Zenoh network (RTT p99 ratio, cost per "
                                        "pair); the simulator's speed. `bench rtt`: the round trips alone. "
                                        "`bench cpu`: CPU per node, loops and RTT at the default rates, in "
-                                       "alternating rounds beside another revision's code (--against REV).")
-    bench.add_argument("what", nargs="?", choices=("rtt", "cpu"),
-                       help="rtt: the round-trip comparison; cpu: CPU per node, this code beside --against")
-    bench.add_argument("--against", metavar="REV", help="cpu: also run this git revision's code (e.g. a commit "
-                                                        "before a change), round by round beside this code")
+                                       "alternating rounds beside another revision's code (--against REV). "
+                                       "`bench sim`: the simulator's and the closed loop's speed and the paper "
+                                       "experiment's speed and figures, beside --against REV's.")
+    bench.add_argument("what", nargs="?", choices=("rtt", "cpu", "sim"),
+                       help="rtt: the round-trip comparison; cpu: CPU per node, this code beside --against; sim: "
+                            "the simulator's speed and the paper experiment's figures, beside --against")
+    bench.add_argument("--against", metavar="REV", help="cpu, sim: also run this git revision's code (e.g. a "
+                                                        "commit before a change), round by round beside this code")
     bench.add_argument("--deployed", action="store_true",
                        help="cpu: also run this code with each role at its deployed priority (SCHED_FIFO where "
                             "permitted, as teleforce demo, soak and the systemd units start them), round by round "
                             "beside it at this process's priority")
-    bench.add_argument("--rounds", type=int, default=3, metavar="N", help="cpu: rounds per side (default 3)")
+    bench.add_argument("--rounds", type=int, default=3, metavar="N", help="cpu, sim: rounds per side (default 3)")
     bench.add_argument("--profiles", metavar="NAME,...",
                        help="cpu: this code on each of these machine profiles (files or shipped names, e.g. "
                             "teleforce,j1939,canopen), round by round, the first the reference of the CPU ratios: "
