@@ -238,6 +238,14 @@ class Session:
 
         threading.Thread(target=drain, name=f"subscriber {key}", daemon=True).start()
 
+    def sink(self, key: str) -> Callable[[], bool]:
+        """A subscriber whose samples stay in Zenoh's own one-slot ring: the router routes every
+        sample to this session, Python never handles them (a load generator's receivers). The
+        call returned says whether a sample has come since the last call."""
+        sub = self._z.declare_subscriber(key, zenoh.handlers.RingChannel(1))
+        self._keep.append(sub)
+        return lambda: sub.try_recv() is not None
+
     def put(self, key: str, payload: bytes) -> None:
         self._z.put(key, payload)
 

@@ -73,6 +73,25 @@ def test_bench_sim_beside_another_revision(tmp_path):
         assert side["paper_figures"]["improved foam"]["k_tm"] > side["paper_figures"]["improved concrete"]["k_tm"]
 
 
+@pytest.mark.long
+def test_bench_site_carries_generated_pairs_beside_the_real_one(tmp_path):
+    """`bench site`: the generator's pairs reach the router both ways beside a real pair running
+    the paper scenario; each run has the real pair's RTT and lost states, the router's CPU and
+    memory and the generator's CPU (printed, not judged)."""
+    out = tmp_path / "site.json"
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "bench", "site", "--quick", "--pairs", "1,3",
+                           "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    b = json.loads(out.read_text())
+    one, three = b["runs"]
+    assert (one["pairs"], three["pairs"]) == (1, 3) and "generator" not in one
+    assert three["generator"]["pairs"] == 2 and three["generator"]["pairs_receiving_both_ways"] == 2
+    assert three["generator"]["messages_sent"] > 2 * 450 * 5  # two pairs, 450 messages a second each, 5 s
+    for run in (one, three):
+        assert run["rtt_samples"] > 100 and run["rtt_p99_ms"] > 0 and run["states_received"] > 100
+        assert run["states_lost"] >= 0 and run["router_rss_mb"] > 0 and run["router_cpu_percent"] > 0
+
+
 def test_udp_ping_waits_for_an_echo_that_binds_late():
     """The raw-UDP ping-pong starts measuring only once its echo answers (a loaded host starts the
     echo process late, and a datagram sent before its bind is lost), and pairs each ping with its

@@ -1,7 +1,7 @@
 """`teleforce bringup --yes` against the simulated machine, as a technician would run it on iron:
 the whole checklist on each shipped profile, a miswired machine found, named and corrected, and
 f_pre fitted on the machine through the corrected profile. The simulated machine plays one on its
-stand (``--free-space``); the free grasping sweeps run at three openings to keep the tests short."""
+stand (``--free-space``); the free grasping sweeps run at three speeds to keep the tests short."""
 
 import json
 import subprocess
@@ -13,7 +13,7 @@ import pytest
 from conftest import ENV, free_can_port
 
 
-FAST_F_PRE = ("--f-pre-speeds", "0.5,0.75,1")
+FAST_F_PRE = ("--f-pre-speeds", "0.2,0.5,1")
 GLOVE_ONLY = ("--f-pre", "glove", *FAST_F_PRE)
 
 
@@ -88,7 +88,7 @@ def the_fit_on_the_machine_is_the_machines(report, out):
     def at(c, ydot):
         return c[0] * ydot * ydot + c[1] * ydot + c[2]
 
-    for w in (0.05, 0.06, 0.07):  # m/s: sticks 0.5 to 1 through the servo, both ways
+    for w in (0.02, 0.04, 0.06):  # m/s: sticks 0.2 to 1 through the servo, both ways
         assert abs(at(fitted["expand"], w) - friction.magnitude_n(w)) < 100.0, (fitted, friction)
         assert abs(at(fitted["contract"], -w) + friction.magnitude_n(-w)) < 100.0, (fitted, friction)
     b = default_plant().boom_arm

@@ -28,6 +28,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
         result = bench_cpu.run(args.against, args.rounds, 5.0 if args.quick else 20.0,
                                progress=lambda line: print(f"bench cpu: {line}", file=sys.stderr),
                                deployed=args.deployed, profiles=profiles)
+    elif args.what == "site":
+        from teleforce.bench import site as bench_site
+
+        result = bench_site.run(args.pairs, 5.0 if args.quick else 20.0,
+                                progress=lambda line: print(f"bench site: {line}", file=sys.stderr))
     elif args.what == "sim":
         from teleforce.bench import sim as bench_sim
 
@@ -48,6 +53,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _counts(text: str) -> list[int]:
+    try:
+        values = sorted({int(t) for t in text.split(",") if t.strip()})
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated counts, got {text!r}") from None
+    if not values or values[0] < 1:
+        raise argparse.ArgumentTypeError("expected one or more counts of at least 1")
+    return values
+
+
 def add_parser(sub) -> None:
     bench = command(sub, "bench", cmd_bench, help="benchmarks that print figures (JSON)",
                            description="Benchmarks that print figures as JSON. Without WHAT, every figure: "
@@ -59,10 +74,14 @@ def add_parser(sub) -> None:
                                        "`bench cpu`: CPU per node, loops and RTT at the default rates, in "
                                        "alternating rounds beside another revision's code (--against REV). "
                                        "`bench sim`: the simulator's and the closed loop's speed and the paper "
-                                       "experiment's speed and figures, beside --against REV's.")
-    bench.add_argument("what", nargs="?", choices=("rtt", "cpu", "sim"),
+                                       "experiment's speed and figures, beside --against REV's. `bench site "
+                                       "--pairs 1,10,25,50`: one router carrying N machine/station pairs (N − 1 "
+                                       "generated, one real pair running the paper scenario): the real pair's RTT "
+                                       "and lost states, the router's CPU and memory, the generator's CPU.")
+    bench.add_argument("what", nargs="?", choices=("rtt", "cpu", "sim", "site"),
                        help="rtt: the round-trip comparison; cpu: CPU per node, this code beside --against; sim: "
-                            "the simulator's speed and the paper experiment's figures, beside --against")
+                            "the simulator's speed and the paper experiment's figures, beside --against; site: "
+                            "one router carrying --pairs")
     bench.add_argument("--against", metavar="REV", help="cpu, sim: also run this git revision's code (e.g. a "
                                                         "commit before a change), round by round beside this code")
     bench.add_argument("--deployed", action="store_true",
@@ -74,6 +93,8 @@ def add_parser(sub) -> None:
                        help="cpu: this code on each of these machine profiles (files or shipped names, e.g. "
                             "teleforce,j1939,canopen), round by round, the first the reference of the CPU ratios: "
                             "RTT, CPU per node, loops, bus load and the slave's fail-safe stops")
+    bench.add_argument("--pairs", type=_counts, default=[1, 10, 25, 50], metavar="N,...",
+                       help="site: the numbers of pairs through the router, one run each (default 1,10,25,50)")
     bench.add_argument("--quick", action="store_true", help="shorter runs")
     bench.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")
     add_plant_flag(bench)

@@ -18,6 +18,7 @@ estimator, f_s = a_c·p_c − a_r·p_r from the pressures.
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -93,6 +94,9 @@ class _Sampler:
         if link.faults:
             fault = link.faults[0]
             raise SweepFailed(f"{link.devices.names.get(fault.axis, fault.axis)}: {fault.value} during the sweep")
+        held = [f"{AXES[a]} {v}" for a in range(len(AXES)) if (v := link.value("status", a)) not in ("active", None)]
+        if held:  # a driver that timed out or faulted: the sweep is not what was asked
+            raise SweepFailed(f"valve driver not following during the sweep: {', '.join(held)}")
         strokes = tuple(link.value("stroke", a) for a in range(len(AXES)))
         p_c, p_r = link.value("p_cap", self.axis), link.value("p_rod", self.axis)
         wanted = [("stroke", a, v) for a, v in enumerate(strokes)] + [("p_cap", self.axis, p_c), ("p_rod", self.axis, p_r)]
@@ -195,6 +199,18 @@ def trips(law: ControlLawConfig, axis: int, rec: Recording) -> Trips:
 def calibrate_on_machine(link: MachineLink, axis: int, law: ControlLawConfig, speeds=SPEEDS,
                          margin_n: float = MARGIN_N, max_iterations: int = 10) -> MachineCalibration:
     rec = sweep(link, axis, speeds)
+    # The fit and the replays take a second or two: the valve drivers keep getting neutral
+    # commands meanwhile, or their own timeouts would take them out of following.
+    with ThreadPoolExecutor(1) as pool:
+        done = pool.submit(fit_threshold, rec, axis, law, margin_n, max_iterations)
+        while not done.done():
+            link.cycle()
+        return done.result()
+
+
+def fit_threshold(rec: Recording, axis: int, law: ControlLawConfig, margin_n: float = MARGIN_N,
+                  max_iterations: int = 10) -> MachineCalibration:
+    """Fit on the recording's steady samples, then raise the offsets until its replay keeps T at 0."""
     steady = np.array(rec.steady)
     v, f = np.array(rec.ydot_mps)[steady], np.array(rec.f_s_n)[steady]
     poses = np.array(rec.strokes)[steady] if steady.any() else np.zeros((0, len(AXES)))
