@@ -56,7 +56,19 @@ class CylinderJoint:
     def angle_rad(self, y_m: float) -> float:
         """The joint angle at stroke ``y_m`` (clamped to the stroke)."""
         y = min(max(y_m, 0.0), self.stroke_m)
-        return self.angle_at_zero_rad + self.sense * (self._phi(self.closed_m + y) - self._phi(self.closed_m))
+        return self.angle_at_zero_rad + self.sense * (self._phi(self.closed_m + y) - _phi_closed(self))
+
+
+_PHI_CLOSED: dict[int, tuple[CylinderJoint, float]] = {}
+
+
+def _phi_closed(joint: CylinderJoint) -> float:
+    """φ at zero stroke, computed once per joint (the simulator asks for it every step): keyed
+    by identity, a frozen joint's value never changes."""
+    entry = _PHI_CLOSED.get(id(joint))
+    if entry is None or entry[0] is not joint:
+        entry = _PHI_CLOSED[id(joint)] = (joint, joint._phi(joint.closed_m))
+    return entry[1]
 
 
 def _boom_joint() -> CylinderJoint:

@@ -43,6 +43,9 @@ class CylinderGeometry:
         return self.a_c_m2 * p_c_pa - self.a_r_m2 * p_r_pa
 
 
+_CONSTANTS: dict[int, tuple["GloveGeometry", tuple[float, float, float, float]]] = {}
+
+
 @dataclass(frozen=True, slots=True)
 class GloveGeometry:
     """Fork-glove linkage; see the module docstring. Lengths in m, angle in degrees."""
@@ -81,21 +84,34 @@ class GloveGeometry:
         """The piston stroke that takes the glove from fully open to fully closed."""
         return self._length(self._phi_closed_rad()) - self._length(self._phi_open_rad())
 
+    def _constants(self) -> tuple[float, float, float, float]:
+        """(stroke, cylinder length open, Δθ open, φ open): computed once per glove (the loops
+        ask every cycle); keyed by identity, a frozen glove's values never change."""
+        entry = _CONSTANTS.get(id(self))
+        if entry is None or entry[0] is not self:
+            values = (self.stroke_m, self._length(self._phi_open_rad()), self._dtheta(self.d_open_m),
+                      self._phi_open_rad())
+            entry = _CONSTANTS[id(self)] = (self, values)
+        return entry[1]
+
     def _phi(self, y_s_m: float) -> float:
         a, b = self.base_m, self.lever_m
-        y = min(max(y_s_m, 0.0), self.stroke_m)
-        length = self._length(self._phi_open_rad()) + y
+        stroke, length_open, _, _ = self._constants()
+        y = min(max(y_s_m, 0.0), stroke)
+        length = length_open + y
         return math.acos(max(-1.0, min(1.0, (a * a + b * b - length * length) / (2.0 * a * b))))
 
     def finger_distance_m(self, y_s_m: float) -> float:
         """d from the glove piston displacement y_s (clamped to the stroke)."""
-        dtheta = self._dtheta(self.d_open_m) - (self._phi(y_s_m) - self._phi_open_rad())
+        _, _, dtheta_open, phi_open = self._constants()
+        dtheta = dtheta_open - (self._phi(y_s_m) - phi_open)
         return 2.0 * self.fork_length_m * math.sin(dtheta / 2.0)
 
     def jacobian(self, y_s_m: float) -> float:
         """−dd/dy_s (> 0): tip closing per metre of piston; also piston force per N at the tips."""
         phi = self._phi(y_s_m)
-        dtheta = self._dtheta(self.d_open_m) - (phi - self._phi_open_rad())
+        _, _, dtheta_open, phi_open = self._constants()
+        dtheta = dtheta_open - (phi - phi_open)
         length = self._length(phi)
         dphi_dl = length / (self.base_m * self.lever_m * math.sin(phi))
         return self.fork_length_m * math.cos(dtheta / 2.0) * dphi_dl

@@ -21,6 +21,10 @@ from slave.sim.plant import MachineConfig, default_plant
 from slave.sim.sensors import SensorModel
 
 
+GROUND_CLEARANCE_M = 0.1  # boom and arm step free while the glove is this far above the ground
+MAX_FREE_ADVANCE_S = 0.05  # and the advance short enough that it cannot travel as far (2 m/s)
+
+
 class ObjectDoesNotFit(ValueError):
     """An object put between forks that are not open wide enough for it."""
 
@@ -35,6 +39,7 @@ class SimulatedMachine:
         self._stroke_max = [c.geometry.stroke_m for c in self._cylinders]
         self.t_s = 0.0
         self.object: GraspObject | None = None
+        self._y_touch_m = 0.0  # the glove's stroke where the object is touched (place_object)
         self._object_compression_m = 0.0  # the object's own share of the closing (forks in series)
         self.spools = [0.0] * len(AXES)  # commanded
         self.spool_positions = [0.0] * len(AXES)  # actual, lagging the command
@@ -60,6 +65,21 @@ class SimulatedMachine:
                              f"{self.finger_distance_m:.3f} m")
         self.object = obj
         self._object_compression_m = 0.0
+        self._y_touch_m = self._touching_stroke_m(obj) if obj is not None else self._stroke_max[GLOVE]
+
+    def _touching_stroke_m(self, obj: GraspObject) -> float:
+        """The glove's stroke at which its fingers are ``obj``'s width apart (d falls as y grows),
+        a little short: free steps stop there and contact steps begin."""
+        lo, hi = 0.0, self._stroke_max[GLOVE]
+        if self.cfg.linkage.finger_distance_m(hi) >= obj.width_m:
+            return hi
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if self.cfg.linkage.finger_distance_m(mid) > obj.width_m:
+                lo = mid
+            else:
+                hi = mid
+        return max(0.0, lo - 1e-6)
 
     @property
     def finger_distance_m(self) -> float:
@@ -76,6 +96,7 @@ class SimulatedMachine:
         """Step the plant for ``duration_s``: each axis in whole steps, at least one, of
         ``step_s``, or of ``contact_step_s`` while a contact needs the finer step (``_in_contact``)."""
         self._update_linkage_gravity()  # once per advance: the pose moves little in a few ms
+        self._clear_m: float | None = None  # the glove's height above the ground, when asked
         for i, command in enumerate(self.spools):
             p = self._cylinders[i]
             spool = self.spool_positions[i]
@@ -84,15 +105,44 @@ class SimulatedMachine:
             # the lag's exact step for a command held over the step: right at any step size
             tau = p.spool_time_constant_s
             alpha = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
-            if hy.effective_opening(p, spool) == 0.0 and hy.effective_opening(p, command) == 0.0:
+            if abs(spool) <= p.spool_overlap and abs(command) <= p.spool_overlap:  # both in the dead band
                 self.spool_positions[i] = spool + (1.0 - (1.0 - alpha) ** n) * (command - spool)
                 self._step_locked(i)  # locked: one step is all
+                continue
+            limit = self._free_limit_m(i, duration_s)
+            fast = None if limit is None else hy.free_steps(p, self.states[i], spool, command, alpha, n, dt,
+                                                             self._linkage_gravity_n[i], limit)
+            if fast is not None:  # nothing but gravity on it over the whole advance
+                self.states[i], self.spool_positions[i] = fast
+                self._free_side_effects(i)
                 continue
             for _ in range(n):
                 spool += alpha * (command - spool)
                 self.states[i] = self._step_axis(i, spool, dt)
             self.spool_positions[i] = spool
         self.t_s += duration_s
+
+    def _free_limit_m(self, i: int, duration_s: float) -> float | None:
+        """The stroke up to which axis ``i`` meets nothing but gravity during this advance (None:
+        it may meet the ground): short of the end stop, the object's surface, the wall."""
+        y_max = self._stroke_max[i]
+        if i == GLOVE:
+            return y_max if self.object is None else min(y_max, self._y_touch_m)
+        if i == SWING:
+            return min(y_max, self.cfg.environment.wall_swing_stroke_m)
+        # Boom and arm: clear of the ground by more than the glove can travel in the advance
+        # (the pose at the advance's start, for both).
+        if self._clear_m is None:
+            self._clear_m = self.cfg.boom_arm.tip_m(self.states[BOOM].y_m, self.states[ARM].y_m)[1] - \
+                self.cfg.environment.ground_z_m
+        return y_max if self._clear_m > GROUND_CLEARANCE_M and duration_s <= MAX_FREE_ADVANCE_S else None
+
+    def _free_side_effects(self, i: int) -> None:
+        """What a free step leaves: no push from the ground (boom, arm), no grip (glove)."""
+        if i in (BOOM, ARM):
+            self.ground_normal_n = 0.0
+        elif i == GLOVE and self.object is not None:
+            self._object_compression_m = self.grip_n = 0.0
 
     def _in_contact(self, i: int) -> bool:
         """Boom and arm while the ground pushes on the glove: the ground couples the two, each

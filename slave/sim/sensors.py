@@ -57,7 +57,9 @@ class SensorModel:
         noise = self._draw(3 * n)  # then quantised: round() is half to even, as numpy's
         sy, lsb_y, sp, lsb_p, p_max = p.stroke_noise_m, p.stroke_lsb_m, p.pressure_noise_pa, p.pressure_lsb_pa, \
             p.pressure_max_pa
-        y = [min(max(round((stroke_m[i] + sy * noise[i]) / lsb_y) * lsb_y, 0.0), stroke_max_m[i]) for i in range(n)]
-        pc = [min(max(round((p_c_pa[i] + sp * noise[n + i]) / lsb_p) * lsb_p, 0.0), p_max) for i in range(n)]
-        pr = [min(max(round((p_r_pa[i] + sp * noise[2 * n + i]) / lsb_p) * lsb_p, 0.0), p_max) for i in range(n)]
+        y, pc, pr = [0.0] * n, [0.0] * n, [0.0] * n
+        for i in range(n):
+            y[i] = min(max(round((stroke_m[i] + sy * noise[i]) / lsb_y) * lsb_y, 0.0), stroke_max_m[i])
+            pc[i] = min(max(round((p_c_pa[i] + sp * noise[n + i]) / lsb_p) * lsb_p, 0.0), p_max)
+            pr[i] = min(max(round((p_r_pa[i] + sp * noise[2 * n + i]) / lsb_p) * lsb_p, 0.0), p_max)
         return y, pc, pr
