@@ -214,75 +214,14 @@ def gravity_load(p: CylinderParams, y_m: float) -> float:
 def free_steps(p: CylinderParams, s: CylinderState, spool: float, command: float, alpha: float, n: int,
                dt_s: float, extra_load_n: float, y_limit_m: float) -> tuple[CylinderState, float] | None:
     """``n`` steps of ``step`` for an axis in free motion, with the spool's lag towards
-    ``command``: the same arithmetic in one loop (a call per step was most of the simulator's
-    time). The load is ``gravity_load`` plus ``extra_load_n`` (the linkage's, constant over the
-    steps), with no stiffness or damping. None as soon as the piston leaves [0, ``y_limit_m``],
-    where an end stop or a contact would load it: the caller then steps it one step at a time."""
-    g = p.geometry
-    a_c, a_r = g.a_c_m2, g.a_r_m2
-    a3 = a_c**3 + a_r**3
-    p_max = 1.5 * p.supply_pa
-    ov, k_valve, mass = p.spool_overlap, p.valve_k, p.mass_kg
-    gravity, slope, mid = p.gravity_n, p.gravity_slope_n_per_m, 0.5 * g.stroke_m
-    fr_e, fr_c = p.friction.expand_n, p.friction.contract_n
-    q = p.pump_flow_m3ps
-    y, v, p_c, p_r = s
+    ``command``, in one loop: without the machine's per-step look for contacts, which was most
+    of the simulator's time. The load is ``gravity_load`` plus ``extra_load_n`` (the linkage's,
+    constant over the steps), with no stiffness or damping. None as soon as the piston leaves
+    [0, ``y_limit_m``], where an end stop or a contact would load it: the caller then steps it
+    one step at a time."""
     for _ in range(n):
-        if not 0.0 <= y <= y_limit_m:
+        if not 0.0 <= s.y_m <= y_limit_m:
             return None
         spool += alpha * (command - spool)
-        load_n = (gravity + slope * (y - mid)) + extra_load_n
-        u_in = max(-1.0, min(1.0, spool))
-        open_ = (abs(u_in) - ov) / (1.0 - ov)
-        u = math.copysign(open_, u_in) if open_ > 0.0 else 0.0
-        if u == 0.0:
-            if load_n >= 0.0:
-                p_r = p.hold_back_pa
-                p_c = (load_n + a_r * p_r) / a_c
-            else:
-                p_c = p.hold_back_pa
-                p_r = (a_c * p_c - load_n) / a_r
-            v, p_c, p_r = 0.0, min(max(p_c, 0.0), p_max), min(max(p_r, 0.0), p_max)
-            continue
-        ku2 = (k_valve * u) ** 2
-        r = a3 / ku2
-        a_in, a_out = (a_c, a_r) if u > 0.0 else (a_r, a_c)
-        sign = 1.0 if u > 0.0 else -1.0
-        tank_n = a_out * p.tank_pa
-        nv = _free_solve(v, sign * (a_in * p.supply_pa - tank_n), r, 0.0, load_n, fr_e, fr_c, mass, dt_s)
-        pump_pa = p.supply_pa
-        if q > 0.0:
-            kq = p.standby_pa / (q * (1.0 - min(abs(u), 0.999))) ** 2
-            v_oc = _free_solve(v, sign * (a_in * kq * q * q - tank_n), r - kq * a_in**3, 2.0 * kq * q * a_in**2,
-                               load_n, fr_e, fr_c, mass, dt_s)
-            if v_oc is not None and (nv is None or sign * v_oc < sign * nv):
-                nv = max(-q / a_in, min(q / a_in, v_oc))
-                pump_pa = min(p.supply_pa, kq * (q - a_in * max(sign * nv, 0.0)) ** 2)
-        v = 0.0 if nv is None else nv
-        y = y + v * dt_s
-        flow_term = v * abs(v) / ku2
-        if u > 0.0:
-            p_c = pump_pa - a_c * a_c * flow_term
-            p_r = p.tank_pa + a_r * a_r * flow_term
-        else:
-            p_c = p.tank_pa - a_c * a_c * flow_term
-            p_r = pump_pa + a_r * a_r * flow_term
-        p_c, p_r = min(max(p_c, 0.0), p_max), min(max(p_r, 0.0), p_max)
-    return CylinderState(y, v, p_c, p_r), spool
-
-
-def _free_solve(v: float, f_u: float, r: float, r1: float, load_n: float, fr_e, fr_c, mass: float,
-                dt_s: float) -> float | None:
-    """``_solve`` with no load stiffness or damping, its arithmetic in its order (the same bits)."""
-    push = mass * v + dt_s * (f_u - load_n)
-    direction = 1.0 if push >= 0.0 else -1.0
-    c2, c1, c0 = fr_e if direction > 0.0 else fr_c
-    if abs(push) <= dt_s * c0:
-        return 0.0
-    a2 = dt_s * (r + c2)
-    a1 = mass + dt_s * (c1 + r1 + 0.0) + dt_s * dt_s * 0.0
-    a0 = -(abs(push) - dt_s * c0)
-    disc = a1 * a1 - 4.0 * a2 * a0
-    if disc < 0.0:
-        return None
-    return direction * (-2.0 * a0) / (a1 + math.sqrt(disc))
+        s = step(p, s, spool, gravity_load(p, s.y_m) + extra_load_n, 0.0, 0.0, dt_s)
+    return s, spool
