@@ -1,7 +1,8 @@
 """`teleforce bringup --yes` against the simulated machine, as a technician would run it on iron:
-the whole checklist on each shipped profile, a miswired machine found, named and corrected, and
-f_pre fitted on the machine through the corrected profile. The simulated machine plays one on its
-stand (``--free-space``); the free grasping sweeps run at three speeds to keep the tests short."""
+the whole checklist on each shipped profile (the glove's f_pre fitted on it), a miswired machine
+found, named and corrected, and the boom's f_pre fitted through the corrected profile. The
+simulated machine plays one on its stand (``--free-space``); the free grasping sweeps run at
+three or four speeds to keep the tests short."""
 
 import json
 import subprocess
@@ -13,8 +14,8 @@ import pytest
 from conftest import ENV, free_can_port
 
 
-FAST_F_PRE = ("--f-pre-speeds", "0.2,0.5,1")
-GLOVE_ONLY = ("--f-pre", "glove", *FAST_F_PRE)
+FAST_F_PRE = ("--f-pre-speeds", "0.3,0.6,1")  # the boom: its gravity, fitted on top of its friction
+GLOVE_ONLY = ("--f-pre", "glove", "--f-pre-speeds", "0.2,0.4,0.6,1")  # the friction's shape: four speeds
 
 
 def bringup(tmp_path, name, profile=None, sim_flags=(), bringup_profile=None, flags=GLOVE_ONLY, timeout_s=120):
@@ -53,6 +54,23 @@ def test_the_whole_checklist_passes_on_each_shipped_profile(tmp_path, profile):
     assert (out / "bringup.md").read_text().startswith("# Bring-up of") and report["corrections"] == []
     assert steps["f_pre glove"]["measured"]["trips_per_offset_step"][-1] == 0
     assert "[law.f_pre]" in (out / "law.toml").read_text()
+    the_gloves_fit_is_the_machines_friction(steps["f_pre glove"]["measured"]["fitted_n"])
+
+
+def the_gloves_fit_is_the_machines_friction(fitted):
+    """The glove's quadratics fitted on the machine: the simulated plant's friction over the
+    speeds swept (the paper's f_pre curve, which the plant's glove is built on, less its margin)."""
+    from common.axes import GLOVE
+    from slave.sim.plant import default_plant
+
+    friction = default_plant().cylinders[GLOVE].friction
+
+    def at(c, ydot):
+        return c[0] * ydot * ydot + c[1] * ydot + c[2]
+
+    for w in (0.02, 0.04, 0.06):  # m/s: sticks 0.2 to 1 through the servo, both ways
+        assert abs(at(fitted["expand"], w) - friction.magnitude_n(w)) < 100.0, (fitted, friction)
+        assert abs(at(fitted["contract"], -w) + friction.magnitude_n(-w)) < 100.0, (fitted, friction)
 
 
 @pytest.mark.parametrize("flag, finds", [("--reverse-stroke", "the stroke sensor counts backwards"),
@@ -63,11 +81,11 @@ def test_a_miswired_axis_stops_the_checklist_and_its_correction_makes_the_next_r
     assert report["steps"][-1]["step"] == "jog boom" and not report["steps"][-1]["passed"]
     assert report["corrections"] == [report["corrections"][0]] and report["corrections"][0].startswith("boom: " + finds)
     assert "boom" in report["steps"][-1]["check"]
-    again = ("--f-pre", "glove,boom", *FAST_F_PRE) if flag == "--reverse-stroke" else ("--f-pre", "none")
+    again = ("--f-pre", "boom", *FAST_F_PRE) if flag == "--reverse-stroke" else ("--f-pre", "none")
     code, report, output, out = bringup(tmp_path, "again", sim_flags=(flag, "boom"), bringup_profile=out / "profile.toml",
                                         flags=again, timeout_s=240)
     assert code == 0 and report["passed"], output  # the whole checklist
-    assert [s["step"] for s in report["steps"]][-3:] == (["driver timeouts", "f_pre glove", "f_pre boom"]
+    assert [s["step"] for s in report["steps"]][-3:] == (["jog arm", "driver timeouts", "f_pre boom"]
                                                          if flag == "--reverse-stroke" else
                                                          ["jog boom", "jog arm", "driver timeouts"])
     if flag == "--reverse-stroke":
@@ -75,27 +93,18 @@ def test_a_miswired_axis_stops_the_checklist_and_its_correction_makes_the_next_r
 
 
 def the_fit_on_the_machine_is_the_machines(report, out):
-    """f_pre fitted through the corrected profile: the glove's fitted curve the simulated machine's
-    friction over the speeds swept, the boom's gravity its masses, T 0 over the whole sweep with
-    the offsets raised, and the law written loads as the master's config."""
-    from common.axes import GLOVE
+    """The boom's f_pre fitted through the corrected profile: gravity's mass moments the
+    simulated machine's masses, T 0 over the whole sweep with the offsets raised, and the law
+    written loads as the master's config."""
     from slave.sim.plant import default_plant
     from teleforce.configs import law_config
 
-    steps = {s["step"]: s["measured"] for s in report["steps"]}
-    friction, fitted = default_plant().cylinders[GLOVE].friction, steps["f_pre glove"]["fitted_n"]
-
-    def at(c, ydot):
-        return c[0] * ydot * ydot + c[1] * ydot + c[2]
-
-    for w in (0.02, 0.04, 0.06):  # m/s: sticks 0.2 to 1 through the servo, both ways
-        assert abs(at(fitted["expand"], w) - friction.magnitude_n(w)) < 100.0, (fitted, friction)
-        assert abs(at(fitted["contract"], -w) + friction.magnitude_n(-w)) < 100.0, (fitted, friction)
+    boom = {s["step"]: s["measured"] for s in report["steps"]}["f_pre boom"]
     b = default_plant().boom_arm
     q_boom, q_arm = b.boom_mass_kg * b.boom_com_m + b.arm_mass_kg * b.boom_m, b.arm_mass_kg * b.arm_com_m
-    q = steps["f_pre boom"]["q_kgm"]
+    q = boom["q_kgm"]
     assert abs(q["boom"] - q_boom) < 0.05 * q_boom and abs(q["arm"] - q_arm) < 0.1 * q_arm, (q, q_boom, q_arm)
-    assert all(steps[s]["trips_per_offset_step"][-1] == 0 for s in ("f_pre glove", "f_pre boom"))
+    assert boom["trips_per_offset_step"][0] > 0 and boom["trips_per_offset_step"][-1] == 0
     law = law_config(out / "law.toml")
     assert law.boom.enabled and law.boom.gravity == "compensated"
-    assert law.f_pre.expand_n[2] > steps["f_pre glove"]["fitted_n"]["expand"][2] - 1e-6
+    assert law.boom.f_pre.expand_n[2] >= boom["fitted_n"]["expand"][2] - 0.1
