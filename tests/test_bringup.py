@@ -38,7 +38,8 @@ def bringup(tmp_path, name, profile=None, sim_flags=(), bringup_profile=None, fl
     return proc.returncode, report, proc.stdout + proc.stderr, out
 
 
-@pytest.mark.parametrize("profile", ["j1939", "canopen"])  # teleforce's own: the corrected runs below
+# teleforce's own: the corrected runs below; CANopen's in the long tier (the quick tier's time)
+@pytest.mark.parametrize("profile", ["j1939", pytest.param("canopen", marks=pytest.mark.long)])
 def test_the_whole_checklist_passes_on_each_shipped_profile(tmp_path, profile):
     code, report, output, out = bringup(tmp_path, "run", profile)
     assert code == 0 and report["passed"], output
@@ -74,7 +75,8 @@ def the_gloves_fit_is_the_machines_friction(fitted):
 
 
 @pytest.mark.parametrize("flag, finds", [("--reverse-stroke", "the stroke sensor counts backwards"),
-                                         ("--reverse-valve", "the valve is plumbed reversed")])
+                                         pytest.param("--reverse-valve", "the valve is plumbed reversed",
+                                                      marks=pytest.mark.long)])
 def test_a_miswired_axis_stops_the_checklist_and_its_correction_makes_the_next_run_pass(tmp_path, flag, finds):
     code, report, output, out = bringup(tmp_path, "first", sim_flags=(flag, "boom"), flags=("--f-pre", "none"))
     assert code == 1 and not report["passed"], output
