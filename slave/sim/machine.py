@@ -3,8 +3,8 @@
 Built from a plant (``slave.sim.plant.MachineConfig``, the machine as data; the default is the
 paper's machine as identified), it steps in simulated time at ``step_s`` (2.5 ms by default; boom
 and arm at ``contact_step_s`` while the glove presses on the ground) and reports what the real
-machine's sensors would: strokes and chamber pressures, with noise and quantisation. It takes spool commands in [−1, 1] per axis (0 = neutral), as the real valve
-drivers do.
+machine's sensors would: strokes and chamber pressures, with noise and quantisation. It takes
+spool commands in [−1, 1] per axis (0 = neutral), as the real valve drivers do.
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ class SimulatedMachine:
         self._linkage_gravity_n = [0.0] * len(AXES)
         self._gravity_pose: tuple[float, float, float] | None = None
         self._locked: list[tuple | None] = [None] * len(AXES)  # per axis: the last locked step's inputs and result
+        self._clear_m: float | None = None  # the glove's height above the ground, once per advance when asked
         self._update_linkage_gravity()
         for i in range(len(AXES)):  # settle the locked chambers onto their loads
             self.states[i] = self._step_axis(i, 0.0, self.cfg.step_s)
@@ -96,7 +97,7 @@ class SimulatedMachine:
         """Step the plant for ``duration_s``: each axis in whole steps, at least one, of
         ``step_s``, or of ``contact_step_s`` while a contact needs the finer step (``_in_contact``)."""
         self._update_linkage_gravity()  # once per advance: the pose moves little in a few ms
-        self._clear_m: float | None = None  # the glove's height above the ground, when asked
+        self._clear_m = None
         for i, command in enumerate(self.spools):
             p = self._cylinders[i]
             spool = self.spool_positions[i]
