@@ -137,6 +137,7 @@ def _few_malloc_arenas(arenas: int = 2) -> None:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
+    stop = stop_on_signals()  # first: a signal during start-up stops the process cleanly too
     from slave.sim.plant import plant_or_default
     from slave.sim.devices import DeviceFaults
     from slave.sim.process import run_sim
@@ -154,7 +155,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
         from teleforce.experiments.calibrate_axes import in_free_space
 
         plant = in_free_space(plant)
-    run_sim(can_config(args, devices), zcfg, Keys(args.machine), stop_on_signals(), rate_hz=args.rate_hz,
+    run_sim(can_config(args, devices), zcfg, Keys(args.machine), stop, rate_hz=args.rate_hz,
             initial_object=args.object or "", seed=args.seed, faults=faults, plant=plant,
             devices=devices, reversed_strokes=tuple(AXES.index(a) for a in args.reverse_stroke or ()),
             reversed_valves=tuple(AXES.index(a) for a in args.reverse_valve or ()))
@@ -162,6 +163,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
 
 def cmd_slave(args: argparse.Namespace) -> int:
+    stop = stop_on_signals()  # first: a signal during start-up stops the process cleanly too
     from slave.core import SlaveConfig
     from slave.node import run_slave
 
@@ -179,12 +181,13 @@ def cmd_slave(args: argparse.Namespace) -> int:
                       guard=GuardConfig(past_contact_m=args.guard_past_contact_m, creep=args.guard_creep,
                                         release_rate_per_s=args.guard_release_rate))
     devices = machine_devices(args)
-    run_slave(cfg, zenoh_config(args, listens=True), can_config(args, devices), Keys(args.machine), stop_on_signals(),
+    run_slave(cfg, zenoh_config(args, listens=True), can_config(args, devices), Keys(args.machine), stop,
               stats_path=args.stats, devices=devices)
     return 0
 
 
 def cmd_master(args: argparse.Namespace) -> int:
+    stop = stop_on_signals()  # first: a signal during start-up stops the process cleanly too
     from dataclasses import replace
 
     from master.core import MasterConfig
@@ -238,7 +241,6 @@ def cmd_master(args: argparse.Namespace) -> int:
 
         scenario = partial(paper_scenario, widths, mode=law.mode)  # a fresh one per run
         device = ScriptedDevice(scenario(), repeat=scenario if args.repeat else None, seed=args.seed)
-    stop = stop_on_signals()
     if args.duration_s is not None:
         threading.Timer(args.duration_s, stop.set).start()
     stats = run_master(cfg, zenoh_config(args, listens=False), Keys(args.machine), device, stop,

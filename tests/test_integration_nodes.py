@@ -62,7 +62,9 @@ def system(processes):
     processes.start("sim", "sim", "--connect", endpoint, "--can-port", str(can_port))
     client = Client(endpoint)
     try:
-        wait_for(lambda: client.last_state() is not None, 15, "the first state")
+        # The slave publishes state from its start; the machine is up when its sensors are in it.
+        wait_for(lambda: any((client.last_state() or {"p_c_pa": ()})["p_c_pa"]), 15,
+                 "the machine's pressures in the slave's state")
         yield client, listener, processes
     finally:
         client.close()
