@@ -58,6 +58,10 @@ class Keys:
     def sim_object(self) -> str:
         return f"{self.root}/sim/object"
 
+    @property
+    def sim_world(self) -> str:
+        return f"{self.root}/sim/world"
+
     def alive(self, role: str, node_id: str) -> str:
         require(valid_name(role) and valid_name(node_id), "role and id: letters, digits, '-' or '_'")
         return f"{self.root}/alive/{role}/{node_id}"

@@ -71,6 +71,14 @@ def _phi_closed(joint: CylinderJoint) -> float:
     return entry[1]
 
 
+def swing_joint() -> CylinderJoint:
+    """The swing cylinder turning the upper structure about its vertical axis (seen from above, 0
+    at the machine's start stroke 0.125 m, positive to the left): about −37° to +51° over the 0.25 m
+    stroke. The dynamics keep the swing in its stroke (the wall is met at a stroke); this is where
+    the body points, for the virtual space."""
+    return CylinderJoint(a_m=0.22, b_m=0.22, closed_m=0.14, stroke_m=0.25, angle_at_zero_rad=-0.6458, sense=1.0)
+
+
 def _boom_joint() -> CylinderJoint:
     return CylinderJoint(a_m=0.40, b_m=0.70, closed_m=0.55, stroke_m=0.35, angle_at_zero_rad=-0.6, sense=1.0)
 

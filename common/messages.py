@@ -259,6 +259,17 @@ class SimObject(Message):
     SPEC: ClassVar = {"object": _str()}
 
 
+@dataclass(frozen=True, slots=True)
+class SimWorld(Message):
+    """The simulated machine → anyone (the display): what is between the forks, and how far the
+    object itself is squeezed (the forks' own give not included)."""
+
+    object: str  # "" when nothing is
+    compression_m: float
+
+    SPEC: ClassVar = {"object": _str(), "compression_m": _float(0.0, 10.0)}
+
+
 class RejectCounter:
     """Counts rejected payloads by reason; keeps the last detail for the log."""
 

@@ -23,7 +23,7 @@ from common.messages import Event, LatencyReport, Reaction, SimObject
 from common.rate import Rate
 from common.transport import ZenohConfig, open_session
 from master.core import MasterConfig, MasterCore
-from master.operator import OperatorDevice, ScriptedDevice, TrainedHand, WorkDevice
+from master.operator import OperatorDevice, PlacesObjects, ScriptedDevice, WorkDevice
 from master.scenario import GraspRecord, timeline_row, write_timeline
 from master.work_script import summarise as work_summary
 from master.work_script import timeline_row as work_row
@@ -37,7 +37,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
     source = f"master/{cfg.master_id}"
     rows: list[dict] = []
     scripted = device if isinstance(device, ScriptedDevice) else None
-    hand = device if isinstance(device, TrainedHand) else None  # asks the simulated machine for objects
+    hand = device if isinstance(device, PlacesObjects) else None  # asks the simulated machine for objects
     work = device if isinstance(device, WorkDevice) else None
     grasps = GraspRecord(scripted.op.cfg.perception_threshold if scripted else cfg.law.t_s)
     with open_session(zenoh_cfg) as session:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import random
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Callable, Protocol, runtime_checkable
 
 from common.axes import AXES, GLOVE
 from master.operator_sim import OperatorConfig, ScriptedOperator
@@ -49,6 +49,15 @@ class OperatorDevice(Protocol):
 
     @property
     def done(self) -> bool: ...
+
+
+@runtime_checkable
+class PlacesObjects(Protocol):
+    """A device that says which object the simulated machine should hold (a simulated operator,
+    practice mode's page); the master passes it on."""
+
+    @property
+    def wanted_object(self) -> str | None: ...
 
 
 class TrainedHand:

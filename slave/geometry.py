@@ -101,11 +101,18 @@ class GloveGeometry:
         length = length_open + y
         return math.acos(max(-1.0, min(1.0, (a * a + b * b - length * length) / (2.0 * a * b))))
 
+    def opening_rad(self, y_s_m: float) -> float:
+        """Δθ, the angle between the forks, from the glove piston displacement y_s (clamped)."""
+        _, _, dtheta_open, phi_open = self._constants()
+        return dtheta_open - (self._phi(y_s_m) - phi_open)
+
+    def opening_at_rad(self, d_m: float) -> float:
+        """Δθ at finger distance ``d_m`` (within the glove's range)."""
+        return self._dtheta(min(max(d_m, self.d_closed_m), self.d_open_m))
+
     def finger_distance_m(self, y_s_m: float) -> float:
         """d from the glove piston displacement y_s (clamped to the stroke)."""
-        _, _, dtheta_open, phi_open = self._constants()
-        dtheta = dtheta_open - (self._phi(y_s_m) - phi_open)
-        return 2.0 * self.fork_length_m * math.sin(dtheta / 2.0)
+        return 2.0 * self.fork_length_m * math.sin(self.opening_rad(y_s_m) / 2.0)
 
     def jacobian(self, y_s_m: float) -> float:
         """−dd/dy_s (> 0): tip closing per metre of piston; also piston force per N at the tips."""

@@ -21,6 +21,7 @@ from teleforce.flags import add_out_dir, add_profile_flag, command
 from teleforce.identify.cli import add_parsers as add_identify_parsers
 from teleforce.identify.cli import add_plant_flag
 from teleforce.lab.cli import add_faults_parser, add_relay_parser
+from teleforce.practice.cli import add_parser as add_practice_parser
 from teleforce.roles import add_role_parsers, add_router_parser
 from teleforce.safety.cli import add_parsers as add_safety_parsers
 from teleforce.soak.cli import add_parsers as add_soak_parsers
@@ -105,6 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_record_parsers(sub)
     add_router_parser(sub)
     add_display_parser(sub)
+    add_practice_parser(sub)
     add_canlog_parser(sub)
     add_bringup_parser(sub)
     add_identify_parsers(sub)

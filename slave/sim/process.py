@@ -21,7 +21,7 @@ import threading
 import time
 
 from common.keys import Keys
-from common.messages import DecodeError, SimObject
+from common.messages import DecodeError, SimObject, SimWorld
 from common.rate import Rate
 from common.transport import ZenohConfig, open_session
 from slave.can_bus import CanConfig, CanPort
@@ -32,6 +32,9 @@ from slave.sim.plant import MachineConfig
 from slave.sim.devices import DeviceFaults, machine_side
 
 log = logging.getLogger("teleforce.sim")
+
+
+WORLD_EVERY = 10  # cycles between the world's reports (20 Hz at the default rate: the display polls at 10)
 
 
 def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop: threading.Event,
@@ -52,6 +55,8 @@ def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop:
     session = open_session(zenoh_cfg) if zenoh_cfg is not None else None
     try:
         requests = session.inbox(keys.sim_object) if session else None
+        world = session.publisher(keys.sim_world, real_time=False) if session else None
+        cycle = 0
         with CanPort(can_cfg) as port:
             rate = Rate(1.0 / rate_hz)
             last = time.monotonic()
@@ -78,6 +83,10 @@ def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop:
                     port.send(*frame)
                 for payload, _ in requests.take_all() if requests else ():
                     _place(machine, objects, payload)
+                cycle += 1
+                if world is not None and cycle % WORLD_EVERY == 0 and world.matching:  # a display watches
+                    world.put(SimWorld(machine.object.name if machine.object else "",
+                                       machine.object_compression_m()).encode())
             return {"loop": rate.summary(time.monotonic()), "bus_load": port.bus_load(),
                     "rejected_valve_frames": side.rejected}
     finally:
