@@ -136,5 +136,6 @@ class WebSticks:
         status = self.status
         return {"source": msg.source if msg else "none", "age_s": age if msg else None,
                 "live": self._live, "accepted": self.accepted, "rejected": dict(self.rejected), "drops": self.drops,
-                "need_reenable": bool(status and status.need_reenable), "alarm": status.alarm if status else "",
+                "need_reenable": bool(status and status.need_reenable),
+                "awaits_centre": bool(status and status.slave_awaits_centre), "alarm": status.alarm if status else "",
                 "t_r_glove": self.t_r[GLOVE]}

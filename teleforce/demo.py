@@ -23,7 +23,7 @@ from common.keys import Keys
 from common.messages import Event, LatencyReport, State
 from common.transport import ZenohConfig, open_session
 from slave.sim.plant import load_plant
-from teleforce.launch import ENV, role_argv
+from teleforce.launch import ENV, role_argv, stop_processes
 
 
 
@@ -139,7 +139,8 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
                                             str(out / "run.mcap")], stdout=logs["record"], stderr=subprocess.STDOUT,
                                            env=ENV)
         procs["display"] = subprocess.Popen([*role_argv("display"), "--connect", endpoint, *common, "--http-port",
-                                             str(http_port)], stdout=logs["display"], stderr=subprocess.STDOUT, env=ENV)
+                                             str(http_port), *plant_flag], stdout=logs["display"],
+                                            stderr=subprocess.STDOUT, env=ENV)
         if status:
             print(f"display: http://127.0.0.1:{http_port}/", flush=True)
         keys = Keys(machine)
@@ -167,16 +168,7 @@ def run_demo(out: Path, control: str = "improved", duration_s: float | None = No
                 failsafe_events -= 1  # the operator ended the session: the deadman let go at the end
             (out / "events.log").write_text("\n".join(watch.events) + "\n")
     finally:
-        for name in ("master", "display", "record", "sim", "slave"):
-            p = procs.get(name)
-            if p is not None and p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for name, p in procs.items():
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_processes(procs[name] for name in ("master", "display", "record", "sim", "slave") if name in procs)
         for fh in logs.values():
             fh.close()
     if procs["master"].returncode not in (0, -signal.SIGINT):

@@ -41,6 +41,24 @@ def niced(argv: list[str], nice: int) -> list[str]:
     return ["nice", "-n", str(nice), *argv]
 
 
+def stop_processes(procs, timeout_s: float = 15.0) -> None:
+    """SIGINT to each process still running, in the order given, then wait for each; one that
+    does not stop within ``timeout_s`` is killed."""
+    import signal
+    import subprocess
+
+    procs = list(procs)
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
 def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 

@@ -108,5 +108,8 @@ def test_display_shows_the_mediated_model_fork_beside_the_measured_one(processes
         text = browser.find_element(By.ID, "model-d").get_attribute("textContent")
         measured, model = (int(v) for v in text.replace(" mm", "").split(" / "))
         assert 0 <= model <= 760 and 0 <= measured <= 760, text
+        # the 3-D view draws the model's forks beside the measured ones too
+        wait_for(lambda: browser.execute_script("return !!window.scene3d && window.scene3d.read().model_fork"), 10,
+                 "the model's forks in the 3-D view")
         ARTIFACTS.mkdir(parents=True, exist_ok=True)
         browser.save_screenshot(str(ARTIFACTS / "display-mediated.png"))

@@ -95,7 +95,8 @@ def test_the_3d_scene_follows_the_strokes_and_the_classifier_during_the_scripted
                 if cls in CLASS_COLOURS:
                     assert obj["colour"] == CLASS_COLOURS[cls], obj
                 seen_colours[(obj["name"], obj["colour"])] = seen_colours.get((obj["name"], obj["colour"]), 0) + 1
-                if obj["name"] == "foam" and obj["colour"] == PINK and obj["compression_m"] > 0.01 and not shot:
+                felt = float(browser.execute_script("return document.getElementById('tr-val').textContent")) >= 0.17
+                if obj["name"] == "foam" and obj["colour"] == PINK and felt and not shot:
                     ARTIFACTS.mkdir(parents=True, exist_ok=True)
                     browser.save_screenshot(str(ARTIFACTS / "display-3d.png"))  # the README's picture
                     shot = True
@@ -146,10 +147,23 @@ class SlaveWatch:
 
 
 CLOSE_ON_THE_FOAM = """
-window.teleforceInput.use(t => t < 1.0 ? {y_m: [0, 0, 0, 0], enable: false, estop: false}   // release, at centre
-    : t < 2.0 ? {y_m: [0, 0, 0, 0], enable: true, estop: false}                              // enable at centre
-    : {y_m: [window.gloveStick, 0, 0, 0], enable: true, estop: false});
+// A trained hand: release, enable at centre, then the glove stick; after the master dropped the
+// enable (the page's input went stale on a busy host) release and press again at centre.
 window.gloveStick = 0.12;
+window.teleforceInput.use(t => {
+  const centre = enable => ({y_m: [0, 0, 0, 0], enable, estop: false});
+  if (t < 1.0) return centre(false);
+  if (t < 2.0) return centre(true);
+  const input = window.lastPractice && window.lastPractice.input;
+  if (input && input.need_reenable && window.reenableAt === undefined) window.reenableAt = t;
+  if (window.reenableAt !== undefined) {
+    if (t - window.reenableAt < 0.3) return centre(false);
+    if (t - window.reenableAt < 1.0) return centre(true);
+    window.reenableAt = undefined;
+  }
+  if (input && input.awaits_centre) return centre(true);  // the slave waits for the sticks at centre
+  return {y_m: [window.gloveStick, 0, 0, 0], enable: true, estop: false};
+});
 """
 
 

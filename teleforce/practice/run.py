@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import logging
-import signal
 import subprocess
 import threading
 import time
@@ -26,7 +25,7 @@ from master.core import MasterConfig
 from master.joystick_web import OBJECTS, WebSticks
 from master.node import run_master
 from teleforce.configs import law_config
-from teleforce.launch import ENV, role_argv
+from teleforce.launch import ENV, role_argv, stop_processes
 from teleforce.practice.score import GraspScore, GraspScorer
 from teleforce.tools.display import serve
 
@@ -110,15 +109,7 @@ def run_practice(out: Path, control: str = "improved", host: str = "127.0.0.1", 
         pass
     finally:
         stop.set()
-        for p in procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs.values():
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_processes(procs.values())
         for fh in logs.values():
             fh.close()
     summary = {"control": control, "wall_s": round(time.monotonic() - started, 1), **hook.as_dict(),

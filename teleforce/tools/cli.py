@@ -11,6 +11,7 @@ from pathlib import Path
 from common.config import ConfigError
 from common.keys import DEFAULT_MACHINE, Keys
 from teleforce.flags import command
+from teleforce.identify.cli import add_plant_flag
 from teleforce.roles import (add_can_flags, add_zenoh_flags, can_config, machine_devices, setup_logging,
                              stop_on_signals, zenoh_config)
 
@@ -96,19 +97,26 @@ def cmd_display(args: argparse.Namespace) -> int:
     from teleforce.tools.display import serve
 
     setup_logging(args, "display")
-    serve(Keys(args.machine), zenoh_config(args, listens=False), args.http_host, args.http_port, stop_on_signals())
+    from slave.sim.plant import plant_or_default
+
+    serve(Keys(args.machine), zenoh_config(args, listens=False), args.http_host, args.http_port, stop_on_signals(),
+          plant=plant_or_default(args.plant))
     return 0
 
 
 def add_display_parser(sub) -> None:
     display = command(
         sub, "display", cmd_display, help="the virtual space in a browser: machine pose, grasp, gauges, link, e-stop",
-        description="Serve a web page (http://HTTP_HOST:HTTP_PORT/) showing the machine from its piston strokes, "
-                    "the grasped object coloured by the classifier (pink soft, red hard), live T_r with the T_s "
+        description="Serve a web page (http://HTTP_HOST:HTTP_PORT/) showing the machine in 3-D (three.js, served "
+                    "from the package: no network needed) and in a side view, posed from its piston strokes "
+                    "through the simulator's kinematics, the object between the forks coloured by the "
+                    "classifier (pink soft, red hard) and squeezed as the simulated machine reports, an orbiting "
+                    "camera and the view from the cab, live T_r with the T_s "
                     "mark, k_tm, f_s and D, a strip chart, the link's latency, the safety state with an alarm when "
                     "the fail-safe has tripped, and an e-stop button. It subscribes over Zenoh like any client.")
     display.add_argument("--http-host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     display.add_argument("--http-port", type=int, default=8080, help="port to serve on (default 8080)")
+    add_plant_flag(display, "the machine the page draws (its linkage and objects)")
     add_zenoh_flags(display, listens=False)
 
 

@@ -88,7 +88,7 @@
     $("practice-input").textContent = i.live ? `${i.source}, live` :
       (state.stopped || document.visibilityState === "hidden" ? "input stopped: the enable is dropped" : "no input");
     $("practice-hint").textContent = i.need_reenable ? "release the enabling device and press it again, sticks at centre" :
-      (i.alarm ? `link: ${i.alarm}` : "");
+      i.awaits_centre ? "bring the sticks to centre, enable held" : (i.alarm ? `link: ${i.alarm}` : "");
     $("practice-rumble").textContent = strength.toFixed(2);
     $("practice-rumble-bar").style.width = `${100 * strength}%`;
     const rows = p.scores.slice().reverse().map(s => `<tr><td>${s.object}</td><td>${s.control}</td>` +

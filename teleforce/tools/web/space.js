@@ -115,9 +115,9 @@ export function buildSpace(container, geo) {
   }
 
   const camera = new THREE.PerspectiveCamera(50, width / height, 0.05, 100);
-  camera.position.set(0.8, -2.1, -0.3);  // beside the glove's work, a little above and behind it
+  camera.position.set(1.5, -1.25, -0.75);  // close beside the glove, a little above it
   const orbit = new OrbitControls(camera, renderer.domElement);
-  orbit.target.set(2.1, 0, -1.3);
+  orbit.target.set(2.3, 0, -1.45);
   orbit.update();
   const cabCamera = new THREE.PerspectiveCamera(70, width / height, 0.05, 100);
   cabCamera.position.set(-0.1, 0.42, bodyTop + 0.75);  // the operator's eyes, in the cab left of the boom
