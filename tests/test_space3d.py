@@ -147,23 +147,39 @@ class SlaveWatch:
 
 
 CLOSE_ON_THE_FOAM = """
-// A trained hand: release, enable at centre, then the glove stick; after the master dropped the
-// enable (the page's input went stale on a busy host) release and press again at centre.
+// A synthetic gamepad behind the Gamepad API (standard mapping: axes[2] the right stick's x, the
+// glove; buttons[4] LB, the enabling device), held by a trained hand: release, enable at centre,
+// then the glove stick; after a dropped enable (the page's input stale on a busy host) release and
+// press again at centre. Its vibrationActuator logs the rumble the page asks for.
 window.gloveStick = 0.12;
-window.teleforceInput.use(t => {
-  const centre = enable => ({y_m: [0, 0, 0, 0], enable, estop: false});
-  if (t < 1.0) return centre(false);
-  if (t < 2.0) return centre(true);
+window.rumbleLog = [];
+const t0 = performance.now();
+function hand(t) {
+  if (t < 1.0) return [0, false];
+  if (t < 2.0) return [0, true];
   const input = window.lastPractice && window.lastPractice.input;
   if (input && input.need_reenable && window.reenableAt === undefined) window.reenableAt = t;
   if (window.reenableAt !== undefined) {
-    if (t - window.reenableAt < 0.3) return centre(false);
-    if (t - window.reenableAt < 1.0) return centre(true);
+    if (t - window.reenableAt < 0.3) return [0, false];
+    if (t - window.reenableAt < 1.0) return [0, true];
     window.reenableAt = undefined;
   }
-  if (input && input.awaits_centre) return centre(true);  // the slave waits for the sticks at centre
-  return {y_m: [window.gloveStick, 0, 0, 0], enable: true, estop: false};
-});
+  if (input && input.awaits_centre) return [0, true];  // the slave waits for the sticks at centre
+  return [window.gloveStick, true];
+}
+const pad = {
+  connected: true, id: "synthetic pad (standard mapping)",
+  get axes() { return [0, 0, hand((performance.now() - t0) / 1000)[0], 0]; },
+  get buttons() {
+    const enable = hand((performance.now() - t0) / 1000)[1];
+    return Array.from({length: 17}, (_, i) => ({pressed: i === 4 && enable, value: i === 4 && enable ? 1 : 0}));
+  },
+  vibrationActuator: {playEffect(type, params) {
+    window.rumbleLog.push([type, params.strongMagnitude, params.weakMagnitude]);
+    return Promise.resolve("complete");
+  }},
+};
+navigator.getGamepads = () => [pad];
 """
 
 
@@ -183,13 +199,16 @@ def test_practice_mode_feels_and_scores_the_foam_and_stops_when_the_input_does(b
         wait_for(lambda: watch.now()[0] == "running", 20, "the slave running on the page's enable")
 
         def felt():
-            return browser.execute_script("return [window.teleforceInput.read(), window.scene3d.read().object]")
+            return browser.execute_script("return [window.teleforceInput.read(), window.scene3d.read().object, "
+                                          "window.rumbleLog.slice(-1)[0] || null]")
 
         sample = []
         wait_for(lambda: (sample.append(felt()) or sample[-1][0]["rumble"] > 0), 40, "T_r past T_s on the foam")
-        page, obj = sample[-1]  # the page's T_r and the rumble it asked for, read together
+        page, obj, rumble = sample[-1]  # the page's T_r and the rumble it asked for, read together
         t_r, t_s = page["t_r"], 0.17
+        assert page["source"] == "gamepad"
         assert t_r >= t_s and page["rumble"] == pytest.approx(min(1, 0.25 + 0.75 * (t_r - t_s) / (1 - t_s)))
+        assert rumble == ["dual-rumble", page["rumble"], page["rumble"]]  # asked of the pad's actuator
         assert page["cues"] >= 1 and obj["name"] == "foam"
         browser.execute_script("window.gloveStick = 0.0")  # the learner stops closing ...
         time.sleep(1.0)
