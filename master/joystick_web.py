@@ -6,10 +6,10 @@ loop like any joystick. It is a pure state machine with the clock passed in: the
 carries the messages lives in the display (``teleforce.tools.display``).
 
 Safety is the enabling device's: the enable holds only while the page's input is fresh. Input
-older than ``stale_s`` (the tab hidden, the pad unplugged, the socket closed, the page gone), an
-input that says the page stopped, or a malformed message drops the enable and centres the sticks
-until the page sends a fresh one; the master then makes the operator re-enable at centre, as with
-real sticks. Bad messages are counted by reason and never move anything.
+older than ``stale_s`` (the pad unplugged, the socket closed, the page gone or frozen), or an
+input that says the page stopped (the tab hidden), drops the enable and centres the sticks until
+the page sends a fresh one; the slave then waits for a re-enable at centre, as with real sticks.
+A malformed or out-of-order message is refused, counted by reason, and changes nothing.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ class WebInput:
     y_m: tuple[float, ...]
     enable: bool
     estop: bool
-    source: str  # gamepad, keyboard or script (what the page read)
+    source: str  # gamepad, keyboard or script (what the page read); stopped: the page hid or left
     object: str  # the object the learner wants between the forks
 
 

@@ -17,6 +17,9 @@ def _cmd_practice(args: argparse.Namespace) -> int:
     from teleforce.roles import stop_on_signals
 
     stop = stop_on_signals()
+    if not args.stale_s > 0.0:
+        print(f"teleforce practice: --stale-s must be > 0 (got {args.stale_s})", file=sys.stderr)
+        return 2
     if args.http_host not in LOOPBACK:
         if not args.allow_remote:
             print(f"teleforce practice: --http-host {args.http_host} would let anyone who reaches this address "

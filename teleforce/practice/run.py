@@ -51,7 +51,7 @@ class PracticeHook:
             return
         score = self.scorer.update(self.clock(), world["object"], world["compression_m"], state["d_m"],
                                    state["f_s_n"][0], reaction["y_m"], reaction["t_r"][0], reaction["k_tm"],
-                                   reaction["object_class"], reaction["mode"])
+                                   reaction["object_class"], self.control)
         if score is not None:
             log.info("grasp scored: %s", json.dumps(score.as_dict()))
             with self._lock:
@@ -71,6 +71,10 @@ def run_practice(out: Path, control: str = "improved", host: str = "127.0.0.1", 
     """Run until ``stop`` (or Ctrl-C); write ``out/summary.json`` with every grasp's score."""
     from slave.sim.plant import plant_or_default
 
+    if not stale_s > 0.0:
+        raise ValueError(f"stale_s must be > 0, got {stale_s}")
+    _check_free(host, http_port, "the page")
+    _check_free("127.0.0.1", port, "the slave's Zenoh port")
     out.mkdir(parents=True, exist_ok=True)
     machine_cfg = plant_or_default(plant)  # a bad plant file stops here, before any process starts
     mode, guard, mediated = CONTROLS[control]
@@ -87,6 +91,7 @@ def run_practice(out: Path, control: str = "improved", host: str = "127.0.0.1", 
     hook = PracticeHook(sticks, law.t_s, control)
     started = time.monotonic()
     stats: dict = {}
+    failed: list[str] = []  # a role that exited under us
     try:
         procs["slave"] = subprocess.Popen([*role_argv("slave"), "--listen", endpoint, *common, *can],
                                           stdout=logs["slave"], stderr=subprocess.STDOUT, env=ENV)
@@ -104,6 +109,7 @@ def run_practice(out: Path, control: str = "improved", host: str = "127.0.0.1", 
               f"keyboard: hold Space, Esc)", flush=True)
         if ready is not None:
             ready.set()
+        threading.Thread(target=_watch, args=(procs, stop, failed), daemon=True).start()
         stats = run_master(cfg, zcfg, Keys(machine), sticks, stop)
     except KeyboardInterrupt:
         pass
@@ -112,7 +118,30 @@ def run_practice(out: Path, control: str = "improved", host: str = "127.0.0.1", 
         stop_processes(procs.values())
         for fh in logs.values():
             fh.close()
+    if failed:
+        raise RuntimeError(f"the {failed[0]} exited during practice; see {out / (failed[0] + '.log')}")
     summary = {"control": control, "wall_s": round(time.monotonic() - started, 1), **hook.as_dict(),
                "master": {k: stats.get(k) for k in ("rtt_ms", "commands_sent", "states_received") if k in stats}}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def _check_free(host: str, port: int, what: str) -> None:
+    import socket
+
+    with socket.socket() as s:
+        try:
+            s.bind((host, port))
+        except OSError as exc:
+            raise RuntimeError(f"cannot use {host}:{port} for {what}: {exc.strerror} (choose another port)") from None
+
+
+def _watch(procs: dict[str, subprocess.Popen], stop: threading.Event, failed: list[str]) -> None:
+    """Stop the practice when the simulated machine or the slave exits under it."""
+    while not stop.wait(0.5):
+        for name, p in procs.items():
+            if p.poll() is not None:
+                log.error("the %s exited (code %s)", name, p.returncode)
+                failed.append(name)
+                stop.set()
+                return

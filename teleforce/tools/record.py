@@ -28,7 +28,7 @@ from common.keys import Keys
 from common.transport import ZenohConfig, open_session
 
 TYPES = {"estop": m.EStop, "cmd": m.Command, "state": m.State, "event": m.Event, "reaction": m.Reaction,
-         "latency": m.LatencyReport, "sim": m.SimObject}
+         "latency": m.LatencyReport, "sim/object": m.SimObject, "sim/world": m.SimWorld}
 
 
 BACKLOG = 1 << 15  # samples Zenoh holds for a recorder held off the CPU (about 50 s of a machine's traffic)
@@ -50,7 +50,11 @@ def json_schema(cls) -> dict:
 
 
 def _kind(key: str, root: str) -> str:
-    return key[len(root) + 1:].split("/", 1)[0]
+    """The message kind a key carries: its first part below the machine's root (``latency/master``:
+    latency), both parts under ``sim``."""
+    rest = key[len(root) + 1:]
+    kind = rest.split("/", 1)[0]
+    return rest if kind == "sim" else kind
 
 
 def _stamp(msg) -> int:
