@@ -27,7 +27,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 devices_for(p)  # a bad profile stops here
         result = bench_cpu.run(args.against, args.rounds, 5.0 if args.quick else 20.0,
                                progress=lambda line: print(f"bench cpu: {line}", file=sys.stderr),
-                               deployed=args.deployed, profiles=profiles)
+                               deployed=args.deployed, profiles=profiles, flame=args.flame)
     elif args.what == "site":
         from teleforce.bench import site as bench_site
 
@@ -95,6 +95,9 @@ def add_parser(sub) -> None:
                             "RTT, CPU per node, loops, bus load and the slave's fail-safe stops")
     bench.add_argument("--pairs", type=_counts, default=[1, 10, 25, 50], metavar="N,...",
                        help="site: the numbers of pairs through the router, one run each (default 1,10,25,50)")
+    bench.add_argument("--flame", type=Path, metavar="DIR",
+                       help="cpu: after the rounds, one more run per side under py-spy (pip install py-spy), "
+                            "writing DIR/SIDE-ROLE.svg flame graphs of the sim, slave and master")
     bench.add_argument("--quick", action="store_true", help="shorter runs")
     bench.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")
     add_plant_flag(bench)

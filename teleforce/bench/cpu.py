@@ -97,11 +97,14 @@ def _profiles(profiles: list[str], rounds: int, duration_s: float, progress) -> 
 
 
 def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, progress=lambda line: None,
-        deployed: bool = False, profiles: list[str] | None = None) -> dict:
+        deployed: bool = False, profiles: list[str] | None = None, flame: Path | None = None) -> dict:
     """``profiles``: this code on each machine profile instead, round by round (the first the
-    reference of the ratios)."""
+    reference of the ratios). ``flame``: a directory; after the rounds, one more run per side
+    under py-spy writes FLAME/SIDE-ROLE.svg (not counted in the figures: sampling costs CPU)."""
     if rounds < 1 or duration_s <= 0.0:
         raise ValueError("rounds must be at least 1 and the duration > 0")
+    if flame is not None:
+        rates.py_spy()  # missing: say so before the rounds, not after
     if profiles:
         return _profiles(profiles, rounds, duration_s, progress)
     with tempfile.TemporaryDirectory(prefix="teleforce-bench-") as tmp:
@@ -119,6 +122,14 @@ def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, p
                                               code_dir=old_dir if side == "against" else None,
                                               deployed=side == "deployed")
                 sides[side].append(_figures(figures))
+        if flame is not None:
+            flame.mkdir(parents=True, exist_ok=True)
+            for n, side in enumerate(sides):
+                progress(f"flame graphs: {label[side]}")
+                name = "this" if side == "this" else side if side == "deployed" else (old_rev or "")[:7]
+                rates.default_rates(duration_s, rtt.free_port, 40000 + (os.getpid() + 7 * n) % 20000,
+                                    code_dir=old_dir if side == "against" else None, deployed=side == "deployed",
+                                    flame=flame / name)
     result = {"rounds": rounds, "duration_s_per_round": duration_s,
               "note": "medians over the rounds; CPU from /proc/<pid>/stat after start-up, % of one core",
               "this": _median(sides["this"])}

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import statistics
 import subprocess
@@ -83,11 +84,32 @@ class Processes:
         self.stop()
 
 
+def py_spy() -> str:
+    """The py-spy program (beside this interpreter, or on the PATH)."""
+    found = Path(sys.executable).with_name("py-spy")
+    spy = str(found) if found.exists() else shutil.which("py-spy")
+    if spy is None:
+        raise RuntimeError("flame graphs need py-spy: .venv/bin/pip install py-spy")
+    return spy
+
+
+def flame_graphs(procs: dict[str, subprocess.Popen], duration_s: float, prefix: Path) -> list[subprocess.Popen]:
+    """py-spy sampling each process for ``duration_s`` without pausing it (``--nonblocking``),
+    each writing PREFIX-ROLE.svg."""
+    spy = py_spy()
+    return [subprocess.Popen([spy, "record", "--pid", str(p.pid), "--duration", str(max(1, round(duration_s))),
+                              "--rate", "200", "--nonblocking", "--output", f"{prefix}-{role}.svg"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            for role, p in procs.items()]
+
+
 def default_rates(duration_s: float, free_port, can_port: int, plant: Path | None = None,
-                  code_dir: Path | None = None, deployed: bool = False, profile: str | None = None) -> dict:
+                  code_dir: Path | None = None, deployed: bool = False, profile: str | None = None,
+                  flame: Path | None = None) -> dict:
     """sim + slave + master at their default rates (200 Hz sim and slave, 500 Hz master), on the
     machine profile ``profile`` (None: teleforce's own): the loops' period statistics and overruns,
-    CPU per process, the CAN bus load, the master's RTT, the slave's fail-safe stops."""
+    CPU per process, the CAN bus load, the master's RTT, the slave's fail-safe stops. ``flame``: a
+    path prefix; each process's flame graph over the window is written beside it (py-spy)."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     can = ["--can-port", str(can_port), *(["--profile", profile] if profile else [])]
     with tempfile.TemporaryDirectory() as tmp, Processes(code_dir, deployed) as ps:
@@ -97,7 +119,12 @@ def default_rates(duration_s: float, free_port, can_port: int, plant: Path | Non
         ps.start("sim", ["sim", "--connect", endpoint, *can, *plant_flag])
         ps.start("master", ["master", "--connect", endpoint, "--stats", str(stats["master"]), *plant_flag])
         time.sleep(3.0)  # imports, sessions, the scripted operator under way
+        spies = flame_graphs(ps.procs, duration_s, flame) if flame is not None else []
         cpu = ps.cpu_percent(duration_s)
+        for spy in spies:
+            _, err = spy.communicate(timeout=duration_s + 30)
+            if spy.returncode != 0:
+                raise RuntimeError(f"py-spy failed: {err.decode(errors='replace').strip()[-300:]}")
         ps.stop()
         slave, master = (json.loads(stats[r].read_text()) for r in ("slave", "master"))
     return {"cpu_percent_of_one_core": cpu,
