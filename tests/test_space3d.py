@@ -183,8 +183,7 @@ navigator.getGamepads = () => [pad];
 """
 
 
-@pytest.mark.parametrize("how", ["input stops", "tab hidden"])
-def test_practice_mode_feels_and_scores_the_foam_and_stops_when_the_input_does(browser, tmp_path, how):
+def test_practice_mode_feels_and_scores_the_foam_and_stops_when_the_input_stops_or_hides(browser, tmp_path):
     http, port, can_port = free_tcp_port(), free_tcp_port(), free_can_port()
     out = tmp_path / "practice"
     practice = subprocess.Popen([sys.executable, "-m", "teleforce.cli", "practice", "--out", str(out), "--http-port",
@@ -220,27 +219,30 @@ def test_practice_mode_feels_and_scores_the_foam_and_stops_when_the_input_does(b
         assert score["object"] == "foam" and score["felt"] and score["object_class"] == "soft", score
         assert 0 < score["felt_closing_mm"] < score["stopped_compression_mm"] + 10, score
         ARTIFACTS.mkdir(parents=True, exist_ok=True)
-        browser.save_screenshot(str(ARTIFACTS / f"practice-{how.replace(' ', '-')}.png"))
+        browser.save_screenshot(str(ARTIFACTS / "practice.png"))
         browser.execute_script("window.gloveStick = 0.0")
-        time.sleep(0.5)
-        assert watch.now()[0] == "running", watch.now()
-
-        if how == "input stops":
-            browser.execute_script("window.teleforceInput.stop()")  # as a closed socket: silence
-        else:
-            browser.switch_to.new_window("tab")  # the practice tab goes to the background
-        wait_for(lambda: watch.now()[0] == "stopped", 3, "the slave to stop")
-        safety, faults, at = watch.now()
-        if how == "tab hidden":
-            browser.switch_to.window(browser.window_handles[0])
-        stop_s = at - browser.execute_script("return window.teleforceInput.read().stoppedAt") / 1000
-        print(f"\n  practice ({how}): T_r {t_r:.2f} → rumble {page['rumble']:.2f}; score {score}; "
-              f"slave stopped {1000 * stop_s:.0f} ms after the input ({', '.join(faults)})")
-        assert "enable_released" in faults, faults
+        stops = {}
+        for how in ("input stops", "tab hidden"):
+            wait_for(lambda: watch.now()[0] == "running", 20, "the slave running (re-enabled at centre)")
+            time.sleep(0.5)
+            if how == "input stops":
+                browser.execute_script("window.teleforceInput.stop()")  # as a closed socket: silence
+            else:
+                browser.switch_to.new_window("tab")  # the practice tab goes to the background
+            wait_for(lambda: watch.now()[0] == "stopped", 3, f"the slave to stop ({how})")
+            safety, faults, at = watch.now()
+            if how == "tab hidden":
+                browser.close()
+                browser.switch_to.window(browser.window_handles[0])
+            stops[how] = at - browser.execute_script("return window.teleforceInput.read().stoppedAt") / 1000
+            assert "enable_released" in faults, (how, faults)
+            browser.execute_script("window.teleforceInput.resume()")  # the hand re-enables at centre
+        print(f"\n  practice: T_r {t_r:.2f} → rumble {page['rumble']:.2f}; score {score}; the slave stopped "
+              + ", ".join(f"{1000 * s:.0f} ms after the {how}" for how, s in stops.items()))
         # the master drops the enable once the input is 0.25 s old (at once when the page says it
         # is hidden), and the slave stops on it; were the master silent too, the slave's command
         # timeout (at most 0.5 s) would stop it
-        assert stop_s <= 0.25 + 0.5, stop_s
+        assert all(s <= 0.25 + 0.5 for s in stops.values()), stops
     finally:
         if watch is not None:
             watch.close()
