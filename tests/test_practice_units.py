@@ -121,3 +121,13 @@ def test_the_page_needs_nothing_from_the_network_and_serves_nothing_outside_web(
         assert not re.search(r"(?<![\w/])(https?:)?//[a-z0-9.-]+\.[a-z]{2,}", path.read_text()), path  # no URL off this server
     assert web_file("three/three.module.min.js") is not None and web_file("three/OrbitControls.js") is not None
     assert web_file("../display.py") is None and web_file("/etc/passwd") is None and web_file("nope.js") is None
+
+
+def test_practice_refuses_a_page_open_to_the_network_unless_asked(capsys):
+    from teleforce.cli import main
+
+    assert main(["practice", "--http-host", "0.0.0.0"]) == 2
+    err = capsys.readouterr().err
+    assert "anyone who reaches this address" in err and "--allow-remote" in err
+    assert main(["practice", "--stale-s", "0"]) == 2
+    assert "--stale-s must be > 0" in capsys.readouterr().err

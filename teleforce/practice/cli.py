@@ -16,7 +16,6 @@ def _cmd_practice(args: argparse.Namespace) -> int:
     from teleforce.practice.run import LOOPBACK, run_practice
     from teleforce.roles import stop_on_signals
 
-    stop = stop_on_signals()
     if not args.stale_s > 0.0:
         print(f"teleforce practice: --stale-s must be > 0 (got {args.stale_s})", file=sys.stderr)
         return 2
@@ -28,6 +27,7 @@ def _cmd_practice(args: argparse.Namespace) -> int:
             return 2
         print(f"teleforce practice: WARNING: the page, and with it the sticks, is open to {args.http_host}",
               file=sys.stderr)
+    stop = stop_on_signals()
     summary = run_practice(args.out, control=args.control, host=args.http_host, http_port=args.http_port,
                            port=args.port, can_port=args.can_port, machine=args.machine, config=args.config,
                            initial_object=args.object, stale_s=args.stale_s, plant=args.plant, stop=stop)
