@@ -38,12 +38,17 @@ def test_bench_cpu_beside_another_revision_and_the_deployed_priorities(tmp_path)
     """`bench cpu --against REV` runs that revision's own code beside this one, and `--deployed`
     this code at the roles' deployed priorities (their figures are printed, not judged); a name
     that is no revision is refused with one clear line."""
-    out = tmp_path / "cpu.json"
+    out, flames = tmp_path / "cpu.json", tmp_path / "flame"
     proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "bench", "cpu", "--quick", "--rounds", "1",
-                           "--against", "HEAD", "--deployed", "--out", str(out)], capture_output=True, text=True,
-                          timeout=600)
+                           "--against", "HEAD", "--deployed", "--flame", str(flames), "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     b = json.loads(out.read_text())
+    rev = b["against"]["revision"][:7]
+    for side in ("this", rev, "deployed"):  # a flame graph per node and side, its loop in it
+        for role, loop in (("slave", "run_slave"), ("sim", "run_sim"), ("master", "run_master")):
+            svg = (flames / f"{side}-{role}.svg").read_text()
+            assert svg.startswith("<?xml") and loop in svg, (side, role)
     assert len(b["against"]["revision"]) == 40 and b["rounds"] == 1
     assert set(b["deployed"]["priorities"]) == {"slave", "sim", "master"}
     for side in (b["this"], b["against"], b["deployed"]):

@@ -25,23 +25,23 @@ WORK_AXES = ("swing", "boom", "arm")
 
 def _watch_work(proc, http_port, profile):
     """A browser on the display while the demo runs: the largest |T_r| each work gauge showed."""
-    from selenium.webdriver.common.by import By
-
     peaks = dict.fromkeys(WORK_AXES, 0.0)
     driver = start_browser(profile)
     try:
         open_page(driver, f"http://127.0.0.1:{http_port}/")
+        read = "return [" + ", ".join(f"document.getElementById('tr-{a}-val').textContent" for a in WORK_AXES) + "]"
         while proc.poll() is None:
-            try:
-                values = {a: abs(float(driver.find_element(By.ID, f"tr-{a}-val").text)) for a in WORK_AXES}
-            except Exception:
-                break  # the display has gone with the demo's end
+            try:  # one call for the three gauges: a brief contact is not missed between them
+                values = {a: abs(float(v)) for a, v in zip(WORK_AXES, driver.execute_script(read))}
+            except Exception:  # a page busy past the driver's patience, or the display gone at the end
+                time.sleep(0.2)
+                continue
             for a, v in values.items():
                 peaks[a] = max(peaks[a], v)
             if values["boom"] >= FELT and not (ARTIFACTS / "work-display-boom.png").exists():
                 ARTIFACTS.mkdir(parents=True, exist_ok=True)
                 driver.save_screenshot(str(ARTIFACTS / "work-display-boom.png"))
-            time.sleep(0.1)
+            time.sleep(0.05)
     finally:
         driver.quit()
     return peaks

@@ -12,7 +12,7 @@ const YELLOW = 0xf2b705;
 
 function box(size, colour, opts = {}) {
   const mesh = new THREE.Mesh(new THREE.BoxGeometry(...size),
-    new THREE.MeshStandardMaterial({ color: colour, roughness: 0.7, ...opts }));
+    new THREE.MeshLambertMaterial({ color: colour, ...opts }));
   return mesh;
 }
 
@@ -37,12 +37,23 @@ function fork(length, colour, opts) {
   return g;
 }
 
+function softwareGL() {
+  const gl = document.createElement("canvas").getContext("webgl");
+  const info = gl && gl.getExtension("WEBGL_debug_renderer_info");
+  const name = info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : "";
+  return /swiftshader|llvmpipe|software/i.test(name);
+}
+
 export function buildSpace(container, geo) {
   THREE.Object3D.DEFAULT_UP.set(0, 0, 1);
-  const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+  // Without a GPU (software WebGL: a headless browser, a remote desktop) each frame is drawn by
+  // the CPU and copied back to the page: there the view is drawn at most 4 times a second and
+  // without antialiasing (headless Chromium here: the page took 41 % of a core, 28 % without it).
+  const soft = softwareGL();
+  const renderer = new THREE.WebGLRenderer({ antialias: !soft });
   const width = container.clientWidth || 640, height = container.clientHeight || 420;
   renderer.setSize(width, height);
-  renderer.setPixelRatio(window.devicePixelRatio || 1);
+  renderer.setPixelRatio(soft ? 1 : window.devicePixelRatio || 1);
   container.appendChild(renderer.domElement);
   const scene = new THREE.Scene();
   scene.background = new THREE.Color(0xdfe9f3);
@@ -52,7 +63,7 @@ export function buildSpace(container, geo) {
   scene.add(sun);
 
   const groundZ = geo.ground_z_m, axisX = -geo.swing_axis_behind_pin_m;
-  const ground = new THREE.Mesh(new THREE.CircleGeometry(8, 64), new THREE.MeshStandardMaterial({ color: 0xc8b99a }));
+  const ground = new THREE.Mesh(new THREE.CircleGeometry(8, 64), new THREE.MeshLambertMaterial({ color: 0xc8b99a }));
   ground.position.set(axisX, 0, groundZ);
   scene.add(ground);
   // The wall the swing meets (at the swing angle of its stroke), standing beyond the boom's side.
@@ -100,7 +111,7 @@ export function buildSpace(container, geo) {
     let mesh;
     if (o.round) {  // the tyre: its axle across the machine (y), its tread between the forks
       mesh = new THREE.Mesh(new THREE.TorusGeometry(o.width_m * 0.36, o.width_m * 0.14, 16, 40),
-        new THREE.MeshStandardMaterial({ color: OBJECT_COLOURS[name], roughness: 0.9 }));
+        new THREE.MeshLambertMaterial({ color: OBJECT_COLOURS[name]}));
       mesh.rotation.x = Math.PI / 2;
     } else {  // a block: its "across" dimension between the forks (the glove's z), the others along x and y
       const others = o.size_m.filter((_, i) => i !== o.across);
@@ -126,7 +137,8 @@ export function buildSpace(container, geo) {
 
   // Drawn on demand (a new snapshot, the camera moved), not every frame: software WebGL at 60 Hz
   // would take the page's main thread from the sticks' input.
-  let view = "orbit", pose = null, shown = null, due = true;
+  let view = "orbit", pose = null, shown = null, due = true, drawnAt = -Infinity;
+  const minFrameMs = soft ? 250 : 0;
   orbit.addEventListener("change", () => { due = true; });
   const space = {
     get view() { return view; },
@@ -159,13 +171,15 @@ export function buildSpace(container, geo) {
       }
     },
     render() {
-      if (!due) return;
       const t0 = performance.now();
+      if (!due || t0 - drawnAt < minFrameMs) return;
+      drawnAt = t0;
       renderer.render(scene, view === "cab" ? cabCamera : camera);
       space.renderMs = performance.now() - t0;
       due = false;
     },
     renderMs: 0,
+    software: soft,
     // What the meshes show now, read back from them (the tests compare it with the kinematics).
     read() {
       const at = new THREE.Vector3();
