@@ -22,7 +22,7 @@ from common.keys import Keys
 from common.transport import ZenohConfig
 from master.controls import CONTROLS
 from master.core import MasterConfig
-from master.joystick_web import OBJECTS, WebSticks
+from master.joystick_web import WebSticks
 from master.node import run_master
 from teleforce.configs import law_config
 from teleforce.launch import ENV, role_argv, stop_processes
@@ -60,7 +60,7 @@ class PracticeHook:
     def as_dict(self) -> dict:
         with self._lock:
             scores = [s.as_dict() for s in self.scores]
-        return {"control": self.control, "t_s": self.t_s, "objects": list(OBJECTS), "in_grasp": self.scorer.in_grasp,
+        return {"control": self.control, "t_s": self.t_s, "in_grasp": self.scorer.in_grasp,
                 "input": self.sticks.summary(self.clock()), "scores": scores}
 
 
