@@ -11,6 +11,8 @@ from common.law_config import ControlLawConfig
 from slave.sim.hydraulics import FrictionCurve
 from teleforce.experiments.calibrate import calibrate, free_motion_trips
 
+pytestmark = pytest.mark.offline  # simulated time only: .ci/run runs these two at a time
+
 
 @pytest.fixture(scope="module")
 def result():

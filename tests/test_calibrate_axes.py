@@ -16,6 +16,8 @@ from slave.sim.plant import default_plant
 from teleforce.experiments.calibrate_axes import (POSE_FRACTIONS, SPEEDS, axis_law, calibrate_axis, free_motion_trips,
                                                   in_free_space)
 
+pytestmark = pytest.mark.offline  # simulated time only: .ci/run runs these two at a time
+
 
 @pytest.fixture(scope="module")
 def arm():

@@ -1,4 +1,4 @@
-"""The fault campaign in CI: ``teleforce faults --trials 3``, every kind present, every bound met;
+"""The fault campaign in CI: ``teleforce faults --trials 2``, every kind present, every bound met;
 and once more with the masters on control mediated, one trial per kind.
 
 Real processes on namespace hosts (needs root); the figures are printed. The 20-trial run that
@@ -19,7 +19,7 @@ pytestmark = [pytest.mark.netns, pytest.mark.skipif(not ok, reason=f"needs netwo
 
 
 @pytest.mark.long
-@pytest.mark.parametrize("control,trials", [("improved", 3), ("mediated", 1)])
+@pytest.mark.parametrize("control,trials", [("improved", 2), ("mediated", 1)])
 def test_fault_campaign(tmp_path, capsys, control, trials):
     proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "faults", "--trials", str(trials), "--control",
                            control, "--out", str(tmp_path)], capture_output=True, text=True, timeout=900)

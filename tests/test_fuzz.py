@@ -23,6 +23,8 @@ from common.law_config import ControlLawConfig
 from fuzz.targets import _crc8, can_frame, law_config, message, plant_file
 from slave.sim.plant import PAPER_PLANT
 
+pytestmark = pytest.mark.offline  # simulated time only: .ci/run runs these two at a time
+
 EXAMPLES = int(os.environ.get("TELEFORCE_FUZZ_EXAMPLES", "1500"))
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=False,
                 suppress_health_check=list(HealthCheck))

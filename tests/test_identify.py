@@ -110,6 +110,7 @@ def test_a_recording_without_the_needed_channels_is_refused(tmp_path):
 
 
 @pytest.mark.long
+@pytest.mark.offline
 def test_the_shipped_paper_plant_is_the_fit_of_its_targets():
     """The shipped machine and operator are a least-squares optimum of paper-targets.toml: a descent
     started there stays within each parameter's σ and finds no better cost. (The whole

@@ -16,32 +16,37 @@ import pytest
 
 from conftest import ENV, free_can_port, free_tcp_port, have_browser, open_page, start_browser
 from master.scenario import TIMELINE_COLUMNS
+from scene3d import PINK, READ, RED, SceneCheck, only_local_resources
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
 
 
 def _watch_display(proc, http_port, profile, shots):
-    """A browser on the demo's display while it runs: the classes the object showed, in order."""
-    from selenium.webdriver.common.by import By
-
-    seen = []
+    """A browser on the demo's display while it runs: the classes the object showed, in order, the
+    3-D view read back and checked all along (``scene3d.SceneCheck``), and any resource the page
+    fetched from elsewhere than the display's server."""
+    seen, scene = [], SceneCheck(shot="demo-display-3d.png")
+    read = f"return [document.getElementById('object').getAttribute('data-object-class'), {READ[len('return '):]}]"
     driver = start_browser(profile)
+    driver.set_window_size(1400, 1000)
     try:
         open_page(driver, f"http://127.0.0.1:{http_port}/")
         while proc.poll() is None:
             try:
-                cls = driver.find_element(By.ID, "object").get_attribute("data-object-class")
+                cls, drawn = driver.execute_script(read)
             except Exception:
                 break  # the display has gone with the demo's end
+            scene.observe(drawn, driver)
             if not seen or seen[-1] != cls:
                 seen.append(cls)
                 if cls == "soft" and not (shots / "demo-display-soft.png").exists():
                     shots.mkdir(parents=True, exist_ok=True)
                     driver.save_screenshot(str(shots / "demo-display-soft.png"))
             time.sleep(0.2)
+        foreign = only_local_resources(driver, http_port)
     finally:
         driver.quit()
-    return seen
+    return seen, scene, foreign
 
 
 @pytest.fixture(scope="module")
@@ -180,9 +185,25 @@ def test_replay_detects_a_different_control_law(demos, tmp_path):
 
 @pytest.mark.skipif(not have_browser(), reason="needs selenium and Debian's chromium and chromium-driver")
 def test_the_display_turns_the_foam_pink_during_the_demo(demos):
-    seen = demos["conventional"][3]
+    seen = demos["conventional"][3][0]
     # the concrete shows hard; after it the tyre and the foam each show soft (the stepwise foam may
     # settle either way under conventional control)
     assert seen and "hard" in seen, seen
     assert seen[seen.index("hard"):].count("soft") >= 2, seen
     assert (ARTIFACTS / "demo-display-soft.png").exists()
+
+
+@pytest.mark.skipif(not have_browser(), reason="needs selenium and Debian's chromium and chromium-driver")
+def test_the_3d_view_follows_the_strokes_and_the_classifier(demos):
+    """Read back from the three.js meshes all through the conventional run (each pose within 1 %
+    of the kinematics, each colour the classifier's: checked as read): the grasps posed, the
+    concrete red, the tyre and the foam pink, the foam drawn squeezed; nothing from the network."""
+    _, scene, foreign = demos["conventional"][3]
+    print("\n" + scene.line("paper"))
+    assert not scene.errors, scene.errors
+    assert scene.checked >= 40, scene.line("paper")
+    assert ("concrete", RED) in scene.colours, scene.colours  # hard
+    assert ("tyre", PINK) in scene.colours and ("foam", PINK) in scene.colours, scene.colours  # soft
+    assert scene.shot, "the foam was never seen squeezed and pink"
+    assert scene.span_deg("forks_rad") > 5, scene.line("paper")
+    assert not foreign, foreign

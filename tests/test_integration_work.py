@@ -17,6 +17,7 @@ import pytest
 
 from common.axes import AXES
 from conftest import ENV, free_can_port, free_tcp_port, have_browser, open_page, start_browser
+from scene3d import READ, SceneCheck, only_local_resources
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
 FELT = 0.17
@@ -24,27 +25,37 @@ WORK_AXES = ("swing", "boom", "arm")
 
 
 def _watch_work(proc, http_port, profile):
-    """A browser on the display while the demo runs: the largest |T_r| each work gauge showed."""
-    peaks = dict.fromkeys(WORK_AXES, 0.0)
+    """A browser on the display while the demo runs: the largest |T_r| each work gauge showed, the
+    3-D view read back and checked every fifth reading (``scene3d.SceneCheck``), and any resource
+    the page fetched from elsewhere than the display's server."""
+    peaks, scene = dict.fromkeys(WORK_AXES, 0.0), SceneCheck()
     driver = start_browser(profile)
+    driver.set_window_size(1400, 1000)
     try:
         open_page(driver, f"http://127.0.0.1:{http_port}/")
-        read = "return [" + ", ".join(f"document.getElementById('tr-{a}-val').textContent" for a in WORK_AXES) + "]"
+        gauges = ", ".join(f"document.getElementById('tr-{a}-val').textContent" for a in WORK_AXES)
+        read, with_scene = f"return [{gauges}]", f"return [{gauges}, {READ[len('return '):]}]"
+        polls = 0
         while proc.poll() is None:
+            polls += 1
             try:  # one call for the three gauges: a brief contact is not missed between them
-                values = {a: abs(float(v)) for a, v in zip(WORK_AXES, driver.execute_script(read))}
+                got = driver.execute_script(with_scene if polls % 5 == 0 else read)
             except Exception:  # a page busy past the driver's patience, or the display gone at the end
                 time.sleep(0.2)
                 continue
+            if len(got) > len(WORK_AXES):
+                scene.observe(got[-1], driver)
+            values = {a: abs(float(v)) for a, v in zip(WORK_AXES, got)}
             for a, v in values.items():
                 peaks[a] = max(peaks[a], v)
             if values["boom"] >= FELT and not (ARTIFACTS / "work-display-boom.png").exists():
                 ARTIFACTS.mkdir(parents=True, exist_ok=True)
                 driver.save_screenshot(str(ARTIFACTS / "work-display-boom.png"))
             time.sleep(0.05)
+        foreign = only_local_resources(driver, http_port)
     finally:
         driver.quit()
-    return peaks
+    return peaks, scene, foreign
 
 
 @pytest.fixture(scope="module")
@@ -114,6 +125,18 @@ def test_the_fail_safe_counts_every_stop_and_nothing_is_rejected(work_demo):
 
 @pytest.mark.skipif(not have_browser(), reason="needs selenium and Debian's chromium and chromium-driver")
 def test_the_display_shows_each_axis_reaction(work_demo):
-    peaks = work_demo[3]
+    peaks = work_demo[3][0]
     assert peaks["boom"] >= FELT and peaks["swing"] >= FELT, peaks
     assert (ARTIFACTS / "work-display-boom.png").exists()
+
+
+@pytest.mark.skipif(not have_browser(), reason="needs selenium and Debian's chromium and chromium-driver")
+def test_the_3d_view_follows_every_stick(work_demo):
+    """Read back from the three.js meshes through the work scenario (each pose within 1 % of the
+    kinematics, checked as read): swing and boom over much of their range; nothing from the network."""
+    _, scene, foreign = work_demo[3]
+    print("\n" + scene.line("work"))
+    assert not scene.errors, scene.errors
+    assert scene.checked >= 40, scene.line("work")
+    assert scene.span_deg("swing_rad") > 10 and scene.span_deg("boom_rad") > 5, scene.line("work")
+    assert not foreign, foreign

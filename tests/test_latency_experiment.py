@@ -12,6 +12,8 @@ from common.config import ConfigError
 from common.impairment import Channel, Impairment, Schedule, Stage, StreamChannel, load_schedule
 from master.arm_model import ArmConfig, ArmModel, PassivityObserver, oscillation_energy
 
+pytestmark = pytest.mark.offline  # simulated time only: .ci/run runs these two at a time
+
 
 def test_channel_delay_jitter_loss_blackout_bandwidth():
     ch = Channel(Schedule.constant(Impairment(delay_ms=50)))

@@ -1,15 +1,10 @@
-"""The virtual space in 3-D and practice mode, in a real browser (Debian's headless Chromium).
-
-The scripted demo runs while the test reads back, from the three.js meshes themselves, where the
-page posed the swing, boom, arm and forks, and compares them with the strokes' kinematics
-computed here from the state the page drew; the grasped object's colour must follow the
-classifier. Practice mode is driven by a scripted input source in the page: the glove closes on
-the foam, T_r rises past T_s, the page asks for rumble and scores the grasp; then the input stops
-and the slave must stop.
+"""Practice mode in a real browser (Debian's headless Chromium), driven by a synthetic gamepad in
+the page: the glove closes on the foam, T_r rises past T_s, the page asks for rumble and scores
+the grasp; then the input stops, or the tab is hidden, and the slave must stop. (The 3-D view is
+read back and checked during the demos' own browser tests: tests/scene3d.py.)
 """
 
 import json
-import math
 import signal
 import subprocess
 import sys
@@ -21,10 +16,8 @@ import msgpack
 import pytest
 import zenoh
 
-from common.kinematics import swing_joint
 from conftest import (ENV, free_can_port, free_tcp_port, have_browser, open_page, plain_zenoh_config, start_browser,
                       wait_for)
-from slave.sim.plant import default_plant
 
 selenium = pytest.importorskip("selenium", reason="selenium is not installed")
 pytestmark = [pytest.mark.long,
@@ -32,8 +25,6 @@ pytestmark = [pytest.mark.long,
                                                             "(apt-get install chromium chromium-driver)")]
 ROOT = Path(__file__).resolve().parent.parent
 ARTIFACTS = ROOT / "out" / "test-artifacts"
-PINK, RED = "#ff8fc7", "#d62828"
-CLASS_COLOURS = {"soft": PINK, "hard": RED, "undetermined": "#bdbdbd"}
 
 
 @pytest.fixture
@@ -44,82 +35,6 @@ def browser(tmp_path):
         yield driver
     finally:
         driver.quit()
-
-
-def expected_pose(y):
-    """The angles and the glove's place from the strokes, through the simulator's own kinematics."""
-    plant = default_plant()
-    theta1, psi = plant.boom_arm.angles_rad(y[2], y[3])
-    x, z = plant.boom_arm.tip_m(y[2], y[3])
-    swing = swing_joint().angle_rad(y[1])
-    axis = -0.35  # the swing axis behind the foot pin (teleforce.tools.scene)
-    r = x - axis
-    return {"swing_rad": swing, "boom_rad": theta1, "arm_rad": psi, "forks_rad": plant.linkage.opening_rad(y[0]),
-            "glove_world_m": [axis + r * math.cos(swing), r * math.sin(swing), z]}
-
-
-def close(measured, expected, rel=0.01, floor=1e-3):
-    return abs(measured - expected) <= rel * abs(expected) + floor
-
-
-@pytest.mark.parametrize("scenario", ["paper", "work"])
-def test_the_3d_scene_follows_the_strokes_and_the_classifier_during_the_scripted_demo(browser, tmp_path, scenario):
-    """paper: the grasps, the objects coloured by the classifier; work: every stick, swing and boom
-    over much of their range (the wall, the ground, the lifted block)."""
-    http, port, can_port = free_tcp_port(), free_tcp_port(), free_can_port()
-    demo = subprocess.Popen([sys.executable, "-m", "teleforce.cli", "demo", "--out", str(tmp_path / "demo"), "--quiet",
-                             "--scenario", scenario, "--http-port", str(http), "--port", str(port),
-                             "--can-port", str(can_port)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, env=ENV)
-    seen_colours: dict[tuple[str, str], int] = {}
-    checked, worst, shot = 0, 0.0, False
-    span = {key: [math.inf, -math.inf] for key in ("swing_rad", "boom_rad", "arm_rad", "forks_rad")}
-    try:
-        assert open_page(browser, f"http://127.0.0.1:{http}/", 30), "the demo's display never loaded"
-        wait_for(lambda: browser.execute_script("return document.getElementById('view3d').dataset.ready") == "true",
-                 20, "the 3-D view to start")
-        while demo.poll() is None:
-            scene = browser.execute_script("return window.scene3d.read()")
-            if scene["y_s_m"] is not None:
-                want = expected_pose(scene["y_s_m"])
-                for key in span:
-                    assert close(scene[key], want[key]), (key, scene[key], want[key], scene["y_s_m"])
-                    worst = max(worst, abs(scene[key] - want[key]) / max(abs(want[key]), 1e-3))
-                    span[key] = [min(span[key][0], want[key]), max(span[key][1], want[key])]
-                for got, exp in zip(scene["glove_world_m"], want["glove_world_m"]):
-                    assert abs(got - exp) <= 0.01 * 2.8, (scene["glove_world_m"], want["glove_world_m"])  # 1 % of reach
-                checked += 1
-            obj = scene["object"]
-            if obj is not None:
-                cls = obj["object_class"]
-                if cls in CLASS_COLOURS:
-                    assert obj["colour"] == CLASS_COLOURS[cls], obj
-                seen_colours[(obj["name"], obj["colour"])] = seen_colours.get((obj["name"], obj["colour"]), 0) + 1
-                felt = float(browser.execute_script("return document.getElementById('tr-val').textContent")) >= 0.17
-                if obj["name"] == "foam" and obj["colour"] == PINK and felt and not shot:
-                    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-                    browser.save_screenshot(str(ARTIFACTS / "display-3d.png"))  # the README's picture
-                    shot = True
-                    assert obj["drawn_width_m"] == pytest.approx(0.16 - obj["compression_m"], abs=1e-6)
-            time.sleep(0.25)
-    finally:
-        if demo.poll() is None:
-            demo.send_signal(signal.SIGINT)
-        demo.wait(timeout=60)
-    ranges = ", ".join(f"{k[:-4]} {math.degrees(lo):.1f}..{math.degrees(hi):.1f}°" for k, (lo, hi) in span.items())
-    print(f"\n  3-D scene ({scenario}): {checked} poses read back, worst angle error {100 * worst:.2g} % of the "
-          f"kinematics; {ranges}; colours seen {sorted(seen_colours)}")
-    assert demo.returncode == 0
-    assert checked >= 40
-    if scenario == "paper":
-        assert ("concrete", RED) in seen_colours, seen_colours  # hard
-        assert ("tyre", PINK) in seen_colours and ("foam", PINK) in seen_colours, seen_colours  # soft
-        assert shot, "the foam was never seen squeezed and pink"
-    else:
-        assert span["swing_rad"][1] - span["swing_rad"][0] > math.radians(10), span
-        assert span["boom_rad"][1] - span["boom_rad"][0] > math.radians(5), span
-    resources = browser.execute_script("return performance.getEntriesByType('resource').map(e => e.name)")
-    assert resources and all(r.startswith(f"http://127.0.0.1:{http}/") for r in resources), resources  # no network
 
 
 class SlaveWatch:
