@@ -1,6 +1,6 @@
 """`teleforce bringup --yes` against the simulated machine, as a technician would run it on iron:
 the whole checklist on each shipped profile (the glove's f_pre fitted on it), a miswired machine
-found, named and corrected, and the glove's and the boom's f_pre fitted through the corrected
+found, named and corrected, and the glove's and the boom's f_pre fitted through a corrected
 profile. The simulated machine plays one on its stand (``--free-space``); the free grasping
 sweeps run at three or four speeds to keep the tests short."""
 
@@ -74,6 +74,8 @@ def the_gloves_fit_is_the_machines_friction(fitted):
         assert abs(at(fitted["contract"], -w) + friction.magnitude_n(-w)) < 100.0, (fitted, friction)
 
 
+# The quick tier finds the reversed sensor; the long tier the reversed valve, and fits the glove's
+# and the boom's f_pre through the profile it corrected (two minutes of sweeps).
 @pytest.mark.parametrize("flag, finds", [("--reverse-stroke", "the stroke sensor counts backwards"),
                                          pytest.param("--reverse-valve", "the valve is plumbed reversed",
                                                       marks=pytest.mark.long)])
@@ -83,14 +85,14 @@ def test_a_miswired_axis_stops_the_checklist_and_its_correction_makes_the_next_r
     assert report["steps"][-1]["step"] == "jog boom" and not report["steps"][-1]["passed"]
     assert report["corrections"] == [report["corrections"][0]] and report["corrections"][0].startswith("boom: " + finds)
     assert "boom" in report["steps"][-1]["check"]
-    again = ("--f-pre", "glove,boom", *FAST_F_PRE) if flag == "--reverse-stroke" else ("--f-pre", "none")
+    fits = flag == "--reverse-valve"
+    again = ("--f-pre", "glove,boom", *FAST_F_PRE) if fits else ("--f-pre", "none")
     code, report, output, out = bringup(tmp_path, "again", sim_flags=(flag, "boom"), bringup_profile=out / "profile.toml",
                                         flags=again, timeout_s=240)
     assert code == 0 and report["passed"], output  # the whole checklist
-    assert [s["step"] for s in report["steps"]][-3:] == (["driver timeouts", "f_pre glove", "f_pre boom"]
-                                                         if flag == "--reverse-stroke" else
+    assert [s["step"] for s in report["steps"]][-3:] == (["driver timeouts", "f_pre glove", "f_pre boom"] if fits else
                                                          ["jog boom", "jog arm", "driver timeouts"])
-    if flag == "--reverse-stroke":
+    if fits:
         the_fit_on_the_machine_is_the_machines(report, out)
         glove = {s["step"]: s for s in report["steps"]}["f_pre glove"]
         the_gloves_fit_is_the_machines_friction(glove["measured"]["fitted_n"])
