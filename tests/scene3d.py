@@ -12,7 +12,7 @@ from slave.sim.plant import default_plant
 ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
 PINK, RED = "#ff8fc7", "#d62828"
 CLASS_COLOURS = {"soft": PINK, "hard": RED, "undetermined": "#bdbdbd"}
-READ = "return window.scene3d ? window.scene3d.read() : null"
+SCENE_JS = "(window.scene3d ? window.scene3d.read() : null)"  # an expression, read beside what a watcher reads
 PLANT = default_plant()
 
 

@@ -16,7 +16,7 @@ import pytest
 
 from conftest import ENV, free_can_port, free_tcp_port, have_browser, open_page, start_browser
 from master.scenario import TIMELINE_COLUMNS
-from scene3d import PINK, READ, RED, SceneCheck, only_local_resources
+from scene3d import PINK, RED, SCENE_JS, SceneCheck, only_local_resources
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
 
@@ -26,7 +26,7 @@ def _watch_display(proc, http_port, profile, shots):
     3-D view read back and checked all along (``scene3d.SceneCheck``), and any resource the page
     fetched from elsewhere than the display's server."""
     seen, scene = [], SceneCheck(shot="demo-display-3d.png")
-    read = f"return [document.getElementById('object').getAttribute('data-object-class'), {READ[len('return '):]}]"
+    read = f"return [document.getElementById('object').getAttribute('data-object-class'), {SCENE_JS}]"
     driver = start_browser(profile)
     driver.set_window_size(1400, 1000)
     try:

@@ -17,7 +17,7 @@ import pytest
 
 from common.axes import AXES
 from conftest import ENV, free_can_port, free_tcp_port, have_browser, open_page, start_browser
-from scene3d import READ, SceneCheck, only_local_resources
+from scene3d import SCENE_JS, SceneCheck, only_local_resources
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
 FELT = 0.17
@@ -34,7 +34,7 @@ def _watch_work(proc, http_port, profile):
     try:
         open_page(driver, f"http://127.0.0.1:{http_port}/")
         gauges = ", ".join(f"document.getElementById('tr-{a}-val').textContent" for a in WORK_AXES)
-        read, with_scene = f"return [{gauges}]", f"return [{gauges}, {READ[len('return '):]}]"
+        read, with_scene = f"return [{gauges}]", f"return [{gauges}, {SCENE_JS}]"
         polls = 0
         while proc.poll() is None:
             polls += 1
