@@ -87,7 +87,7 @@ class SceneCheck:
                 f"of the kinematics; {ranges}; colours seen {sorted(self.colours)}")
 
 
-def only_local_resources(driver, http_port: int) -> list[str]:
+def foreign_resources(driver, http_port: int) -> list[str]:
     """The page's resources that did not come from the display's own server (none may)."""
     resources = driver.execute_script("return performance.getEntriesByType('resource').map(e => e.name)")
     return [r for r in resources if not r.startswith(f"http://127.0.0.1:{http_port}/")]

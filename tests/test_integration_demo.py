@@ -16,7 +16,7 @@ import pytest
 
 from conftest import ENV, free_can_port, free_tcp_port, have_browser, open_page, start_browser
 from master.scenario import TIMELINE_COLUMNS
-from scene3d import PINK, RED, SCENE_JS, SceneCheck, only_local_resources
+from scene3d import PINK, RED, SCENE_JS, SceneCheck, foreign_resources
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
 
@@ -43,7 +43,7 @@ def _watch_display(proc, http_port, profile, shots):
                     shots.mkdir(parents=True, exist_ok=True)
                     driver.save_screenshot(str(shots / "demo-display-soft.png"))
             time.sleep(0.2)
-        foreign = only_local_resources(driver, http_port)
+        foreign = foreign_resources(driver, http_port)
     finally:
         driver.quit()
     return seen, scene, foreign

@@ -17,7 +17,7 @@ import pytest
 
 from common.axes import AXES
 from conftest import ENV, free_can_port, free_tcp_port, have_browser, open_page, start_browser
-from scene3d import SCENE_JS, SceneCheck, only_local_resources
+from scene3d import SCENE_JS, SceneCheck, foreign_resources
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
 FELT = 0.17
@@ -52,7 +52,7 @@ def _watch_work(proc, http_port, profile):
                 ARTIFACTS.mkdir(parents=True, exist_ok=True)
                 driver.save_screenshot(str(ARTIFACTS / "work-display-boom.png"))
             time.sleep(0.05)
-        foreign = only_local_resources(driver, http_port)
+        foreign = foreign_resources(driver, http_port)
     finally:
         driver.quit()
     return peaks, scene, foreign
