@@ -15,7 +15,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from common.config import finite, require
+from common.config import bounded, finite, require
 
 
 @dataclass(frozen=True, slots=True)
@@ -25,7 +25,9 @@ class ServoConfig:
     free_speed_contract_mps: float = 0.077
     kp_per_mps: float = 4.0  # spool per m/s of velocity error
     ki_per_m: float = 40.0  # spool per m of integrated error
-    integral_limit: float = 0.5  # largest spool share the integrator may hold
+    # largest spool share the integrator may hold: the servo's authority against a load (a slower
+    # piston under a pushing object is what Eq. 2's K_p·(Y_m − Ẏ_s) feels); identifiable
+    integral_limit: float = bounded(0.5, 0.0, 1.0)
     neutral_band: float = 0.02  # |Y_m| below this is a stop
     spool_overlap: float = 0.02  # the valve's dead band, jumped over when moving
 

@@ -78,6 +78,28 @@ def test_the_laws_unpublished_gain_can_be_freed_and_stays_out_of_the_plant():
     assert apply(model, [free], [1e3]).law.k_p == 20.0  # held to its bounds
 
 
+def test_the_slave_servos_authority_can_be_freed_and_is_what_the_scenario_runs_with():
+    """``servo.integral_limit`` (how much spool the slave's servo may hold against a load) is a
+    parameter of the slave, not of the plant; the targets' scenario runs with the fitted one, and
+    with less authority the squeezed tyre slows the piston, and is felt, earlier."""
+    from slave.servo import ServoConfig
+    from teleforce.experiments.paper import TARGETS
+    from teleforce.identify.objective import run_scenario
+    from teleforce.identify.targets import load_targets
+
+    model = Model(default_plant(), ScenarioConfig())
+    free = resolve(model, "servo.integral_limit")
+    assert (free.prior, free.lo, free.hi) == (ServoConfig().integral_limit, 0.0, 1.0)
+    fitted = apply(model, [free], [0.5])
+    assert fitted.servo.integral_limit == pytest.approx(0.5 * free.prior) and fitted.plant == model.plant
+    targets = load_targets(TARGETS)
+    tyre = {}
+    for m in (model, fitted):
+        runs = run_scenario(targets, m.plant, m.scenario, m.law, m.servo)
+        tyre[m.servo.integral_limit] = runs["conventional"][0]["tyre"]["felt_at"]["f_s_n"]
+    assert tyre[fitted.servo.integral_limit] < tyre[model.servo.integral_limit] - 200.0, tyre
+
+
 def test_start_points_are_seeded_and_inside_the_bounds():
     import numpy as np
 

@@ -15,6 +15,7 @@ from common.law_config import ControlLawConfig
 from master.operator_sim import OperatorConfig, ScriptedOperator
 from master.scenario import TIMELINE_COLUMNS as COLUMNS
 from master.scenario import GraspRecord, ScenarioConfig, paper_scenario, timeline_row, write_timeline
+from slave.servo import ServoConfig
 from slave.sim.plant import MachineConfig, default_plant
 from teleforce.identify.targets import load_targets, simulated
 from teleforce.loop import ClosedLoop, LoopConfig
@@ -28,11 +29,14 @@ TARGETS = Path(__file__).resolve().parent.parent / "identify" / "paper-targets.t
 
 
 def run_control(control: str, law: ControlLawConfig, seed: int = 0, operator: OperatorConfig | None = None,
-                plant: MachineConfig | None = None, scenario: ScenarioConfig | None = None) -> tuple[list[dict], dict]:
-    """Run the scenario under one control; returns (timeline rows, per-grasp summary)."""
+                plant: MachineConfig | None = None, scenario: ScenarioConfig | None = None,
+                servo: ServoConfig | None = None) -> tuple[list[dict], dict]:
+    """Run the scenario under one control (``servo``: the slave's velocity servo, its default
+    unless given); returns (timeline rows, per-grasp summary)."""
     plant = plant or default_plant()
     objects = plant.objects()
-    loop = ClosedLoop(LoopConfig(law=replace(law, mode=control), seed=seed, machine=plant))
+    loop = ClosedLoop(LoopConfig(law=replace(law, mode=control), seed=seed, machine=plant,
+                                 servo=servo or ServoConfig()))
     steps = paper_scenario({name: obj.width_m for name, obj in objects.items()}, scenario, control)
     op = ScriptedOperator([s.gesture for s in steps], operator)
     record = GraspRecord(op.cfg.perception_threshold)

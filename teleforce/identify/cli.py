@@ -114,8 +114,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                             "for --from)")
     ident.add_argument("--free", type=_names, metavar="NAME,...",
                        help="parameters to fit, as paths into the plant (foam.e_pa, glove.valve_k, glove.friction "
-                            "scales the whole curve), scenario.grasp_stick, scenario.improved_grasp_stick or law.k_p; the rest stay at the prior (default: "
-                            "the targets file's list, or for --from glove.valve_k,glove.friction)")
+                            "scales the whole curve), scenario.grasp_stick, scenario.improved_grasp_stick, law.k_p "
+                            "or servo.integral_limit (the slave servo's authority against a load); the rest stay at "
+                            "the prior (default: the targets file's list, or for --from glove.valve_k,glove.friction)")
     ident.add_argument("--workers", type=int, metavar="N", help="parallel simulations (default: one per core)")
     ident.add_argument("--max-iterations", type=int, default=40, metavar="N",
                        help="most residual evaluations per pass of the optimiser (two passes; default 40)")

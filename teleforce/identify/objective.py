@@ -9,18 +9,20 @@ from dataclasses import dataclass
 from common.config import ConfigError
 from common.law_config import ControlLawConfig
 from master.scenario import ScenarioConfig
+from slave.servo import ServoConfig
 from slave.sim.machine import ObjectDoesNotFit
 from teleforce.experiments.paper import run_control
 from teleforce.identify.params import apply
 from teleforce.identify.targets import MISSED, Runs, TargetSet, residuals
 
 
-def run_scenario(targets: TargetSet, plant, scenario: ScenarioConfig, law: ControlLawConfig) -> Runs:
+def run_scenario(targets: TargetSet, plant, scenario: ScenarioConfig, law: ControlLawConfig,
+                 servo: ServoConfig | None = None) -> Runs:
     """The scenario in simulated time under each control the targets need: control -> (summary, free
     motion's max T)."""
     runs = {}
     for control in targets.controls:
-        rows, summary = run_control(control, law, targets.seed, plant=plant, scenario=scenario)
+        rows, summary = run_control(control, law, targets.seed, plant=plant, scenario=scenario, servo=servo)
         runs[control] = summary, max((r["T"] for r in rows if r["phase"] == "A"), default=0.0)
     return runs
 
@@ -36,7 +38,7 @@ class TargetsObjective:
     def __call__(self, x) -> list[float]:
         try:
             m = apply(self.model, list(self.free), [math.exp(v) for v in x])
-            runs = run_scenario(self.targets, m.plant, m.scenario, m.law)
+            runs = run_scenario(self.targets, m.plant, m.scenario, m.law, m.servo)
         except (ConfigError, ObjectDoesNotFit):  # a combination the plant refuses, or an object the glove cannot take
             return [MISSED] * len(self.targets.target)
         return residuals(self.targets, runs)

@@ -3,8 +3,10 @@
 A path names a number of ``MachineConfig`` (``foam.e_pa``, ``glove.valve_k``,
 ``fork_stiffness_n_per_m``), one element of a tuple (``glove.friction.expand_n.2``), a whole
 group of numbers (``glove.friction``: every coefficient of the friction curve scaled by one
-factor), the scenario's operator parameters (``scenario.grasp_stick``, ``scenario.improved_grasp_stick``), or a gain of the
-conventional law the publication does not give (``law.k_p``). The fit works on the
+factor), the scenario's operator parameters (``scenario.grasp_stick``, ``scenario.improved_grasp_stick``), a gain of the
+conventional law the publication does not give (``law.k_p``), or the slave's velocity servo
+(``servo.integral_limit``: how much of the spool it may hold against a load; the paper's slave
+drives proportional valves, and gives no servo). The fit works on the
 factor x = value / prior in log space, so every parameter is searched in relative steps and
 stays positive; its bounds are the field's physical bounds (``common.config.bounded``), for a
 group the factor range ``GROUP_FACTOR``, and the plant's own validation still applies.
@@ -19,6 +21,7 @@ from dataclasses import dataclass
 from common.config import ConfigError, bounds_of
 from common.law_config import ControlLawConfig
 from master.scenario import ScenarioConfig
+from slave.servo import ServoConfig
 from slave.sim.plant import MachineConfig
 
 GROUP_FACTOR = (0.1, 10.0)
@@ -41,15 +44,16 @@ class Free:
 
 @dataclass(frozen=True, slots=True)
 class Model:
-    """What the fit varies: the plant, the scenario, and the law's unpublished gains."""
+    """What the fit varies: the plant, the scenario, the law's unpublished gains and the slave's servo."""
 
     plant: MachineConfig
     scenario: ScenarioConfig
     law: ControlLawConfig = ControlLawConfig()
+    servo: ServoConfig = ServoConfig()
 
     def root(self, path: str):
         head, _, rest = path.partition(".")
-        if head in ("scenario", "law"):
+        if head in ("scenario", "law", "servo"):
             return head, getattr(self, head), rest
         return "plant", self.plant, path
 
@@ -134,7 +138,7 @@ def _set(obj, parts: list[str], new_value_of):
 
 def apply(model: Model, free: list[Free], factors: list[float]) -> Model:
     """The model with each free parameter at prior × factor (a group: every number × factor)."""
-    parts = {"plant": model.plant, "scenario": model.scenario, "law": model.law}
+    parts = {"plant": model.plant, "scenario": model.scenario, "law": model.law, "servo": model.servo}
     for f, x in zip(free, factors):
         which, _, rest = model.root(f.path)
         if f.group:

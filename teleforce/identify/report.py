@@ -30,11 +30,13 @@ def write(out: Path, source: str, result: FitResult, prior: Model, fitted: Model
               f"# free: {', '.join(p['name'] for p in params)}; see report.md\n"
               f"# the scenario's operator (not part of the plant): grasp_stick = {fitted.scenario.grasp_stick:.3f}, "
               f"improved_grasp_stick = {fitted.scenario.improved_grasp_stick:.3f}\n"
-              f"# the law's velocity-error gain (not part of the plant): k_p = {fitted.law.k_p:.3f}\n")
+              f"# the law's velocity-error gain (not part of the plant): k_p = {fitted.law.k_p:.3f}\n"
+              f"# the slave's velocity servo (not part of the plant): integral_limit = {fitted.servo.integral_limit:.3f}\n")
     write_plant(out / "plant.toml", fitted.plant, header)
     report = {"source": source, "parameters": params, "residuals": residual_rows,
               "scenario": {"grasp_stick": fitted.scenario.grasp_stick,
                            "improved_grasp_stick": fitted.scenario.improved_grasp_stick}, "law": {"k_p": fitted.law.k_p},
+              "servo": {"integral_limit": fitted.servo.integral_limit},
               "cost": {"prior": 0.5 * float(result.prior_residuals @ result.prior_residuals),
                        "fit": 0.5 * float(result.residuals @ result.residuals)},
               "simulations": result.evaluations, "wall_time_s": round(result.wall_s, 1),

@@ -37,8 +37,8 @@ def from_targets(path: Path, out: Path, prior_path: Path | None, free_names, wor
     result = fit(TargetsObjective(targets, prior, tuple(free)), free, noise_residuals=False, workers=workers,
                  max_iterations=max_iterations, progress=progress, starts=starts)
     fitted = apply(prior, free, list(result.factors))
-    runs = run_scenario(targets, fitted.plant, fitted.scenario, fitted.law)
-    prior_runs = run_scenario(targets, prior.plant, prior.scenario, prior.law)
+    runs = run_scenario(targets, fitted.plant, fitted.scenario, fitted.law, fitted.servo)
+    prior_runs = run_scenario(targets, prior.plant, prior.scenario, prior.law, prior.servo)
     rows = []
     for t, r in zip(targets.target, result.residuals):
         sim = simulated(targets, t, runs)
