@@ -100,6 +100,14 @@ def test_the_slave_servos_authority_can_be_freed_and_is_what_the_scenario_runs_w
     assert tyre[fitted.servo.integral_limit] < tyre[model.servo.integral_limit] - 200.0, tyre
 
 
+def test_a_recording_fits_only_the_plant(tmp_path):
+    """--from replays recorded valve commands: the operator, the law and the servo are not in it."""
+    out = _cli("identify", "--from", str(tmp_path / "never-read.mcap"), "--free", "glove.valve_k,servo.integral_limit",
+               "--out", str(tmp_path / "id"))
+    assert out.returncode == 2 and "servo.integral_limit" in out.stderr and "--targets" in out.stderr, out.stderr
+    assert not (tmp_path / "id").exists()
+
+
 def test_start_points_are_seeded_and_inside_the_bounds():
     import numpy as np
 

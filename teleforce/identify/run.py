@@ -53,12 +53,16 @@ def from_targets(path: Path, out: Path, prior_path: Path | None, free_names, wor
 
 def from_recordings(paths: list[Path], out: Path, prior_path: Path | None, free_names, workers: int | None,
                     max_iterations: int, progress: Callable[[str], None], starts: int = 0) -> dict:
+    prior = Model(plant_or_default(prior_path), ScenarioConfig())
+    free = _free(prior, free_names or RECORDING_FREE)
+    others = [f.path for f in free if prior.root(f.path)[0] != "plant"]
+    if others:  # the replay drives the valves with the recorded commands: no operator, law or servo in it
+        raise ConfigError(f"--from replays the recorded valve commands, so only the plant's parameters can be "
+                          f"fitted from it, not {', '.join(others)} (those need --targets)")
     recordings = tuple(rec.load_recording(p) for p in paths)
     for r in recordings:
         if not r.segments():
             raise ConfigError(f"{r.source}: no stretch of the run with the machine running to compare")
-    prior = Model(plant_or_default(prior_path), ScenarioConfig())
-    free = _free(prior, free_names or RECORDING_FREE)
     objective = rec.RecordingObjective(recordings, prior, tuple(free))
     result = fit(objective, free, noise_residuals=True, workers=workers, max_iterations=max_iterations,
                  progress=progress, starts=starts)
