@@ -8,6 +8,7 @@ from pathlib import Path
 
 from common.kinematics import swing_joint
 from slave.sim.plant import default_plant
+from teleforce.tools.scene import SWING_AXIS_BEHIND_PIN_M
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
 PINK, RED = "#ff8fc7", "#d62828"
@@ -21,7 +22,7 @@ def expected_pose(y):
     theta1, psi = PLANT.boom_arm.angles_rad(y[2], y[3])
     x, z = PLANT.boom_arm.tip_m(y[2], y[3])
     swing = swing_joint().angle_rad(y[1])
-    axis = -0.35  # the swing axis behind the foot pin (teleforce.tools.scene)
+    axis = -SWING_AXIS_BEHIND_PIN_M  # the swing axis, behind the boom's foot pin
     r = x - axis
     return {"swing_rad": swing, "boom_rad": theta1, "arm_rad": psi, "forks_rad": PLANT.linkage.opening_rad(y[0]),
             "glove_world_m": [axis + r * math.cos(swing), r * math.sin(swing), z]}
