@@ -120,6 +120,26 @@ def test_start_points_are_seeded_and_inside_the_bounds():
     assert start_points(lo, hi, 0).shape == (0, 3)
 
 
+class _Tread:
+    """Residuals that a limit above 0.5 never reaches: flat at the prior 1, lowest at 0.3."""
+
+    def __call__(self, x):
+        import numpy as np
+
+        return np.array([(min(math.exp(x[0]), 0.5) - 0.3) / 0.01, 0.0])
+
+
+def test_a_parameter_on_a_flat_tread_is_probed_across_its_spread():
+    """No residual moves at the prior, so a descent alone stays there; the probes find the slope."""
+    from teleforce.identify.fit import fit
+    from teleforce.identify.params import Free
+
+    result = fit(_Tread(), [Free("servo.integral_limit", 1.0, 0.01, 10.0)], noise_residuals=False, workers=1,
+                 max_iterations=20)
+    assert result.values[0] == pytest.approx(0.3, rel=0.01), result.values
+    assert result.determined == [True]
+
+
 def test_a_recording_without_the_needed_channels_is_refused(tmp_path):
     from mcap.writer import Writer
 

@@ -7,7 +7,10 @@ in 10 ms steps, so the residuals are a fine staircase: a first pass with 10 % st
 valley across it, a second with 3 % steps refines from there (``DIFF_STEPS``). A staircase also
 holds local minima, so the descent starts from the best of the prior and ``starts`` points of a
 scrambled Sobol sequence (scipy.stats.qmc, seeded: the same fit every run) spread over factors
-1/``START_FACTOR`` to ``START_FACTOR`` of the priors, within the bounds.
+1/``START_FACTOR`` to ``START_FACTOR`` of the priors, within the bounds. A parameter that no
+residual moves where the descent ended may sit on a flat tread (a limit that is never reached,
+such as a servo's authority above what any load asks of it): it is probed at ``PROBES`` points
+over the same spread, the others held, and the descent resumes from a probe that lowers the cost.
 
 Uncertainty: the covariance of x is s²·(JᵀJ)⁻¹ at the solution, with s² the residual variance
 per degree of freedom when residuals are noise (a recording) or 1 when they are in units of
@@ -34,6 +37,7 @@ from teleforce.identify.params import Free
 DIFF_STEPS = (0.1, 0.03)  # coarse first (over the staircase), then fine from where it ended
 DETERMINED_REL = 0.05
 START_FACTOR = 5.0
+PROBES = 8
 _objective = None  # the worker process's objective (set by the pool's initializer)
 
 
@@ -134,11 +138,31 @@ def fit(objective: Objective, free: list[Free], noise_residuals: bool, workers: 
                      f"(prior {0.5 * float(r0 @ r0):.4g})")
             if costs[best] < float(r0 @ r0):
                 x = candidates[best]
-        for step in DIFF_STEPS:
-            result = least_squares(fun_cached, x, jac=lambda x, step=step: jac(x, fun_cached(x), step),
-                                   bounds=(lo, hi), method="trf", x_scale=1.0, max_nfev=max_iterations)
-            x = result.x
-        final_jac = jac(result.x, result.fun, DIFF_STEPS[-1])
+
+        def descend(x: np.ndarray):
+            for step in DIFF_STEPS:
+                result = least_squares(fun_cached, x, jac=lambda x, step=step: jac(x, fun_cached(x), step),
+                                       bounds=(lo, hi), method="trf", x_scale=1.0, max_nfev=max_iterations)
+                x = result.x
+            return result, jac(result.x, result.fun, DIFF_STEPS[-1])
+
+        result, final_jac = descend(x)
+        probed: set[int] = set()
+        while flat := [i for i in range(n) if i not in probed and np.linalg.norm(final_jac[:, i]) < 1e-9]:
+            i = flat[0]
+            probed.add(i)
+            width = math.log(START_FACTOR)
+            points = [result.x.copy() for _ in range(PROBES)]
+            for p, v in zip(points, np.linspace(max(lo[i], -width), min(hi[i], width), PROBES)):
+                p[i] = v
+            rs = [np.asarray(r, dtype=float) for r in pool.map(_eval, points)]
+            evaluations += PROBES
+            best = int(np.argmin([float(r @ r) for r in rs]))
+            progress(f"{evaluations} simulations, {free[i].path} flat: probed {PROBES} values, best "
+                     f"{free[i].prior * math.exp(points[best][i]):.4g} at cost {0.5 * float(rs[best] @ rs[best]):.4g}")
+            if float(rs[best] @ rs[best]) < float(result.fun @ result.fun):
+                cache[points[best].tobytes()] = rs[best]
+                result, final_jac = descend(points[best])
     m = len(result.fun)
     s2 = float(result.fun @ result.fun) / max(m - n, 1) if noise_residuals else 1.0
     sigma, determined, why = _uncertainty(final_jac, s2, result.x, lo, hi)

@@ -32,7 +32,7 @@ def _free(model: Model, names) -> list:
 def from_targets(path: Path, out: Path, prior_path: Path | None, free_names, workers: int | None,
                  max_iterations: int, progress: Callable[[str], None], starts: int = 0) -> dict:
     targets = load_targets(path)
-    prior = Model(load_plant(prior_path or PAPER_PRIOR), targets.scenario, targets.law)
+    prior = Model(load_plant(prior_path or PAPER_PRIOR), targets.scenario, targets.law, targets.servo)
     free = _free(prior, free_names or targets.free)
     result = fit(TargetsObjective(targets, prior, tuple(free)), free, noise_residuals=False, workers=workers,
                  max_iterations=max_iterations, progress=progress, starts=starts)

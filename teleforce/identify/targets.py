@@ -13,6 +13,9 @@ metric of one grasp in ``teleforce experiment paper``'s summary, with its tolera
     [law]                           # priors of the law's gains the publication does not give
     k_p = 1.0
 
+    [servo]                         # the slave's velocity servo (slave.servo.ServoConfig): its prior
+    integral_limit = 0.5
+
     [[target]]
     label = "concrete, completely grasped: d* - d'"
     grasp = "concrete"              # concrete, tyre, foam, foam_stepwise, or free_motion
@@ -36,6 +39,7 @@ from typing import Literal
 from common.config import ConfigError, bounded, check_bounds, from_mapping, load_toml, require
 from common.law_config import ControlLawConfig
 from master.scenario import GRASPS, ScenarioConfig
+from slave.servo import ServoConfig
 
 MISSED = 10.0
 GRASP_NAMES = (*GRASPS.values(), "free_motion")
@@ -83,6 +87,7 @@ class TargetSet:
     free: tuple[str, ...] = ()
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     law: ControlLawConfig = field(default_factory=ControlLawConfig)
+    servo: ServoConfig = field(default_factory=ServoConfig)
 
     def __post_init__(self) -> None:
         require(len(self.target) > 0, "a targets file needs at least one [[target]]")
