@@ -36,8 +36,10 @@ APPROACH_M = 0.04  # the stick slows to the grasp stick this far before the obje
 
 @dataclass(frozen=True, slots=True)
 class ScenarioConfig:
-    grasp_stick: float = bounded(0.257, 0.05, 1.0)  # Y_m while grasping, the conventional run: identified
-    improved_grasp_stick: float = bounded(0.132, 0.05, 1.0)  # the same in the improved run: identified
+    # the fit's values as found, unrounded: the paper's figures are a staircase in them, and six
+    # digits already move the fit's cost from 1.11 to 1.27 (docs/paper.md)
+    grasp_stick: float = bounded(0.34927584612151313, 0.05, 1.0)  # Y_m while grasping, the conventional run: identified
+    improved_grasp_stick: float = bounded(0.16319960437159933, 0.05, 1.0)  # the same in the improved run: identified
 
     def __post_init__(self) -> None:
         check_bounds(self)

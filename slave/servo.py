@@ -26,8 +26,9 @@ class ServoConfig:
     kp_per_mps: float = 4.0  # spool per m/s of velocity error
     ki_per_m: float = 40.0  # spool per m of integrated error
     # largest spool share the integrator may hold: the servo's authority against a load (a slower
-    # piston under a pushing object is what Eq. 2's K_p·(Y_m − Ẏ_s) feels); identifiable
-    integral_limit: float = bounded(0.5, 0.0, 1.0)
+    # piston under a pushing object is what Eq. 2's K_p·(Y_m − Ẏ_s) feels); identified with the
+    # paper's machine from both runs (slave/sim/paper.toml): a quarter of the spool
+    integral_limit: float = bounded(0.24661291311460593, 0.0, 1.0)
     neutral_band: float = 0.02  # |Y_m| below this is a stop
     spool_overlap: float = 0.02  # the valve's dead band, jumped over when moving
 

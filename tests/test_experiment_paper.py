@@ -127,13 +127,16 @@ def _step_peaks(rows, control):
 
 def test_reaction_rises_in_steps_during_the_stepwise_squeeze(run):
     """Fig. 10(c), C4: squeezing on from the foam's surface, the reaction is felt at every step and
-    rises at every step; conventional control feels nothing for several steps (Fig. 9(c))."""
-    rows = run[4]
+    rises at every step. Under conventional control (Fig. 9(c)) the first steps are not felt: T'_r
+    appears only once the foam is almost completely crushed (D' within the C3 target's 0.05 ±0.05),
+    and then rises fast (the paper gives no count of the unfelt steps)."""
+    rows, summary = run[4], run[2]
     improved = _step_peaks(rows, "improved")
     assert len(improved) >= 4 and all(p >= 0.17 for p in improved), improved
     assert all(b > a + 0.01 or b >= 0.999 for a, b in zip(improved, improved[1:])), improved
     conventional = _step_peaks(rows, "conventional")
-    assert sum(t < 0.17 for t in conventional) >= 2, conventional
+    assert conventional[0] < 0.17 and max(conventional) >= 0.999, conventional
+    assert summary["conventional"]["foam_stepwise"]["felt_at"]["D"] <= 0.10, summary["conventional"]["foam_stepwise"]
 
 
 def test_one_control_only(tmp_path):
@@ -163,14 +166,7 @@ def _labels():
     return [t.name for t in load_targets("teleforce/identify/paper-targets.toml").target]
 
 
-# With the improved run's figures in the fit, the conventional tyre is felt late in force: the
-# velocity term K_p·(Y_m − Ẏ_s) that made it felt at 3.8 kN would spoil the early gains (docs/paper.md).
-_MISSES = {"tyre, when felt: f_s' - f_s*": "3.35 kN against 2.4", "tyre, when felt: f_s'": "5.07 kN against 3.8"}
-
-
-@pytest.mark.parametrize("label", [pytest.param(label, marks=pytest.mark.xfail(
-    strict=True, reason=f"the identified machine gives {_MISSES[label]} (docs/paper.md)")) if label in _MISSES else label
-    for label in _labels()])
+@pytest.mark.parametrize("label", _labels())
 def test_the_default_machine_meets_the_papers_forces_and_closings(paper_runs, label):
     """paper-targets.toml against the shipped defaults: the conventional run's figures within 25 %
     (D' ±0.05), the improved run's closings within 25 % and forces within 50 %, T = 0 in free motion."""

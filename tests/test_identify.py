@@ -100,6 +100,34 @@ def test_the_slave_servos_authority_can_be_freed_and_is_what_the_scenario_runs_w
     assert tyre[fitted.servo.integral_limit] < tyre[model.servo.integral_limit] - 200.0, tyre
 
 
+def test_a_fit_can_start_from_an_earlier_one_with_parameters_set_apart(tmp_path):
+    """--start DIR takes an earlier identification's plant, sticks, K_p and servo as the start;
+    --start-at NAME=VALUE sets a path apart, inside its bounds, or is refused naming it."""
+    from common.law_config import ControlLawConfig
+    from slave.servo import ServoConfig
+    from teleforce.identify.params import with_values
+    from teleforce.identify.report import start_of
+
+    prior = Model(load_plant(TEXTBOOK_PLANT), ScenarioConfig(grasp_stick=0.3), ControlLawConfig(), ServoConfig())
+    write_plant(tmp_path / "plant.toml", default_plant())
+    (tmp_path / "report.json").write_text(json.dumps({
+        "scenario": {"grasp_stick": 0.21, "improved_grasp_stick": 0.12}, "law": {"k_p": 1.5},
+        "servo": {"integral_limit": 0.4}}))
+    start = start_of(tmp_path, prior)
+    assert start.plant == default_plant() and start.law.k_p == 1.5 and start.servo.integral_limit == 0.4
+    assert (start.scenario.grasp_stick, start.scenario.improved_grasp_stick) == (0.21, 0.12)
+    assert start.law.t_s == prior.law.t_s and start.servo.kp_per_mps == prior.servo.kp_per_mps
+    moved = with_values(start, {"servo.integral_limit": 0.3, "foam.e_pa": 9.0e4})
+    assert moved.servo.integral_limit == pytest.approx(0.3) and moved.plant.foam.e_pa == pytest.approx(9.0e4)
+    with pytest.raises(ConfigError, match="servo.integral_limit"):
+        with_values(start, {"servo.integral_limit": 1.5})
+    with pytest.raises(ConfigError, match="not the output"):
+        start_of(tmp_path / "elsewhere", prior)
+    out = _cli("identify", "--targets", "teleforce/identify/paper-targets.toml", "--start", str(tmp_path),
+               "--plant", str(TEXTBOOK_PLANT), "--out", str(tmp_path / "id"))
+    assert out.returncode == 2 and "--start" in out.stderr and "--plant" in out.stderr, out.stderr
+
+
 def test_a_recording_fits_only_the_plant(tmp_path):
     """--from replays recorded valve commands: the operator, the law and the servo are not in it."""
     out = _cli("identify", "--from", str(tmp_path / "never-read.mcap"), "--free", "glove.valve_k,servo.integral_limit",
@@ -162,11 +190,10 @@ def test_a_recording_without_the_needed_channels_is_refused(tmp_path):
 @pytest.mark.long
 @pytest.mark.offline
 def test_the_shipped_paper_plant_is_the_fit_of_its_targets():
-    """The shipped machine and operator are a least-squares optimum of paper-targets.toml: a descent
-    started there stays within each parameter's σ and finds no better cost. (The whole
-    identification from the prior, `teleforce identify --targets ...`, takes about six minutes
-    here and gives the shipped plant: docs/paper.md.) Every figure lands within its tolerance but the
-    conventional tyre's force when felt, which the fit misses (docs/paper.md)."""
+    """The shipped machine, operator and servo are a least-squares optimum of paper-targets.toml: a
+    descent started there stays within each parameter's σ and finds no better cost, and every
+    figure lands within its tolerance. (How it was found, a refinement with the servo started at
+    0.3 that takes half a minute, and what an identification from the prior gives: docs/paper.md.)"""
     from common.law_config import ControlLawConfig
     from teleforce.identify.fit import fit
     from teleforce.identify.params import resolve
@@ -182,7 +209,7 @@ def test_the_shipped_paper_plant_is_the_fit_of_its_targets():
     cost = lambda r: 0.5 * float(r @ r)  # noqa: E731
     assert cost(result.residuals) >= 0.9 * cost(result.prior_residuals)
     outside = [t.name for t, r in zip(targets.target, result.prior_residuals) if abs(r) > 1.0]
-    assert outside == ["tyre, when felt: f_s' - f_s*", "tyre, when felt: f_s'"], outside
+    assert outside == [], outside
 
 
 def _identified_from_a_demo(tmp_path, truth: dict, port: int, *demo_args) -> dict:

@@ -41,6 +41,19 @@ def _names(text: str) -> list[str]:
     return names
 
 
+def _values(text: str) -> dict[str, float]:
+    values = {}
+    for item in _names(text):
+        name, eq, value = item.partition("=")
+        try:
+            values[name.strip()] = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected NAME=VALUE,..., got {item!r}") from None
+        if not eq or not name.strip():
+            raise argparse.ArgumentTypeError(f"expected NAME=VALUE,..., got {item!r}")
+    return values
+
+
 def _cmd_plant_show(args: argparse.Namespace) -> int:
     from slave.sim.plant import PAPER_PLANT, dumps_plant, load_plant
 
@@ -65,9 +78,13 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     if args.targets is not None and args.recordings:
         raise ConfigError("identify takes --targets or --from, not both")
     if args.targets is not None:
+        default_starts = 0 if args.start or args.start_values else TARGET_STARTS
         report = run.from_targets(args.targets, args.out, args.plant, args.free, args.workers, args.max_iterations,
-                                  _progress, TARGET_STARTS if args.starts is None else args.starts)
+                                  _progress, default_starts if args.starts is None else args.starts,
+                                  args.start, args.start_values)
     else:
+        if args.start or args.start_values:
+            raise ConfigError("--start and --start-at refine a --targets identification; --from starts from --plant")
         report = run.from_recordings(args.recordings, args.out, args.plant, args.free, args.workers,
                                      args.max_iterations, _progress, args.starts or 0)
     print(file=sys.stderr)
@@ -123,4 +140,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     ident.add_argument("--starts", type=int, metavar="N",
                        help="also try N spread start points (factors 1/5 to 5 of the priors) and descend from the "
                             f"best: reported figures are a staircase with local minima (default {TARGET_STARTS} for "
-                            "--targets, 0 for --from)")
+                            "--targets from the prior, 0 with --start or --start-at and for --from)")
+    ident.add_argument("--start", type=Path, metavar="DIR",
+                       help="with --targets: descend from an earlier identification's result (DIR as `identify` "
+                            "wrote it: its plant, operator sticks, K_p and servo) instead of the prior")
+    ident.add_argument("--start-at", dest="start_values", type=_values, metavar="NAME=VALUE,...",
+                       help="with --targets: start these parameters at VALUE instead of the prior (or --start), "
+                            "such as servo.integral_limit=0.3 for a parameter on a flat tread")

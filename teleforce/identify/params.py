@@ -156,3 +156,14 @@ def value_of(model: Model, path: str) -> float:
     while not isinstance(value, (int, float)):
         value = value[0] if isinstance(value, tuple) else getattr(value, dataclasses.fields(value)[0].name)
     return float(value)
+
+
+def with_values(model: Model, values: dict[str, float]) -> Model:
+    """The model with each path set to its value (a start point other than the prior): a path must
+    be one a fit could free, and the value inside its bounds (ConfigError otherwise)."""
+    free = [resolve(model, path) for path in values]
+    for f, v in zip(free, values.values()):
+        if f.group or not f.lo <= v <= f.hi or v <= 0.0:
+            raise ConfigError(f"{f.path}: a start value must be a positive number inside [{f.lo:g}, {f.hi:g}], "
+                              f"not {v:g}" + (" (a group is scaled, not set)" if f.group else ""))
+    return apply(model, free, [v / f.prior for f, v in zip(free, values.values())])

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
 
-from slave.sim.plant import write_plant
+from common.config import ConfigError
+from slave.sim.plant import load_plant, write_plant
 from teleforce.identify.fit import FitResult
 from teleforce.identify.params import Model, value_of
 
@@ -44,6 +46,19 @@ def write(out: Path, source: str, result: FitResult, prior: Model, fitted: Model
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     (out / "report.md").write_text(_markdown(report))
     return report
+
+
+def start_of(out: Path, prior: Model) -> Model:
+    """An earlier identification's result (``out`` as :func:`write` left it) as a start point: its
+    plant, the operator's sticks, K_p and the servo's authority; the rest of ``prior`` as it is."""
+    try:
+        body = json.loads((out / "report.json").read_text())
+        scenario, law, servo = body["scenario"], body["law"], body["servo"]
+        return Model(load_plant(out / "plant.toml"), dataclasses.replace(prior.scenario, **scenario),
+                     dataclasses.replace(prior.law, **law), dataclasses.replace(prior.servo, **servo))
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ConfigError(f"--start {out}: not the output of `teleforce identify --targets` "
+                          f"(plant.toml and report.json): {e}") from e
 
 
 def _fmt(v) -> str:

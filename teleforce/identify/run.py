@@ -13,7 +13,7 @@ from slave.sim.plant import PAPER_PRIOR, load_plant, plant_or_default
 from teleforce.identify import recording as rec
 from teleforce.identify import report
 from teleforce.identify.fit import fit
-from teleforce.identify.params import Model, apply, resolve
+from teleforce.identify.params import Model, apply, resolve, with_values
 from teleforce.identify.objective import TargetsObjective, run_scenario
 from teleforce.identify.targets import load_targets, simulated
 
@@ -30,9 +30,17 @@ def _free(model: Model, names) -> list:
 
 
 def from_targets(path: Path, out: Path, prior_path: Path | None, free_names, workers: int | None,
-                 max_iterations: int, progress: Callable[[str], None], starts: int = 0) -> dict:
+                 max_iterations: int, progress: Callable[[str], None], starts: int = 0,
+                 start: Path | None = None, start_values: dict[str, float] | None = None) -> dict:
+    """Fit to a targets file from the prior (``prior_path``'s plant, the file's operator, law and
+    servo), or from an earlier identification (``start``); ``start_values`` sets paths apart."""
     targets = load_targets(path)
     prior = Model(load_plant(prior_path or PAPER_PRIOR), targets.scenario, targets.law, targets.servo)
+    if start is not None:
+        if prior_path is not None:
+            raise ConfigError("--start takes the plant from the earlier identification: give it or --plant, not both")
+        prior = report.start_of(start, prior)
+    prior = with_values(prior, start_values or {})
     free = _free(prior, free_names or targets.free)
     result = fit(TargetsObjective(targets, prior, tuple(free)), free, noise_residuals=False, workers=workers,
                  max_iterations=max_iterations, progress=progress, starts=starts)
