@@ -26,7 +26,7 @@ from common.classifier import ObjectClass
 from common.config import bounded, check_bounds
 from master.operator_sim import FreeMotion, GraspUntilFelt, Gesture, Hold, MoveTo, StepwiseSqueeze
 
-PAPER_OBJECT_WIDTHS_M = {"concrete": 0.20, "tyre": 0.349, "foam": 0.16}
+PAPER_OBJECT_WIDTHS_M = {"concrete": 0.20, "tyre": 0.342, "foam": 0.16}
 GRASPS = {"C1": "concrete", "C2": "tyre", "C3": "foam", "C4": "foam_stepwise"}
 TIMELINE_COLUMNS = ("control", "object", "phase", "gesture", "t_s", "Y_m", "y_s_m", "ydot_s_mps", "f_s_n", "f_pre_n",
                     "T", "T_r", "k_tm", "d_m", "D", "object_class")

@@ -74,8 +74,12 @@ def _fmt(v) -> str:
 def _markdown(r: dict) -> str:
     lines = [f"# Identification from {r['source']}", "",
              f"{r['simulations']} simulations in {r['wall_time_s']} s; cost {r['cost']['prior']:.4g} at the prior, "
-             f"{r['cost']['fit']:.4g} fitted ({r['optimiser']}).", "",
-             "## Parameters", "",
+             f"{r['cost']['fit']:.4g} fitted ({r['optimiser']}).", ""]
+    began = r.get("start")
+    if began:  # a targets fit: where its descent began (the "prior" column below)
+        at = "".join(f", {k} = {v:g}" for k, v in began["at"].items())
+        lines += [f"Started from {began['from']}{at}.", ""]
+    lines += ["## Parameters", "",
              "| parameter | prior | fitted | factor | bounds | σ (relative) | determined |",
              "|---|---:|---:|---:|---|---:|---|"]
     for p in r["parameters"]:
