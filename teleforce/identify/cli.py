@@ -44,13 +44,13 @@ def _names(text: str) -> list[str]:
 def _values(text: str) -> dict[str, float]:
     values = {}
     for item in _names(text):
-        name, eq, value = item.partition("=")
+        name, _, value = (part.strip() for part in item.partition("="))
         try:
-            values[name.strip()] = float(value)
+            if not name:
+                raise ValueError
+            values[name] = float(value)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected NAME=VALUE,..., got {item!r}") from None
-        if not eq or not name.strip():
-            raise argparse.ArgumentTypeError(f"expected NAME=VALUE,..., got {item!r}")
     return values
 
 

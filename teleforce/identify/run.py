@@ -54,8 +54,9 @@ def from_targets(path: Path, out: Path, prior_path: Path | None, free_names, wor
                      "prior": simulated(targets, t, prior_runs),
                      "simulated": sim, "tolerance": t.scale,
                      "residual": float(r), "within": bool(sim is not None and abs(r) <= 1.0 + 1e-9)})
-    began = {"from": str(start) if start is not None else str(prior_path or PAPER_PRIOR), "at": dict(start_values or {})}
-    body = report.write(out, str(path), result, prior, fitted, rows, {"controls": list(targets.controls), "start": began})
+    began = {"from": str(start or prior_path or PAPER_PRIOR), "at": dict(start_values or {})}
+    body = report.write(out, str(path), result, prior, fitted, rows,
+                        {"controls": list(targets.controls), "start": began})
     _target_figure(out / "fit.png", rows)
     return body
 
