@@ -51,7 +51,8 @@ class SlaveConfig:
     slave_id: str = "slave"
     rate_hz: float = 200.0
     cmd_timeout_s: float = 0.1  # on a clean link; a jittery one may lengthen it (slave.cmd_timeout)
-    cmd_timeout_max_s: float = 0.5  # the safe maximum it may be lengthened to (= cmd_timeout_s: fixed)
+    cmd_timeout_max_s: float = 1.0  # the longest it may be lengthened to (= cmd_timeout_s: fixed)
+    cmd_blind_run_s: float = 0.5  # the most motion on a command not renewed, in s at full speed (slave.cmd_timeout)
     playout_max_s: float = 0.25  # the most a command waits in the playout buffer (slave.playout); 0: none
     sensor_timeout_s: float = 0.05
     rtt_stop_budget_ms: float = 250.0
@@ -74,14 +75,19 @@ class SlaveConfig:
         require(self.rtt_stop_budget_ms > 0.0, "rtt_stop_budget_ms must be > 0")
         require(0.0 <= self.swing_ramp_s <= 0.2, "swing_ramp_s must lie in [0, 0.2] (stop category 1 at most 200 ms)")
         require(0.0 < self.neutral_band < 0.5, "neutral_band must lie in (0, 0.5)")
-        require(self.owner_timeout_s >= self.cmd_timeout_s, "owner_timeout_s must be >= cmd_timeout_s")
         require(0.0 <= self.playout_max_s <= 2.0, f"playout_max_s ({self.playout_max_s}) must lie in [0, 2] s")
         require(self.cmd_timeout_max_s >= self.cmd_timeout_s,
                 f"cmd_timeout_max_s ({self.cmd_timeout_max_s}) must be >= cmd_timeout_s ({self.cmd_timeout_s})")
+        require(self.cmd_blind_run_s >= self.cmd_timeout_s,
+                f"cmd_blind_run_s ({self.cmd_blind_run_s}) must be >= cmd_timeout_s ({self.cmd_timeout_s})")
+        # an owner silent this long is freed, and that stops the machine: a longer timeout would never act
+        require(self.owner_timeout_s >= self.cmd_timeout_max_s,
+                f"owner_timeout_s ({self.owner_timeout_s}) must be >= cmd_timeout_max_s ({self.cmd_timeout_max_s})")
 
     @property
     def cmd_timeout(self) -> CommandTimeoutConfig:
-        return CommandTimeoutConfig(base_s=self.cmd_timeout_s, max_s=self.cmd_timeout_max_s)
+        return CommandTimeoutConfig(base_s=self.cmd_timeout_s, max_s=self.cmd_timeout_max_s,
+                                    blind_run_s=self.cmd_blind_run_s)
 
 
 class SlaveCore:
@@ -190,7 +196,7 @@ class SlaveCore:
         if self._arrival_ns:
             self.cmd_interval_ms.add(now_ns * 1e-9, (now_ns - self._arrival_ns) * 1e-6)
         self._arrival_ns = now_ns
-        self.cmd_timeout.on_command(now_ns * 1e-9, cmd.stamp_ns * 1e-9)
+        self.cmd_timeout.on_command(now_ns * 1e-9, cmd.stamp_ns * 1e-9, cmd.rtt_ms * 1e-3)
         # A stop never waits in the playout buffer: it is applied at the next cycle.
         urgent = stop or cmd.estop or not cmd.enable or cmd.release
         self.playout.push(now_ns * 1e-9, cmd.stamp_ns * 1e-9, (cmd, now_ns), urgent=urgent)
@@ -252,7 +258,7 @@ class SlaveCore:
     def _active_faults(self, now_ns: int) -> tuple[str, ...]:
         faults = []
         cmd = self.cmd
-        if cmd is None or self.cmd_timeout.expired(now_ns * 1e-9):
+        if cmd is None or self.cmd_timeout.expired(now_ns * 1e-9, max(map(abs, cmd.y_m), default=0.0)):
             faults.append("cmd_timeout")
         else:
             if cmd.estop:

@@ -172,8 +172,10 @@ def cmd_slave(args: argparse.Namespace) -> int:
 
     setup_logging(args, "slave")
     cfg = SlaveConfig(slave_id=args.id, rate_hz=args.rate_hz, cmd_timeout_s=args.cmd_timeout_s,
-                      cmd_timeout_max_s=(args.cmd_timeout_max_s if args.cmd_timeout_max_s is not None
-                                         else max(SlaveConfig().cmd_timeout_max_s, args.cmd_timeout_s)),
+                      cmd_timeout_max_s=(args.cmd_timeout_max_s if args.cmd_timeout_max_s is not None else max(
+                          min(SlaveConfig().cmd_timeout_max_s, args.owner_timeout_s), args.cmd_timeout_s)),
+                      cmd_blind_run_s=(args.cmd_blind_run_s if args.cmd_blind_run_s is not None
+                                       else max(SlaveConfig().cmd_blind_run_s, args.cmd_timeout_s)),
                       playout_max_s=args.playout_max_s,
                       rtt_stop_budget_ms=args.rtt_budget_ms, swing_ramp_s=args.swing_ramp_s,
                       owner_timeout_s=args.owner_timeout_s, takeover_by=tuple(args.takeover_by or ()),
@@ -297,8 +299,13 @@ def add_role_parsers(sub) -> None:
                        help="the safe maximum a jittery link may lengthen the command timeout to: it allows twice "
                             "the longest gap between commands of the last 30 s that the link made (the master's "
                             "stamps continuous) and the timeout allowed; a gap that stopped the machine never "
-                            "counts, and it never grows while the link is silent (default 0.5 s, or "
-                            "--cmd-timeout-s if longer; equal to --cmd-timeout-s: a fixed timeout)")
+                            "counts, and it never grows while the link is silent (default 1 s, at most "
+                            "--owner-timeout-s, at least --cmd-timeout-s; equal to --cmd-timeout-s: a fixed timeout)")
+    slave.add_argument("--cmd-blind-run-s", type=float, default=None, metavar="S",
+                       help="the most the machine may move on a command not renewed, in seconds at full speed: "
+                            "the commanded speed is integrated from the last command, so a gap the lengthened "
+                            "timeout allows stops the machine anyway once it has moved this far (default 0.5 s, "
+                            "60 mm of the glove's stroke; at least --cmd-timeout-s)")
     slave.add_argument("--playout-max-s", type=float, default=0.25, metavar="S",
                        help="the most a command waits in the playout buffer, which applies commands at the pace "
                             "they were sent when a jittery link delivers them in bursts; its depth follows the "

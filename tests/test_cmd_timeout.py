@@ -57,6 +57,35 @@ def test_learned_gaps_age_out_of_the_window():
     assert t.timeout_s == 0.1 and t.longest_s == pytest.approx(0.135)
 
 
+def test_a_long_gap_allowed_stops_the_machine_once_it_has_moved_the_blind_run():
+    t = CommandTimeout(CommandTimeoutConfig(base_s=0.1, max_s=1.0, blind_run_s=0.5, rtt_margin=2.0))
+    t.on_command(0.0, 0.0, rtt_s=0.46)  # a long link: the timeout 0.92 s
+    assert t.timeout_s == pytest.approx(0.92)
+    # at a fifth of full speed a 0.91 s gap moves the machine 0.18 s' worth: allowed
+    assert not any(t.expired(k * 0.01, 0.2) for k in range(1, 92))
+    assert t.blind_s == pytest.approx(0.2 * 0.91)
+    t.on_command(0.92, 0.91, rtt_s=0.46)
+    # at full speed the same gap stops at 0.5 s, the blind run, before the timeout, and stays stopped
+    stops = [k for k in range(1, 92) if t.expired(0.92 + k * 0.01, 1.0)]
+    assert stops == list(range(51, 92)) and t.timeout_s == pytest.approx(0.92)
+    t.on_command(1.9, 1.89, rtt_s=0.46)  # the gap that stopped the machine teaches nothing
+    assert t.timeout_s == pytest.approx(0.92) and not t.expired(1.9, 1.0)
+
+
+def test_the_masters_round_trip_lengthens_it_within_the_maximum():
+    t = CommandTimeout(CommandTimeoutConfig(base_s=0.1, max_s=1.0, rtt_margin=2.0))
+    t.on_command(0.0, 0.0, rtt_s=0.001)  # a LAN: the base timeout
+    assert t.timeout_s == 0.1
+    t.on_command(0.01, 0.01, rtt_s=0.3)  # a lost segment holds an in-order stream about a round trip
+    assert t.timeout_s == pytest.approx(0.6)
+    t.on_command(0.02, 0.02, rtt_s=0.8)
+    assert t.timeout_s == 1.0
+    t.on_command(0.03, 0.03, rtt_s=-0.001)  # no round trip measured yet: the base again
+    assert t.timeout_s == 0.1
+
+
 def test_config_is_checked():
     with pytest.raises(ConfigError):
         CommandTimeoutConfig(base_s=0.2, max_s=0.1)
+    with pytest.raises(ConfigError):
+        CommandTimeoutConfig(base_s=0.2, blind_run_s=0.1)

@@ -303,18 +303,14 @@ def links():
                                  model=dict(jitter_shape="gamma", loss_burst_packets=3.0))}
 
 
-_TCP_STALLS = ("at 5 % loss in bursts over a 300 ms in-order link a loss costs a round trip, and a lost copy "
-               "another 1.25 (RACK): stalls of 0.7 s and more, past the slave's 0.5 s safe maximum: 2-9 trips "
-               "per trial and 2.4 times the LAN's oscillation; over datagrams the same link gives none (issue 27)")
-
-
 @pytest.mark.long
-@pytest.mark.parametrize("link", ["4g", "starlink", pytest.param("jitter", marks=pytest.mark.xfail(
-    strict=True, reason=_TCP_STALLS))])
+@pytest.mark.parametrize("link", ["4g", "starlink", "jitter"])
 def test_mediated_control_rides_out_a_jittery_in_order_link(links, link):
     """At most one fail-safe trip per trial (the slave's command timeout lengthens with the link's
-    gaps, its playout buffer smooths their bursts), the foam felt within 0.5 cm of its compression
-    on the lab's LAN, the oscillation at most 1.5 times the LAN's."""
+    gaps and its round trip, within the blind run; its playout buffer smooths their bursts), the
+    foam felt within 0.5 cm of its compression on the lab's LAN, the oscillation at most 1.5 times
+    the LAN's. At 300 ms with 5 % bursty loss a loss holds the stream a round trip, a lost copy
+    more: 2-9 trips per trial while the timeout followed the gaps alone, within 0.5 s."""
     ref, runs = links["lab"], links[link]
     base = np.mean([r["foam_compression_felt_m"] for r in ref])
     assert all(r["failsafe_trips"] <= 1 and r["completed"] for r in runs), [r["failsafe_trips"] for r in runs]

@@ -272,8 +272,8 @@ def add_parsers(sub) -> None:
                      help="mean length of a loss burst in messages (Gilbert model; default 1: "
                           "independent losses)")
     lat.add_argument("--cmd-timeout-max-s", type=float, metavar="S",
-                     help="--simulated: the slave's safe maximum command timeout, which a jittery link may "
-                          "lengthen it to (default 0.5 s; 0.1: the fixed timeout)")
+                     help="--simulated: the longest a jittery link may lengthen the slave's command timeout "
+                          "to (default 1 s; 0.1: the fixed timeout); the blind run at full speed stays 0.5 s")
     lat.add_argument("--control", type=lambda t: [c for c in t.split(",") if c], default=["conventional", "improved"],
                      metavar="LIST", help=f"controls, comma-separated, of {', '.join(CONTROLS)} ({CONTROL_HELP}; "
                                           "default conventional,improved)")

@@ -172,13 +172,13 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             arrival, _, c = heapq.heappop(up_q)
             if c.seq > newest_seq:  # older than the newest received: dropped, as the slave does
                 newest_seq = c.seq
-                timeout.on_command(arrival, c.stamp_s)
+                timeout.on_command(arrival, c.stamp_s, c.rtt_ms * 1e-3)
                 playout.push(arrival, c.stamp_s, (c, arrival), urgent=not c.enable)
         due = playout.pop(t)
         if due is not None:
             cmd, cmd_rx_s = due
         faults = []
-        if cmd is None or timeout.expired(t):
+        if cmd is None or timeout.expired(t, cmd.y_m):
             faults.append("cmd_timeout")
         elif cmd.rtt_ms > cond.rtt_budget_ms:
             faults.append("rtt_budget")
