@@ -20,6 +20,7 @@ above go to stderr (``RUST_LOG`` overrides): a peer refused by mutual TLS shows 
 from __future__ import annotations
 
 import json
+import math
 import os
 import threading
 import time
@@ -60,6 +61,13 @@ class ZenohConfig:
         require(self.lease_ms >= 100 and self.keep_alive >= 1, "lease_ms >= 100 and keep_alive >= 1")
         require(1 <= self.real_time_queue <= 16, f"real_time_queue must be 1..16 (Zenoh's bound), got {self.real_time_queue}")
         require(2048 <= self.batch_bytes <= 65535, f"batch_bytes must be 2048..65535, got {self.batch_bytes}")
+
+
+def lease_ms_for(round_trip_ms: float) -> int:
+    """A lease that outlasts an in-order link's stalls: ten of its round trips, at least the default.
+    A lost segment holds a TCP stream a round trip, a lost copy two and more; a lease shorter than
+    the stall closes the session (and every stall becomes a reconnection)."""
+    return max(ZenohConfig().lease_ms, int(math.ceil(10.0 * round_trip_ms)))
 
 
 def _from_file(path: str, what: str) -> str:

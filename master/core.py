@@ -4,8 +4,13 @@ Each cycle (500 Hz by default): take the newest state, reject malformed or stale
 measure the round trip from its echo (master clock only; the slave's hold time subtracted);
 run the reaction law on each new state; and, when one is due (``command_due``: every second
 cycle, or at once on a switch change), build the command. No fresh state for
-``state_timeout_s`` → torque to zero (centring spring only), an alarm, and enable dropped until
-the operator re-enables (``master.safety``); an e-stop input latches. The latency policy
+``state_timeout_s`` → torque to zero (centring spring only) and an alarm (under mediated control
+the local model's torque holds through what the state stream's timeout allows); none for the state
+stream's timeout (``common.link_timeout``: ``state_timeout_s`` on a clean link, lengthened by a
+jittery one's gaps and round trip within ``state_timeout_max_s``) → enable dropped until the
+operator re-enables (``master.safety``); an e-stop input latches. The motion the machine makes
+on a command not renewed is the slave's to bound (its blind run): the operator's commands are
+fresh, and under mediated control the local model shows the grasp through the gap. The latency policy
 (``master.latency_policy``) warns, asks for the slave's grasp guard, degrades (sticks and torque
 scaled down) or stops on the RTT and its trend.
 The slave decides who owns the machine: while the state names another owner, this master's
@@ -25,6 +30,7 @@ from dataclasses import dataclass, field
 from common.axes import AXES, GLOVE
 from common.config import require
 from common.latency import LinkMonitor
+from common.link_timeout import LinkTimeout, LinkTimeoutConfig
 from common.messages import Command, DecodeError, RejectCounter, State
 from common.law_config import ControlLawConfig
 from master.operator import LinkStatus, OperatorInput
@@ -46,6 +52,7 @@ class MasterConfig:
     # cycle, so more would be decoded and dropped; a change of enable or e-stop goes at once.
     command_every: int = 2
     state_timeout_s: float = 0.1
+    state_timeout_max_s: float = 1.5  # the longest a jittery link may lengthen the enable's timeout to
     law: ControlLawConfig = field(default_factory=ControlLawConfig)
     latency: LatencyPolicyConfig = field(default_factory=LatencyPolicyConfig)
     guard: bool = False  # ask for the slave's grasp guard (control "guarded")
@@ -54,6 +61,14 @@ class MasterConfig:
     def __post_init__(self) -> None:
         require(self.rate_hz > 0.0 and self.state_timeout_s > 0.0, "rate_hz and state_timeout_s must be > 0")
         require(self.command_every >= 1, "command_every must be at least 1")
+        require(self.state_timeout_max_s >= self.state_timeout_s,
+                f"state_timeout_max_s ({self.state_timeout_max_s}) must be >= state_timeout_s ({self.state_timeout_s})")
+
+    @property
+    def state_timeout(self) -> LinkTimeoutConfig:
+        # in time alone: the blind run is the slave's (it sees what the machine was last told)
+        return LinkTimeoutConfig(base_s=self.state_timeout_s, max_s=self.state_timeout_max_s,
+                                 blind_run_s=self.state_timeout_max_s)
 
     @property
     def control(self) -> str:
@@ -76,6 +91,7 @@ class MasterCore:
         self.t_r = ZERO
         self.alarm = "no state"
         self.latch = OperatorLatch()
+        self.state_timeout = LinkTimeout(cfg.state_timeout)  # the enable's: a jittery link may lengthen it
         self.policy = LatencyPolicy(cfg.latency)
         self.mediated = MediatedReaction(cfg.law) if cfg.mediated else None
         self.tdpa = PassivityController(PassivityConfig(tau_0r_nm=cfg.law.tau_0r_nm)) if cfg.mediated else None
@@ -113,6 +129,7 @@ class MasterCore:
         self.link.on_state(now_ns * 1e-9, state.cmd_seq, state.cmd_stamp_ns * 1e-9, state.cmd_rx_ns * 1e-9,
                            state.stamp_ns * 1e-9, echo)
         self.state, self.state_rx_ns = state, now_ns
+        self.state_timeout.on_message(now_ns * 1e-9, state.stamp_ns * 1e-9, self.link.last_rtt_ms * 1e-3)
         if self.mediated is not None:
             y_now = self._y_glove if self._y_glove is not None else 0.0
             self.mediated.on_state(now_ns * 1e-9, state.stamp_ns * 1e-9, state.cmd_seq if echo else -1, state.d_m,
@@ -162,8 +179,10 @@ class MasterCore:
         return owner if owner != self.cfg.master_id else ""
 
     def torques(self, now_ns: int) -> tuple[float, ...]:
-        """The torque to apply now: zero when the state is stale (centring spring only)."""
-        if not self.fresh(now_ns):
+        """The torque to apply now: zero when the state is stale (centring spring only); under
+        mediated control the local model's torque bridges a gap the state stream's timeout allows."""
+        bridged = self.mediated is not None and self.state is not None and not self.state_timeout.expired(now_ns * 1e-9)
+        if not self.fresh(now_ns) and not bridged:
             self.alarm = "no state" if self.state is None else "state stale"
             return ZERO
         if self.other_owner:
@@ -190,7 +209,8 @@ class MasterCore:
         if level != before:
             self.latch.events.append(("latency", f"RTT {self.link.last_rtt_ms:.1f} ms: {before} -> {level}"))
         # Above the stop threshold the link counts as lost: enable drops until the operator re-enables.
-        switches = self.latch.update(op.enable, op.estop, self.fresh(now_ns) and not self.policy.stop)
+        stale = self.state is None or self.state_timeout.expired(now_ns * 1e-9)
+        switches = self.latch.update(op.enable, op.estop, not stale and not self.policy.stop)
         scale = self.policy.scale
         y_m = op.y_m if scale == 1.0 else tuple(y * scale for y in op.y_m)
         self.seq += 1

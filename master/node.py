@@ -24,7 +24,7 @@ from common.rate import Rate
 from common.transport import ZenohConfig, open_session
 from master.core import MasterConfig, MasterCore
 from master.operator import OperatorDevice, PlacesObjects, ScriptedDevice, WorkDevice
-from master.scenario import GraspRecord, timeline_row, write_timeline
+from master.scenario import STICK_COLUMNS, GraspRecord, timeline_row, write_timeline
 from master.work_script import summarise as work_summary
 from master.work_script import timeline_row as work_row
 
@@ -36,6 +36,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
     core = MasterCore(cfg)
     source = f"master/{cfg.master_id}"
     rows: list[dict] = []
+    sticks: list[tuple[float, str, float]] = []  # (t_s, phase, Y_m) of every command: the stick's own rate
     scripted = device if isinstance(device, ScriptedDevice) else None
     hand = device if isinstance(device, PlacesObjects) else None  # asks the simulated machine for objects
     work = device if isinstance(device, WorkDevice) else None
@@ -78,6 +79,8 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                     published_object, last_object_put = wanted, now
             if core.command_due(op):
                 cmd_pub.put(core.command(time.monotonic_ns(), op).encode())  # stamped as it leaves
+                if record is not None and scripted is not None and not scripted.done:
+                    sticks.append((now - t0, scripted.step.gesture.phase, op.y_m[GLOVE]))
             mediated = core.mediated is not None and core.state is not None
             if mediated:
                 sample = core.react(now_ns, op.y_m[GLOVE])  # every cycle: the local model moves with the stick
@@ -124,6 +127,8 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
     if record is not None:
         record.mkdir(parents=True, exist_ok=True)
         write_timeline(record / "timeline.csv", rows, list(rows[0]) if work is not None and rows else None)
+        if scripted is not None:  # the timeline has a row per new state, which a stalled link spaces unevenly
+            write_timeline(record / "stick.csv", [dict(zip(STICK_COLUMNS, s)) for s in sticks], list(STICK_COLUMNS))
         # t0 on this host's monotonic clock: the grasps' t_s are seconds after it
         if work is not None:
             enabled = [AXES[GLOVE], *(AXES[a] for a in core.axis_reactions)]

@@ -94,14 +94,17 @@ class TrainedHand:
     def read(self, now_s: float, d_m: float) -> OperatorInput:
         status = self._status
         zero = (0.0,) * len(AXES)
-        if status is None or status.alarm:
+        # no state yet, or the machine another's: wait. A state late on a jittery link only takes
+        # the torque away; the hand holds on, and lets go when the station drops enable.
+        if status is None or status.alarm not in ("", "state stale"):
             self._resumed_at = None
             return OperatorInput(zero, enable=False, estop=False)  # wait for the link
         if status.need_reenable:
             self._resumed_at = None
             if self._released_at is None:
                 self._released_at = now_s
-            pressed = now_s - self._released_at >= self.RELEASE_S
+            # let go, press; if the station has not taken it (the state stale as it was pressed), again
+            pressed = int((now_s - self._released_at) / self.RELEASE_S) % 2 == 1
             return OperatorInput(zero, enable=pressed, estop=False)
         self._released_at = None
         if self._t0 is None:

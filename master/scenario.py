@@ -28,6 +28,7 @@ from master.operator_sim import FreeMotion, GraspUntilFelt, Gesture, Hold, MoveT
 
 PAPER_OBJECT_WIDTHS_M = {"concrete": 0.20, "tyre": 0.342, "foam": 0.16}
 GRASPS = {"C1": "concrete", "C2": "tyre", "C3": "foam", "C4": "foam_stepwise"}
+STICK_COLUMNS = ("t_s", "phase", "Y_m")  # the scripted stick at every command, for its oscillation
 TIMELINE_COLUMNS = ("control", "object", "phase", "gesture", "t_s", "Y_m", "y_s_m", "ydot_s_mps", "f_s_n", "f_pre_n",
                     "T", "T_r", "k_tm", "d_m", "D", "object_class")
 OPEN_D_M = 0.70  # open enough to swap objects

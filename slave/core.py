@@ -9,7 +9,8 @@ velocities; compute f_s = a_c·p_c − a_r·p_r and the finger distance d; run a
 cylinder on ẏ_s,ref = Y_m·ẏ_0s; and build the state with the echo of the applied command. Any
 doubt ends in neutral valves, latched until the operator re-enables at centre (``slave.safety``):
 no valid command for the command timeout (``cmd_timeout_s``, which a jittery link may lengthen
-up to ``cmd_timeout_max_s``: ``slave.cmd_timeout``), enable released, e-stop, the owning master
+up to ``cmd_timeout_max_s``, or a blind run of ``cmd_blind_run_s`` at full speed on the last one:
+``common.link_timeout``), enable released, e-stop, the owning master
 gone, any axis's stroke or pressure older than ``sensor_timeout_s`` or out of range, no state
 report from any valve driver for as long, a device the profile's protocol reports lost, out of
 its operating state or in emergency (a CANopen node), the master's round trip above
@@ -35,7 +36,7 @@ from slave.geometry import CylinderGeometry, GloveGeometry, default_cylinders
 from slave.grasp_guard import GraspGuard, GuardConfig, guarded_spool
 from slave.ownership import Notice, Ownership
 from slave.safety import RUNNING, SafetyLatch, Transition
-from slave.cmd_timeout import CommandTimeout, CommandTimeoutConfig
+from common.link_timeout import LinkTimeout, LinkTimeoutConfig
 from slave.playout import PlayoutBuffer, PlayoutConfig
 from slave.readings import SENSORS, MachineDevices
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
@@ -50,9 +51,9 @@ PRESSURE_LIMIT_PA = 60e6  # at or above: a saturated or broken transmitter
 class SlaveConfig:
     slave_id: str = "slave"
     rate_hz: float = 200.0
-    cmd_timeout_s: float = 0.1  # on a clean link; a jittery one may lengthen it (slave.cmd_timeout)
+    cmd_timeout_s: float = 0.1  # on a clean link; a jittery one may lengthen it (common.link_timeout)
     cmd_timeout_max_s: float = 1.0  # the longest it may be lengthened to (= cmd_timeout_s: fixed)
-    cmd_blind_run_s: float = 0.5  # the most motion on a command not renewed, in s at full speed (slave.cmd_timeout)
+    cmd_blind_run_s: float = 0.5  # the most motion on a command not renewed, in s at full speed (common.link_timeout)
     playout_max_s: float = 0.25  # the most a command waits in the playout buffer (slave.playout); 0: none
     sensor_timeout_s: float = 0.05
     rtt_stop_budget_ms: float = 250.0
@@ -85,8 +86,8 @@ class SlaveConfig:
                 f"owner_timeout_s ({self.owner_timeout_s}) must be >= cmd_timeout_max_s ({self.cmd_timeout_max_s})")
 
     @property
-    def cmd_timeout(self) -> CommandTimeoutConfig:
-        return CommandTimeoutConfig(base_s=self.cmd_timeout_s, max_s=self.cmd_timeout_max_s,
+    def cmd_timeout(self) -> LinkTimeoutConfig:
+        return LinkTimeoutConfig(base_s=self.cmd_timeout_s, max_s=self.cmd_timeout_max_s,
                                     blind_run_s=self.cmd_blind_run_s)
 
 
@@ -106,7 +107,7 @@ class SlaveCore:
         self.seq = 0
         self.cmd: Command | None = None
         self.cmd_rx_ns = 0
-        self.cmd_timeout = CommandTimeout(cfg.cmd_timeout)
+        self.cmd_timeout = LinkTimeout(cfg.cmd_timeout)
         self.playout: PlayoutBuffer[tuple[Command, int]] = PlayoutBuffer(PlayoutConfig(max_depth_s=cfg.playout_max_s))
         self._arrival_ns = 0  # the newest accepted command's arrival (cmd_rx_ns: the applied one's)
         n = len(AXES)
@@ -196,7 +197,7 @@ class SlaveCore:
         if self._arrival_ns:
             self.cmd_interval_ms.add(now_ns * 1e-9, (now_ns - self._arrival_ns) * 1e-6)
         self._arrival_ns = now_ns
-        self.cmd_timeout.on_command(now_ns * 1e-9, cmd.stamp_ns * 1e-9, cmd.rtt_ms * 1e-3)
+        self.cmd_timeout.on_message(now_ns * 1e-9, cmd.stamp_ns * 1e-9, cmd.rtt_ms * 1e-3)
         # A stop never waits in the playout buffer: it is applied at the next cycle.
         urgent = stop or cmd.estop or not cmd.enable or cmd.release
         self.playout.push(now_ns * 1e-9, cmd.stamp_ns * 1e-9, (cmd, now_ns), urgent=urgent)

@@ -51,6 +51,10 @@ def add_zenoh_flags(p: argparse.ArgumentParser, listens: bool, host_config: bool
                    help="Zenoh access-control policy (json5), e.g. deploy/zenoh/access-control.json5")
     g.add_argument("--no-gossip", action="store_true",
                    help="connect only to the given endpoints, never to peers learnt from others (keeps a relay in the path)")
+    g.add_argument("--lease-ms", type=int, default=ZenohConfig().lease_ms, metavar="MS",
+                   help="Zenoh's lease: a link that delivers nothing this long is closed and reopened. Keep it "
+                        "above the link's longest stall: on an in-order link a lost segment holds it a round "
+                        "trip, a lost copy more than two (default %(default)s; the fail-safe does not wait for it)")
     g.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
 
 
@@ -82,7 +86,8 @@ def zenoh_config(args: argparse.Namespace, listens: bool) -> ZenohConfig:
         connect = [] if listens else [DEFAULT_SLAVE_ENDPOINT]
     return ZenohConfig(mode=args.mode, listen=tuple(listen), connect=tuple(connect),
                        config_file=str(args.zenoh_config or ""), gossip=not args.no_gossip,
-                       tls_dir=str(args.tls_dir or ""), access_control=str(args.access_control or ""))
+                       tls_dir=str(args.tls_dir or ""), access_control=str(args.access_control or ""),
+                       lease_ms=args.lease_ms)
 
 
 def machine_devices(args: argparse.Namespace):
@@ -212,6 +217,8 @@ def cmd_master(args: argparse.Namespace) -> int:
                                  trend_horizon_s=args.rtt_trend_s)
     cfg = MasterConfig(master_id=args.id, rate_hz=args.rate_hz, command_every=args.command_every,
                        state_timeout_s=args.state_timeout_s, law=law,
+                       state_timeout_max_s=max(args.state_timeout_s, MasterConfig().state_timeout_max_s
+                                               if args.state_timeout_max_s is None else args.state_timeout_max_s),
                        latency=policy, guard=guard, mediated=mediated)
     if args.operator == "lines":
         from master.operator import LineDevice
@@ -367,7 +374,13 @@ def add_role_parsers(sub) -> None:
     master.add_argument("--command-every", type=int, default=2, metavar="N",
                         help="publish a command every N cycles (default 2: 250 Hz, above the slave's 200 Hz; a "
                              "change of enable or e-stop goes at once)")
-    master.add_argument("--state-timeout-s", type=float, default=0.1, help="state timeout (default 0.1 s)")
+    master.add_argument("--state-timeout-s", type=float, default=0.1,
+                        help="no fresh state this long: torque to zero, and on a clean link enable dropped "
+                             "(default 0.1 s)")
+    master.add_argument("--state-timeout-max-s", type=float, default=None, metavar="S",
+                        help="the longest a jittery link may lengthen the timeout that drops enable: twice the "
+                             "longest gap between states it allowed, or twice the round trip; never while the link "
+                             "is silent (default 1.5 s; at least --state-timeout-s)")
     master.add_argument("--record", type=Path, metavar="DIR", help="write timeline.csv and master.json into DIR")
     add_plant_flag(master, "the scripted operator: the sizes of the objects it sees")
     pol = master.add_argument_group("latency policy (by the measured round trip; master/latency_policy.py)")

@@ -106,6 +106,45 @@ def test_live_sweep_runs_the_real_processes_through_the_relay(tmp_path):
     assert (out / "improved-60ms-0" / "timeline.csv").exists()  # what the master recorded live
 
 
+def _live_runs(out, *flags):
+    import csv
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "experiment", "latency", "--live", "--out", str(out),
+                           "--control", "mediated", "--rtt-budget-ms", "3000", *flags],
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    with (out / "results.csv").open() as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.mark.long
+def test_mediated_control_rides_out_a_jittery_in_order_link_live(tmp_path):
+    """300 ms round trip, 50 ms of gamma jitter each way, 5 % loss in bursts of 3, through the relay
+    (Zenoh's TCP), two trials: at most one fail-safe trip each, the scenario finished, every step
+    of the stepwise squeeze felt, the foam felt within 0.5 cm of the LAN's compression, the
+    oscillation at most 1.5 times the LAN's, and the master's RTT p50 within 5 % of the round trip
+    the relay gave (the sum of its two directions' median delays). Before the stream's timeouts
+    learned the round trip and Zenoh's lease outlasted the stalls, the session closed every 10 s
+    or so and the scenario never finished."""
+    import numpy as np
+
+    (lan,) = _live_runs(tmp_path / "lan", "--delays", "0")
+    runs = _live_runs(tmp_path / "jitter", "--delays", "300", "--jitter-ms", "50", "--jitter-shape", "gamma",
+                      "--loss", "5", "--loss-burst", "3", "--trials", "2")
+    summary = [(r["failsafe_trips"], r["completed"], r["stepwise_felt"], r["stepwise_steps"],
+                r["foam_compression_felt_m"], r["oscillation_energy"], r["rtt_p50_ms"], r["link_rtt_p50_ms"])
+               for r in runs]
+    assert all(int(r["failsafe_trips"]) <= 1 and r["completed"] == "True" for r in runs), summary
+    assert all(r["stepwise_felt"] == r["stepwise_steps"] and int(r["stepwise_steps"]) >= 4 for r in runs), summary
+    mean = {k: np.mean([float(r[k]) for r in runs]) for k in ("foam_compression_felt_m", "oscillation_energy")}
+    assert abs(mean["foam_compression_felt_m"] - float(lan["foam_compression_felt_m"])) <= 0.005, (summary, lan)
+    assert mean["oscillation_energy"] <= 1.5 * float(lan["oscillation_energy"]), (summary, lan)
+    for r in runs:
+        assert abs(float(r["rtt_p50_ms"]) - float(r["link_rtt_p50_ms"])) <= 0.05 * float(r["link_rtt_p50_ms"]), summary
+
+
 @pytest.mark.long
 def test_three_hosts_through_a_zenoh_router_in_client_mode(tmp_path):
     """Master and slave in client mode, each on its own host, reaching each other only via the router."""

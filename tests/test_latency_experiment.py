@@ -334,3 +334,18 @@ def test_the_masters_round_trip_reads_each_link(links, link):
     for r in links[link]:
         tolerance = 0.1 if link == "lab" else 0.05 * r["link_rtt_p50_ms"]
         assert abs(r["rtt_p50_ms"] - r["link_rtt_p50_ms"]) <= tolerance, (r["rtt_p50_ms"], r["link_rtt_p50_ms"])
+
+
+def test_the_live_sweep_counts_the_links_trips_not_start_up_nor_the_let_go():
+    from teleforce.experiments.latency_live import _trips
+
+    log = "\n".join(f"2026-12-24 11:03:3{k},000 slave INFO {line}" for k, line in enumerate((
+        "stopped: startup, cmd_timeout (cmd seq -1, RTT -1.00 ms)",
+        "running: all clear (cmd seq 200, RTT -1.00 ms)",
+        "stopped: cmd_timeout (cmd seq 203, RTT -1.00 ms)",  # the link not yet measured: start-up
+        "running: all clear (cmd seq 368, RTT 861.26 ms)",
+        "stopped: cmd_timeout (cmd seq 900, RTT 802.00 ms)",  # the link's
+        "running: all clear (cmd seq 990, RTT 790.00 ms)",
+        "stopped: owner_lost (cmd seq 15002, RTT 829.97 ms)")))  # the station exits: the let-go
+    assert _trips(log) == 1
+    assert _trips(log.replace("owner_lost", "cmd_timeout")) == 2  # a stop at the end that is no let-go

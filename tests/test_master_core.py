@@ -100,3 +100,45 @@ def test_a_restarted_slaves_states_are_taken_once_its_liveliness_went():
     assert core.on_state(4, _state(1, (0.0,) * 4)) is not None and core.on_state(5, _state(3, (0.0,) * 4))
     states = core.link.states.summary()
     assert states["restarts"] == 1 and states["lost"] == 1 and states["received"] == 5  # 2 never came
+
+
+def test_enable_drops_on_a_silent_state_stream_after_its_timeout_which_a_jittery_one_lengthens():
+    """On a clean link enable drops 100 ms after the last state; a link that held states back
+    (their stamps continuous, one gap of 0.3 s that the timeout allowed, taught in steps) lengthens
+    the drop to twice the gap, never past the 1.5 s maximum; torque still falls at 100 ms."""
+    ms = 1_000_000
+
+    def run(gaps_ms, **cfg):
+        core = MasterCore(MasterConfig(**cfg))
+        enabled = OperatorInput(CENTRE, enable=True, estop=False)
+        t, seq = 0, 1
+        core.on_state(t, _state(seq, (0.0,) * 4))
+        core.command(t, OperatorInput(CENTRE, enable=False, estop=False))
+        assert core.command(t, enabled).enable  # pressed with the state fresh
+        for gap in gaps_ms:  # each state 5 ms after the last on the slave's clock, delivered after `gap`
+            t, seq = t + gap * ms, seq + 1
+            core.on_state(t, _state(seq, (0.0,) * 4))
+            assert core.command(t, enabled).enable
+        return core, t, enabled
+
+    core, t, enabled = run([5] * 10)
+    assert core.command(t + 99 * ms, enabled).enable and not core.command(t + 101 * ms, enabled).enable
+    core, t, enabled = run([5, 90, 5, 170, 5, 300, 5])  # each allowed gap teaches a longer one
+    assert core.state_timeout.timeout_s == pytest.approx(0.6)
+    assert core.torques(t + 101 * ms) == (0.0,) * 4  # the stick's torque: the clean link's 100 ms
+    assert core.command(t + 590 * ms, enabled).enable and not core.command(t + 610 * ms, enabled).enable
+    with pytest.raises(ValueError, match="state_timeout_max_s"):
+        MasterConfig(state_timeout_max_s=0.05)
+
+
+def test_under_mediated_control_the_models_torque_bridges_what_the_state_timeout_allows():
+    ms = 1_000_000
+    for mediated, alarm in ((False, "state stale"), (True, "")):
+        core = MasterCore(MasterConfig(mediated=mediated))
+        for seq, t in enumerate((0, 5, 95, 100, 270, 275), start=1):  # gaps of 90 and 170 ms allowed: 0.34 s
+            core.on_state(t * ms, _state(seq, (0.0,) * 4))
+            core.command(t * ms, OperatorInput(CENTRE, enable=True, estop=False))
+        core.torques(275 * ms + 200 * ms)
+        assert core.alarm == alarm, mediated
+        core.torques(275 * ms + 350 * ms)  # past the timeout: the centring spring alone, whatever the control
+        assert core.alarm == "state stale", mediated

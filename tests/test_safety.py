@@ -146,6 +146,31 @@ class TestSlaveCore:
         with pytest.raises(ConfigError):
             SlaveConfig(swing_ramp_s=0.3)
 
+    def test_the_lengthened_command_timeout_stays_within_the_owner_timeout(self):
+        from common.config import ConfigError
+
+        with pytest.raises(ConfigError, match="owner_timeout_s"):  # the owner freed first would stop it anyway
+            SlaveConfig(owner_timeout_s=0.5, cmd_timeout_max_s=1.0)
+        with pytest.raises(ConfigError, match="cmd_blind_run_s"):
+            SlaveConfig(cmd_timeout_s=0.2, cmd_blind_run_s=0.1)
+        assert SlaveConfig(owner_timeout_s=0.5, cmd_timeout_max_s=0.5).cmd_timeout.max_s == 0.5
+
+    def test_a_long_silence_allowed_stops_once_the_machine_moved_its_blind_run(self):
+        """The blind run counts the applied command's own speed: in a gap the round trip lets the
+        timeout allow (0.8 s at 400 ms), a machine driven at full stick stops after 0.5 s of it, one
+        driven at a fifth rides it out; both stop at the timeout."""
+        for y, stop_ms in ((1.0, 505), (0.2, 805)):
+            core = running_core(rtt_stop_budget_ms=1000.0)
+            core.on_command(5 * MS, cmd(2, y=y, rtt_ms=400.0).encode())
+            assert core.cmd_timeout.timeout_s == pytest.approx(0.8)
+            stopped = None
+            for k in range(2, 200):
+                sensors(core, k * 5 * MS)
+                _, t = core.step(k * 5 * MS, 0.005)
+                if t is not None and stopped is None:
+                    stopped = (k * 5, t.reasons)
+            assert stopped == (stop_ms + 5, ("cmd_timeout",)), (y, stopped)
+
 
 class TestOperatorLatch:
     def test_stale_state_drops_enable_until_pressed_again(self):

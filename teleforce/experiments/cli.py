@@ -86,12 +86,12 @@ def cmd_experiment_latency(args: argparse.Namespace) -> int:
                                  jitter_shape=args.jitter_shape or "gaussian", loss_burst=args.loss_burst or 1.0)
         print(f"wrote {args.out}/results.csv, report.md and plots ({len(results)} live runs)")
         return 0
-    from slave.cmd_timeout import CommandTimeoutConfig
+    from common.link_timeout import LinkTimeoutConfig
     from teleforce.experiments.latency import run_sweep
     from teleforce.experiments.links import LinkModel
 
-    base = CommandTimeoutConfig()
-    timeout = CommandTimeoutConfig(max_s=base.max_s if args.cmd_timeout_max_s is None else args.cmd_timeout_max_s)
+    base = LinkTimeoutConfig()
+    timeout = LinkTimeoutConfig(max_s=base.max_s if args.cmd_timeout_max_s is None else args.cmd_timeout_max_s)
     model = LinkModel(args.link or "stream", args.jitter_shape or "gaussian", args.loss_burst or 1.0)
     results = run_sweep(args.out, args.delays or DEFAULT_DELAYS_MS, args.control, args.trials, args.jitter_ms or 0.0,
                         args.loss or 0.0, law_config(args.config), rtt_budget_ms=args.rtt_budget_ms,

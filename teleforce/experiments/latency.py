@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from common.law_config import ControlLawConfig
-from slave.cmd_timeout import CommandTimeoutConfig
+from common.link_timeout import LinkTimeoutConfig
 from teleforce.experiments.latency_sim import Condition, run_condition
 from teleforce.experiments.links import LinkModel
 from teleforce.lab.profiles import load_profile, nominal
@@ -43,11 +43,11 @@ def progress(done: int, total: int, label: str, started: float) -> None:
 def run_sweep(out: Path, delays_ms: list[float], controls: list[str], trials: int = 1, jitter_ms: float = 0.0,
               loss_pct: float = 0.0, law: ControlLawConfig | None = None, rtt_budget_ms: float = 250.0,
               show_progress: bool = True, plant=None, scenario=None, model: LinkModel | None = None,
-              profiles: list[str] | None = None, cmd_timeout: CommandTimeoutConfig | None = None) -> list[dict]:
+              profiles: list[str] | None = None, cmd_timeout: LinkTimeoutConfig | None = None) -> list[dict]:
     """Every control and trial at each added delay, or (``profiles``) on each link profile."""
     law = law or ControlLawConfig()
     model = model or LinkModel()
-    timeout = cmd_timeout or CommandTimeoutConfig()
+    timeout = cmd_timeout or LinkTimeoutConfig()
     out.mkdir(parents=True, exist_ok=True)
     if profiles:
         links = []

@@ -26,6 +26,7 @@ from master.arm_model import oscillation_energy
 from master.operator_sim import OperatorConfig
 from master.scenario import stepwise_figures, stepwise_peaks
 from common.law_config import ControlLawConfig
+from common.transport import lease_ms_for
 from slave.sim.plant import default_plant
 from teleforce.experiments.latency_sim import STEP_PERIOD_S, STEPS, STEPWISE_LABEL
 from teleforce.experiments.latency import _report, plot_against_delay, progress, write_results
@@ -50,8 +51,9 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
     """One live run; ``impairment``: the relay's flags (default: the delay, jitter and loss given)."""
     out.mkdir(parents=True, exist_ok=True)
     machine = lab.address["machine"]
-    lab.start("machine", ["slave", "--listen", f"tcp/{machine}:{SLAVE_PORT}", "--rtt-budget-ms", str(rtt_budget_ms)],
-              out / "slave.log")
+    lease = ["--lease-ms", str(lease_ms_for(delay_ms))]  # the link's stalls must not close the session
+    lab.start("machine", ["slave", "--listen", f"tcp/{machine}:{SLAVE_PORT}", "--rtt-budget-ms", str(rtt_budget_ms),
+                          *lease], out / "slave.log")
     lab.start("machine", ["sim", "--connect", f"tcp/{machine}:{SLAVE_PORT}", "--listen", f"tcp/{machine}:{SIM_PORT}"],
               out / "sim.log")
     recorder = lab.start("machine", ["record", "--connect", f"tcp/{machine}:{SLAVE_PORT}", "--out",
@@ -60,7 +62,7 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
                                    f"{machine}:{SLAVE_PORT}",
                                    *(impairment or relay_impairment(delay_ms, jitter_ms, loss_pct))], out / "relay.log")
     time.sleep(1.0)
-    args = ["master", "--no-gossip", "--connect", f"tcp/127.0.0.1:{RELAY_PORT}", "--connect",
+    args = ["master", "--no-gossip", *lease, "--connect", f"tcp/127.0.0.1:{RELAY_PORT}", "--connect",
             f"tcp/{machine}:{SIM_PORT}", "--control", control, "--record", str(out), "--exit-when-done",
             "--stats", str(out / "master-stats.json"),
             # the master's policy stops at the slave's budget and neither guards nor degrades first,
@@ -94,9 +96,12 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
     with (out / "timeline.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     t_r = [abs(float(r["T_r"])) for r in rows]
-    grasping = [r for r in rows if r["phase"].startswith("C")]
+    # the oscillation from the stick at every command (the timeline's rows come with the states,
+    # which a stalled link spaces unevenly, and the spectrum wants an even rate)
+    with (out / "stick.csv").open() as fh:
+        grasping = [r for r in csv.DictReader(fh) if r["phase"].startswith("C")]
     y = np.array([float(r["Y_m"]) for r in grasping])
-    dt = float(np.mean(np.diff([float(r["t_s"]) for r in grasping]))) if len(grasping) > 1 else 0.005
+    dt = float(np.median(np.diff([float(r["t_s"]) for r in grasping]))) if len(grasping) > 1 else 0.004
     peaks = stepwise_peaks(((float(r["t_s"]), float(r["T_r"])) for r in rows
                            if r["gesture"] == STEPWISE_LABEL), STEP_PERIOD_S)[:STEPS]
     return {"profile": profile, "delay_ms": delay_ms, "jitter_ms": jitter_ms, "loss_pct": loss_pct, "link": "stream",
@@ -121,14 +126,19 @@ STALL_MS = 45.0  # a freeze this long holds the slave's 5 ms cycle past its 50 m
 
 
 def _trips(slave_log: str) -> int:
-    """Running → stopped transitions in the slave's log, less the operator's let-go at the end."""
+    """Running → stopped transitions in the slave's log, less the operator's let-go at the end (the
+    station's enable released, or its session gone, as it exits) and the stops of start-up, before
+    the master had measured a round trip (the command's ``RTT -1``: the link not yet known; the
+    simulated sweep counts from its first second)."""
     running, trips, last = False, 0, ""
     for line in slave_log.splitlines():
         if " slave INFO running" in line:
             running = True
         elif " slave INFO stopped" in line and running:
-            running, trips, last = False, trips + 1, line
-    return trips - 1 if "enable_released" in last else trips
+            running, last = False, line
+            trips += "RTT -1.00 ms)" not in line
+    let_go = any(reason in last for reason in ("enable_released", "owner_lost", "released"))
+    return trips - 1 if let_go and "RTT -1.00 ms)" not in last else trips
 
 
 def _machine_states(path: Path) -> list[dict]:

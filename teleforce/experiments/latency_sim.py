@@ -6,7 +6,7 @@ commands and states cross two ``common.impairment`` links (datagrams, or an in-o
 Zenoh's TCP is), so they arrive late, out of order, in bursts or not at all, as the live relay
 would deliver them; or a link profile's schedule (``teleforce.lab.profiles``). The slave keeps
 only commands newer than the newest it received and runs the deployed slave's playout buffer
-(``slave.playout``), command timeout (``slave.cmd_timeout``) and RTT budget; the master measures
+(``slave.playout``), command timeout (``common.link_timeout``) and RTT budget; the master measures
 the round trip from the echo, as the live system does (``common.latency.LinkMonitor``). Seeded:
 a condition and trial give the same result every run.
 
@@ -38,7 +38,9 @@ from common.law_config import ControlLawConfig
 from master.operator_sim import ScriptedOperator, StepwiseSqueeze
 from master.reaction import AxisReaction
 from master.scenario import GraspRecord, paper_scenario, stepwise_figures, stepwise_peaks
-from slave.cmd_timeout import CommandTimeout, CommandTimeoutConfig
+from common.link_timeout import LinkTimeout, LinkTimeoutConfig
+from master.core import MasterConfig
+from master.safety import OperatorLatch
 from slave.grasp_guard import GraspGuard, GuardConfig, guarded_spool
 from slave.playout import PlayoutBuffer, PlayoutConfig
 from slave.safety import RUNNING, SafetyLatch
@@ -70,7 +72,9 @@ class Condition:
     trial: int = 0
     rtt_budget_ms: float = 250.0
     model: LinkModel = LinkModel()
-    cmd_timeout: CommandTimeoutConfig = CommandTimeoutConfig()  # the slave's (slave.cmd_timeout)
+    cmd_timeout: LinkTimeoutConfig = LinkTimeoutConfig()  # the slave's (common.link_timeout)
+    # the master's, that drops enable (master.core: in time alone, within its maximum)
+    state_timeout: LinkTimeoutConfig = MasterConfig().state_timeout
     playout: PlayoutConfig = PlayoutConfig()  # the slave's playout buffer (slave.playout)
     # A link profile (teleforce.lab.profiles): its schedule, delays as round trips, in place of the
     # constant delay, jitter and loss above (which then only label the condition).
@@ -123,7 +127,10 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     servo = VelocityServo(ServoConfig())
     estimator = VelocityEstimator(EstimatorConfig())
     latch = SafetyLatch()
-    timeout = CommandTimeout(cond.cmd_timeout)
+    timeout = LinkTimeout(cond.cmd_timeout)
+    state_timeout = LinkTimeout(cond.state_timeout)
+    operator_latch = OperatorLatch()  # the master's: enable dropped on stale states until re-enabled
+    enable_in = False  # the operator's enabling device: pressed again whenever the station dropped enable
     playout: PlayoutBuffer[tuple[_Cmd, float]] = PlayoutBuffer(cond.playout)
     newest_seq = -1
     reaction = AxisReaction(law)
@@ -172,7 +179,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             arrival, _, c = heapq.heappop(up_q)
             if c.seq > newest_seq:  # older than the newest received: dropped, as the slave does
                 newest_seq = c.seq
-                timeout.on_command(arrival, c.stamp_s, c.rtt_ms * 1e-3)
+                timeout.on_message(arrival, c.stamp_s, c.rtt_ms * 1e-3)
                 playout.push(arrival, c.stamp_s, (c, arrival), urgent=not c.enable)
         due = playout.pop(t)
         if due is not None:
@@ -216,6 +223,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             rtts_ms += link.on_state(arrival, st.cmd_seq, st.cmd_stamp_s, st.cmd_rx_s, st.stamp_s, st.cmd_seq >= 0)
             if state is None or st.seq > state.seq:
                 state, state_rx_s, new_state = st, arrival, st
+                state_timeout.on_message(arrival, st.stamp_s, link.last_rtt_ms * 1e-3)
         y_m = cmd_y = arm_model.x_m / arm_model.cfg.y_0m_m
         if mmt is not None:
             if new_state is not None:
@@ -234,7 +242,9 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             D = normalised_distance(new_state.d_m)
             record.add(step.gesture.phase, t, t_r, sample.k_tm, sample.object_class, sample.d_star_m,
                        sample.f_s_star_n, new_state.d_m, D, new_state.f_s_n, machine.object_compression_m())
-        fresh = state is not None and t - state_rx_s <= STATE_TIMEOUT_S
+        stale = state is None or state_timeout.expired(t)  # the station's: it drops enable
+        # torque from the last state only while fresh; mediated, the model bridges what the timeout allows
+        fresh = state is not None and (t - state_rx_s <= STATE_TIMEOUT_S or (mmt is not None and not stale))
         torque = t_r if fresh else 0.0
         seen_d = state.d_m if state is not None else machine.cfg.linkage.d_open_m
         view_d_m = mmt.model.view_d_m() if mmt is not None else None
@@ -247,7 +257,9 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         y_m = arm_model.step(intent, torque)
         passivity.add(arm_model.motor_force_n(torque), arm_model.v_mps, PERIOD_S)
         seq += 1
-        c = _Cmd(seq, t, y_m, True, link.last_rtt_ms, state.seq if state is not None else -1)
+        enable_in = not (operator_latch.need_reenable and enable_in)  # let go, then press again
+        enable = operator_latch.update(enable_in, False, not stale).enable
+        c = _Cmd(seq, t, y_m, enable, link.last_rtt_ms, state.seq if state is not None else -1)
         link.on_command(seq, t)
         arrival = up(t, 100)
         if arrival is not None:

@@ -68,17 +68,19 @@ FUNCTIONS = (
         "SF1", "stop on loss of the command stream", ("H2", "H4"),
         "No valid command for 100 ms, or the round trip's link stalled: every valve neutral, latched. On a "
         "link that itself holds commands back (the master's stamps continuous, the arrivals in bursts) the "
-        "timeout allows twice the longest such gap of the last 30 s that it allowed, at most 500 ms "
-        "(cmd_timeout_max_s); a silence, a frozen master or a gap that stopped the machine never lengthens it.",
+        "timeout allows twice the longest such gap of the last 30 s that it allowed, or twice the largest "
+        "round trip of the last 2 s, at most 1 s (cmd_timeout_max_s), and stops anyway once the machine has "
+        "moved 0.5 s at full speed on the last command (cmd_blind_run_s: 60 mm of the glove); a silence, a "
+        "frozen master or a gap that stopped the machine never lengthens it.",
         "IEC 62745: automatic stop on loss of signal; ISO 15817: remote operator control",
         "0 at the valves (spools neutral: the cylinders hydraulically locked)",
         "neutral within 150 ms (100 ms timeout + cycles) on a clean link",
         ("slave/core.py::SlaveCore._active_faults", "slave/safety.py::SafetyLatch.update",
-         "slave/cmd_timeout.py::CommandTimeout.on_command"),
+         "common/link_timeout.py::LinkTimeout.on_message"),
         (f"{_FAILSAFE}::test_master_sigstop_neutral_then_latched_until_centre",
          "tests/test_integration_nodes.py::test_valves_go_neutral_when_commands_stop",
          "tests/test_safety.py::TestSlaveCore::test_each_level_fault_stops",
-         "tests/test_cmd_timeout.py::test_a_frozen_master_teaches_nothing_and_a_silence_never_lengthens_it"),
+         "tests/test_link_timeout.py::test_a_frozen_master_teaches_nothing_and_a_silence_never_lengthens_it"),
         ("campaign:master_freeze", "campaign:link_cut", "campaign:loss_20pct"), _CAMPAIGN),
     SafetyFunction(
         "SF2", "stop when the owning station's session ends", ("H2", "H4"),
@@ -188,8 +190,9 @@ FUNCTIONS = (
         ("campaign:slave_kill", "campaign:slave_freeze"), _CAMPAIGN),
     SafetyFunction(
         "SF13", "the station drops torque and enable on stale state", ("H4", "H10"),
-        "No fresh state for 100 ms: the stick's torque falls to the centring spring and enable drops "
-        "until pressed again.",
+        "No fresh state for 100 ms: the stick's torque falls to the centring spring; and enable drops until "
+        "pressed again (on a jittery link after the state stream's lengthened timeout, at most 1.5 s: "
+        "state_timeout_max_s; on a clean link 100 ms).",
         "IEC 62745: the operator is told of a lost link (principle)",
         "—", "enable dropped within 150 ms",
         ("master/safety.py::OperatorLatch.update",),

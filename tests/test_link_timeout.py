@@ -3,16 +3,16 @@
 import pytest
 
 from common.config import ConfigError
-from slave.cmd_timeout import CommandTimeout, CommandTimeoutConfig
+from common.link_timeout import LinkTimeout, LinkTimeoutConfig
 
 
 def feed(t, times, sent=None):
     for k, now in enumerate(times):
-        t.on_command(now, sent[k] if sent else now)
+        t.on_message(now, sent[k] if sent else now)
 
 
 def test_a_clean_link_keeps_the_base_timeout():
-    t = CommandTimeout()
+    t = LinkTimeout()
     feed(t, [k * 0.01 for k in range(1000)])
     assert t.timeout_s == 0.1 and t.longest_s == 0.1
     assert not t.expired(9.99 + 0.1) and t.expired(9.99 + 0.101)
@@ -27,7 +27,7 @@ def held_back(t, start_s, hold_s, n=200):
 
 
 def test_a_link_that_holds_commands_back_lengthens_it_step_by_step_within_the_safe_maximum():
-    t = CommandTimeout(CommandTimeoutConfig(base_s=0.1, max_s=0.5, margin=1.5))
+    t = LinkTimeout(LinkTimeoutConfig(base_s=0.1, max_s=0.5, margin=1.5))
     held_back(t, 0.0, 0.08)  # a gap the 0.1 s timeout allows: learned
     assert t.timeout_s == pytest.approx(1.5 * 0.09, abs=0.002)
     held_back(t, 2.0, 0.26)  # longer than the timeout of the moment: it stopped the machine, not learned
@@ -40,7 +40,7 @@ def test_a_link_that_holds_commands_back_lengthens_it_step_by_step_within_the_sa
 
 
 def test_a_frozen_master_teaches_nothing_and_a_silence_never_lengthens_it():
-    t = CommandTimeout()
+    t = LinkTimeout()
     # the master stops sending for 0.3 s (its stamps say so), then goes on
     sent = [k * 0.01 for k in range(100)] + [1.3 + k * 0.01 for k in range(100)]
     feed(t, [s + 0.002 for s in sent], sent)
@@ -50,7 +50,7 @@ def test_a_frozen_master_teaches_nothing_and_a_silence_never_lengthens_it():
 
 
 def test_learned_gaps_age_out_of_the_window():
-    t = CommandTimeout(CommandTimeoutConfig(window_s=2.0, margin=1.5))
+    t = LinkTimeout(LinkTimeoutConfig(window_s=2.0, margin=1.5))
     feed(t, [0.0, 0.09, 0.1], [0.0, 0.01, 0.02])  # a link gap of 0.09 s
     assert t.timeout_s == pytest.approx(0.135)
     feed(t, [0.21 + k * 0.01 for k in range(1, 300)])
@@ -58,34 +58,36 @@ def test_learned_gaps_age_out_of_the_window():
 
 
 def test_a_long_gap_allowed_stops_the_machine_once_it_has_moved_the_blind_run():
-    t = CommandTimeout(CommandTimeoutConfig(base_s=0.1, max_s=1.0, blind_run_s=0.5, rtt_margin=2.0))
-    t.on_command(0.0, 0.0, rtt_s=0.46)  # a long link: the timeout 0.92 s
+    t = LinkTimeout(LinkTimeoutConfig(base_s=0.1, max_s=1.0, blind_run_s=0.5, rtt_margin=2.0))
+    t.on_message(0.0, 0.0, rtt_s=0.46)  # a long link: the timeout 0.92 s
     assert t.timeout_s == pytest.approx(0.92)
     # at a fifth of full speed a 0.91 s gap moves the machine 0.18 s' worth: allowed
     assert not any(t.expired(k * 0.01, 0.2) for k in range(1, 92))
     assert t.blind_s == pytest.approx(0.2 * 0.91)
-    t.on_command(0.92, 0.91, rtt_s=0.46)
+    t.on_message(0.92, 0.91, rtt_s=0.46)
     # at full speed the same gap stops at 0.5 s, the blind run, before the timeout, and stays stopped
     stops = [k for k in range(1, 92) if t.expired(0.92 + k * 0.01, 1.0)]
     assert stops == list(range(51, 92)) and t.timeout_s == pytest.approx(0.92)
-    t.on_command(1.9, 1.89, rtt_s=0.46)  # the gap that stopped the machine teaches nothing
+    t.on_message(1.9, 1.89, rtt_s=0.46)  # the gap that stopped the machine teaches nothing
     assert t.timeout_s == pytest.approx(0.92) and not t.expired(1.9, 1.0)
 
 
 def test_the_masters_round_trip_lengthens_it_within_the_maximum():
-    t = CommandTimeout(CommandTimeoutConfig(base_s=0.1, max_s=1.0, rtt_margin=2.0))
-    t.on_command(0.0, 0.0, rtt_s=0.001)  # a LAN: the base timeout
+    t = LinkTimeout(LinkTimeoutConfig(base_s=0.1, max_s=1.0, rtt_margin=2.0))
+    t.on_message(0.0, 0.0, rtt_s=0.001)  # a LAN: the base timeout
     assert t.timeout_s == 0.1
-    t.on_command(0.01, 0.01, rtt_s=0.3)  # a lost segment holds an in-order stream about a round trip
+    t.on_message(0.01, 0.01, rtt_s=0.3)  # a lost segment holds an in-order stream about a round trip
     assert t.timeout_s == pytest.approx(0.6)
-    t.on_command(0.02, 0.02, rtt_s=0.8)
+    t.on_message(0.02, 0.02, rtt_s=0.8)
     assert t.timeout_s == 1.0
-    t.on_command(0.03, 0.03, rtt_s=-0.001)  # no round trip measured yet: the base again
+    t.on_message(1.5, 1.5, rtt_s=0.001)  # the largest of the last 2 s
+    assert t.timeout_s == 1.0
+    t.on_message(2.1, 2.1, rtt_s=0.001)  # the long ones forgotten: the base again
     assert t.timeout_s == 0.1
 
 
 def test_config_is_checked():
     with pytest.raises(ConfigError):
-        CommandTimeoutConfig(base_s=0.2, max_s=0.1)
+        LinkTimeoutConfig(base_s=0.2, max_s=0.1)
     with pytest.raises(ConfigError):
-        CommandTimeoutConfig(base_s=0.2, blind_run_s=0.1)
+        LinkTimeoutConfig(base_s=0.2, blind_run_s=0.1)
