@@ -180,8 +180,10 @@ def run_live_sweep(out: Path, delays_ms: list[float], controls: list[str], trial
             progress(k, len(conditions), f"live {control} {label} trial {trial}", started)
             t0 = time.monotonic()
             with Lab(subnet=79) as lab:
+                # each trial its own draw of the link's delays and losses (the relay's seed)
                 r = run_condition_live(lab, out / f"{control}-{label}-{trial}", control, delay, jitter, loss, config,
-                                       duration_s, rtt_budget_ms, impairment=flags, profile=profile)
+                                       duration_s, rtt_budget_ms, impairment=[*flags, "--seed", str(trial)],
+                                       profile=profile)
             r["trial"] = trial
             r["host_freezes"] = sum(f.gap_ms >= STALL_MS and f.end_s >= t0 for f in watch.freezes)
             results.append(r)

@@ -7,7 +7,9 @@ Zenoh's TCP is), so they arrive late, out of order, in bursts or not at all, as 
 would deliver them; or a link profile's schedule (``teleforce.lab.profiles``). The slave keeps
 only commands newer than the newest it received and runs the deployed slave's playout buffer
 (``slave.playout``), command timeout (``common.link_timeout``) and RTT budget; the master measures
-the round trip from the echo, as the live system does (``common.latency.LinkMonitor``). Seeded:
+the round trip from the echo, as the live system does (``common.latency.LinkMonitor``), and drops
+enable on a stale state stream as the station does (its own ``LinkTimeout`` and
+``master.safety.OperatorLatch``; the operator presses enable again). Seeded:
 a condition and trial give the same result every run.
 
 Controls: ``conventional`` and ``improved`` are the paper's; ``guarded`` is improved with the
@@ -30,6 +32,7 @@ from common.glove import normalised_distance
 from common.config import require
 from common.impairment import Channel, Impairment, Schedule
 from common.latency import LinkMonitor
+from common.link_timeout import LinkTimeout, LinkTimeoutConfig
 from master.arm_model import ArmConfig, ArmModel, PassivityObserver, oscillation_energy
 from master.controls import CONTROLS
 from master.mediated import MediatedReaction
@@ -38,7 +41,6 @@ from common.law_config import ControlLawConfig
 from master.operator_sim import ScriptedOperator, StepwiseSqueeze
 from master.reaction import AxisReaction
 from master.scenario import GraspRecord, paper_scenario, stepwise_figures, stepwise_peaks
-from common.link_timeout import LinkTimeout, LinkTimeoutConfig
 from master.core import MasterConfig
 from master.safety import OperatorLatch
 from slave.grasp_guard import GraspGuard, GuardConfig, guarded_spool
