@@ -7,9 +7,12 @@ segment holds back the messages behind it, which then arrive in a burst. On a ce
 satellite link such gaps reach 0.2–0.3 s every second or so, and a lost segment holds the stream
 about a round trip; a fixed 0.1 s timeout stops the machine at every one of them. ``LinkTimeout``
 learns the gaps between arriving messages over the last ``window_s`` and allows ``margin`` times
-the largest, and ``rtt_margin`` times the largest round trip the master reported over the last
-``rtt_window_s`` (a short window: a spike's round trip is soon forgotten), within
-[``base_s``, ``max_s``]:
+the largest, and ``rtt_margin`` times the path's round trip, within [``base_s``, ``max_s``]. The
+path's round trip is the least the master reported over the last ``rtt_window_s``: a round trip
+that a stall itself lengthened (a loss held the stream, the master froze) must not allow longer
+stalls, and on an in-order link a lost segment holds the stream about one round trip of the path
+(fast retransmit), a lost copy about 2.25 (RACK), plus the jitter: three in all. On a clean link,
+or one that merely loses a lot, the path's round trip is a millisecond and adds nothing.
 
 - two configured safe maxima bound it: ``blind_run_s``, the most the machine may move on a
   command not renewed, as seconds at full speed (at the glove's 0.12 m/s, 0.5 s is 60 mm of
@@ -48,8 +51,8 @@ class LinkTimeoutConfig:
     blind_run_s: float = bounded(0.5, 0.005, 5.0)  # the most motion on a command not renewed: s at full speed
     window_s: float = bounded(30.0, 0.1, 600.0)  # the gaps learned from: those of the last window_s
     margin: float = bounded(2.0, 1.0, 10.0)  # the timeout allows this times the largest learned gap
-    rtt_margin: float = bounded(2.0, 0.0, 10.0)  # and this times the master's round trip (0: the gaps alone)
-    rtt_window_s: float = bounded(2.0, 0.0, 60.0)  # the round trip taken: the largest of the last rtt_window_s
+    rtt_margin: float = bounded(3.0, 0.0, 10.0)  # and this times the path's round trip (0: the gaps alone)
+    rtt_window_s: float = bounded(5.0, 0.0, 60.0)  # the path's round trip: the least of the last rtt_window_s
 
     def __post_init__(self) -> None:
         check_bounds(self)
@@ -66,7 +69,7 @@ class LinkTimeout:
         self.last_rx_s: float | None = None
         self._last_sent_s: float | None = None
         self._gaps: deque[tuple[float, float]] = deque()  # (time, gap): each gap larger than all later ones
-        self._rtts: deque[tuple[float, float]] = deque()  # (time, round trip): the same, over rtt_window_s
+        self._rtts: deque[tuple[float, float]] = deque()  # (time, round trip): each smaller than all later ones
         self.timeout_s = self.cfg.base_s
         self.longest_s = self.cfg.base_s  # the longest the timeout has been
         self.blind_s = 0.0  # the motion since the last message, in seconds at full speed
@@ -83,13 +86,15 @@ class LinkTimeout:
             # the link's gap (not the sender's), and one the timeout allowed: a gap that stopped the
             # machine was a fault, never taught (a delay spike's onset looks like a stall)
             if not self._stopped and gap <= self.timeout_s and sent_s - self._last_sent_s <= cfg.base_s:
-                _keep_largest(self._gaps, now_s, gap, cfg.window_s)
+                _keep_extreme(self._gaps, now_s, gap, cfg.window_s)
         self.last_rx_s, self._last_sent_s = now_s, sent_s
         self.blind_s, self._checked_s, self._stopped = 0.0, now_s, False
-        _keep_largest(self._rtts, now_s, rtt_s, cfg.rtt_window_s)
-        _keep_largest(self._gaps, now_s, None, cfg.window_s)
+        # the least round trip: the sliding maximum of −rtt
+        _keep_extreme(self._rtts, now_s, -rtt_s if rtt_s > 0.0 else None, cfg.rtt_window_s)
+        _keep_extreme(self._gaps, now_s, None, cfg.window_s)
         largest = self._gaps[0][1] if self._gaps else 0.0
-        self.timeout_s = min(cfg.max_s, max(cfg.base_s, cfg.margin * largest, cfg.rtt_margin * self._rtts[0][1]))
+        path_rtt_s = -self._rtts[0][1] if self._rtts else 0.0
+        self.timeout_s = min(cfg.max_s, max(cfg.base_s, cfg.margin * largest, cfg.rtt_margin * path_rtt_s))
         self.longest_s = max(self.longest_s, self.timeout_s)
 
     def expired(self, now_s: float, speed: float = 1.0) -> bool:
@@ -108,9 +113,10 @@ class LinkTimeout:
         return expired
 
 
-def _keep_largest(values: deque[tuple[float, float]], now_s: float, value: float | None, window_s: float) -> None:
+def _keep_extreme(values: deque[tuple[float, float]], now_s: float, value: float | None, window_s: float) -> None:
     """A sliding maximum: ``value`` (None: none) added at ``now_s``, those older than ``window_s``
-    dropped; each kept value is larger than all later ones, so the first is the largest."""
+    dropped; each kept value is larger than all later ones, so the first is the largest (of
+    negated values: the least)."""
     if value is not None:
         while values and values[-1][1] <= value:
             values.pop()

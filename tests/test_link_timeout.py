@@ -72,17 +72,24 @@ def test_a_long_gap_allowed_stops_the_machine_once_it_has_moved_the_blind_run():
     assert t.timeout_s == pytest.approx(0.92) and not t.expired(1.9, 1.0)
 
 
-def test_the_masters_round_trip_lengthens_it_within_the_maximum():
-    t = LinkTimeout(LinkTimeoutConfig(base_s=0.1, max_s=1.0, rtt_margin=2.0))
+def test_the_paths_round_trip_lengthens_it_within_the_maximum():
+    t = LinkTimeout(LinkTimeoutConfig(base_s=0.1, max_s=1.0, rtt_margin=3.0, rtt_window_s=5.0))
     t.on_message(0.0, 0.0, rtt_s=0.001)  # a LAN: the base timeout
     assert t.timeout_s == 0.1
-    t.on_message(0.01, 0.01, rtt_s=0.3)  # a lost segment holds an in-order stream about a round trip
-    assert t.timeout_s == pytest.approx(0.6)
-    t.on_message(0.02, 0.02, rtt_s=0.8)
+    for k in range(1, 100):  # a long link: a lost segment holds the stream about a round trip
+        t.on_message(k * 0.01, k * 0.01, rtt_s=0.2 + 0.1 * (k % 3))
+    assert t.timeout_s == pytest.approx(0.1)  # the LAN's 1 ms is still the least of the window
+    for k in range(100, 600):
+        t.on_message(k * 0.01, k * 0.01, rtt_s=0.2 + 0.1 * (k % 3))
+    assert t.timeout_s == pytest.approx(0.6)  # three times the path's (least) round trip, 0.2 s
+    t.on_message(6.0, 6.0, rtt_s=0.5)
+    assert t.timeout_s == pytest.approx(0.6)  # a round trip a stall lengthened allows nothing more
+    for k in range(601, 1200):
+        t.on_message(k * 0.01, k * 0.01, rtt_s=0.4)
+    assert t.timeout_s == 1.0  # never past the maximum
+    t.on_message(12.0, 12.0, rtt_s=-0.001)  # none measured: the window still holds its least
     assert t.timeout_s == 1.0
-    t.on_message(1.5, 1.5, rtt_s=0.001)  # the largest of the last 2 s
-    assert t.timeout_s == 1.0
-    t.on_message(2.1, 2.1, rtt_s=0.001)  # the long ones forgotten: the base again
+    t.on_message(17.5, 17.5, rtt_s=-0.001)  # and forgets it
     assert t.timeout_s == 0.1
 
 

@@ -156,20 +156,24 @@ class TestSlaveCore:
         assert SlaveConfig(owner_timeout_s=0.5, cmd_timeout_max_s=0.5).cmd_timeout.max_s == 0.5
 
     def test_a_long_silence_allowed_stops_once_the_machine_moved_its_blind_run(self):
-        """The blind run counts the applied command's own speed: in a gap the round trip lets the
-        timeout allow (0.8 s at 400 ms), a machine driven at full stick stops after 0.5 s of it, one
-        driven at a fifth rides it out; both stop at the timeout."""
-        for y, stop_ms in ((1.0, 505), (0.2, 805)):
-            core = running_core(rtt_stop_budget_ms=1000.0)
-            core.on_command(5 * MS, cmd(2, y=y, rtt_ms=400.0).encode())
-            assert core.cmd_timeout.timeout_s == pytest.approx(0.8)
+        """The blind run counts the applied command's own speed: in a gap a long link lets the
+        timeout allow (0.906 s: three round trips of 302 ms), a machine driven at nearly full stick
+        (0.98) stops once it has moved 0.5 s' worth, after 0.51 s, one driven at a fifth rides it
+        out until the timeout."""
+        for y, stop_ms in ((0.98, 520), (0.2, 915)):
+            core = SlaveCore(SlaveConfig(rtt_stop_budget_ms=1000.0), DEVICES)
+            sensors(core, 0)
+            core.on_command(0, cmd(1, rtt_ms=302.0).encode())
+            assert core.step(0, 0.005)[1].state == RUNNING
+            core.on_command(5 * MS, cmd(2, y=y, rtt_ms=302.0).encode())
+            assert core.cmd_timeout.timeout_s == pytest.approx(0.906)
             stopped = None
             for k in range(2, 200):
                 sensors(core, k * 5 * MS)
                 _, t = core.step(k * 5 * MS, 0.005)
                 if t is not None and stopped is None:
                     stopped = (k * 5, t.reasons)
-            assert stopped == (stop_ms + 5, ("cmd_timeout",)), (y, stopped)
+            assert stopped == (stop_ms, ("cmd_timeout",)), (y, stopped)
 
 
 class TestOperatorLatch:
