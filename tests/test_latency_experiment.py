@@ -246,13 +246,14 @@ def test_mediated_control_keeps_the_foam_k_tm_within_one_of_its_value_without_de
 def test_mediated_control_keeps_the_foam_k_tm_where_improved_loses_it(delay_sweep):
     """The same mechanism at the scale of today's k_tm (about 22): under mediated control the
     foam's gain stays within a fifth of its value without delay at 300 and 600 ms; improved
-    control, classifying from late states, loses more than that (on the machine identified
-    with its servo, a quarter at 300 ms and two fifths at 600 over six trials; more than half
-    on the one before it, whose servo held twice the spool)."""
+    control, classifying from late states, loses more than that at 600 ms (37 % over six trials
+    on the identified machine; more than half on the one before it, whose servo held twice the
+    spool). At 300 ms improved's gain is bimodal by trial, 11 to 24 (six trials: 23, 24, 24, 19,
+    11, 13, mean 19.0 against 21.8 without delay): a loss two trials cannot show, not asserted."""
     base = _mean(delay_sweep, "mediated", 0.0, "foam_k_tm")
     for d in (300.0, 600.0):
         assert abs(_mean(delay_sweep, "mediated", d, "foam_k_tm") - base) <= 0.2 * base, d
-        assert _mean(delay_sweep, "improved", d, "foam_k_tm") < 0.8 * _mean(delay_sweep, "improved", 0.0, "foam_k_tm"), d
+    assert _mean(delay_sweep, "improved", 600.0, "foam_k_tm") < 0.8 * _mean(delay_sweep, "improved", 0.0, "foam_k_tm")
 
 
 @pytest.mark.parametrize("link", [
