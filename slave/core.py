@@ -30,13 +30,13 @@ from common.axes import AXES, GLOVE
 from common.config import require
 from common.law_config import ControlLawConfig
 from common.latency import SequenceTracker, Window
+from common.link_timeout import LinkTimeout, LinkTimeoutConfig
 from common.messages import Command, DecodeError, EStop, RejectCounter, State
 from slave.can_codec import FrameError
 from slave.geometry import CylinderGeometry, GloveGeometry, default_cylinders
 from slave.grasp_guard import GraspGuard, GuardConfig, guarded_spool
 from slave.ownership import Notice, Ownership
 from slave.safety import RUNNING, SafetyLatch, Transition
-from common.link_timeout import LinkTimeout, LinkTimeoutConfig
 from slave.playout import PlayoutBuffer, PlayoutConfig
 from slave.readings import SENSORS, MachineDevices
 from slave.servo import EstimatorConfig, ServoConfig, VelocityEstimator, VelocityServo
@@ -88,7 +88,7 @@ class SlaveConfig:
     @property
     def cmd_timeout(self) -> LinkTimeoutConfig:
         return LinkTimeoutConfig(base_s=self.cmd_timeout_s, max_s=self.cmd_timeout_max_s,
-                                    blind_run_s=self.cmd_blind_run_s)
+                                 blind_run_s=self.cmd_blind_run_s)
 
 
 class SlaveCore:

@@ -35,14 +35,14 @@ from common.latency import LinkMonitor
 from common.link_timeout import LinkTimeout, LinkTimeoutConfig
 from master.arm_model import ArmConfig, ArmModel, PassivityObserver, oscillation_energy
 from master.controls import CONTROLS
+from master.core import MasterConfig
 from master.mediated import MediatedReaction
 from master.passivity import PassivityConfig, PassivityController
 from common.law_config import ControlLawConfig
 from master.operator_sim import ScriptedOperator, StepwiseSqueeze
 from master.reaction import AxisReaction
-from master.scenario import GraspRecord, paper_scenario, stepwise_figures, stepwise_peaks
-from master.core import MasterConfig
 from master.safety import OperatorLatch
+from master.scenario import GraspRecord, paper_scenario, stepwise_figures, stepwise_peaks
 from slave.grasp_guard import GraspGuard, GuardConfig, guarded_spool
 from slave.playout import PlayoutBuffer, PlayoutConfig
 from slave.safety import RUNNING, SafetyLatch
