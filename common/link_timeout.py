@@ -73,7 +73,7 @@ class LinkTimeout:
         self.timeout_s = self.cfg.base_s
         self.longest_s = self.cfg.base_s  # the longest the timeout has been
         self.blind_s = 0.0  # the motion since the last message, in seconds at full speed
-        self._checked_s: float | None = None  # the last ``expired`` and the speed it was given
+        self._checked_s = 0.0  # the last ``expired`` (or message) and the speed it was given
         self._speed = 0.0
         self._stopped = False  # the silence since the last message stopped the machine
 
@@ -104,9 +104,9 @@ class LinkTimeout:
         ends' speeds."""
         if self.last_rx_s is None:
             return True
-        if self._checked_s is not None and now_s > self._checked_s:
+        if now_s > self._checked_s:
             self.blind_s += max(self._speed, abs(speed)) * (now_s - self._checked_s)
-        self._checked_s = now_s if self._checked_s is None else max(now_s, self._checked_s)
+            self._checked_s = now_s
         self._speed = abs(speed)
         expired = now_s - self.last_rx_s > self.timeout_s or self.blind_s > self.cfg.blind_run_s
         self._stopped = self._stopped or expired

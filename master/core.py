@@ -181,7 +181,7 @@ class MasterCore:
     def torques(self, now_ns: int) -> tuple[float, ...]:
         """The torque to apply now: zero when the state is stale (centring spring only); under
         mediated control the local model's torque bridges a gap the state stream's timeout allows."""
-        bridged = self.mediated is not None and self.state is not None and not self.state_timeout.expired(now_ns * 1e-9)
+        bridged = self.mediated is not None and not self.state_timeout.expired(now_ns * 1e-9)
         if not self.fresh(now_ns) and not bridged:
             self.alarm = "no state" if self.state is None else "state stale"
             return ZERO
@@ -209,7 +209,7 @@ class MasterCore:
         if level != before:
             self.latch.events.append(("latency", f"RTT {self.link.last_rtt_ms:.1f} ms: {before} -> {level}"))
         # Above the stop threshold the link counts as lost: enable drops until the operator re-enables.
-        stale = self.state is None or self.state_timeout.expired(now_ns * 1e-9)
+        stale = self.state_timeout.expired(now_ns * 1e-9)  # (no state yet: expired)
         switches = self.latch.update(op.enable, op.estop, not stale and not self.policy.stop)
         scale = self.policy.scale
         y_m = op.y_m if scale == 1.0 else tuple(y * scale for y in op.y_m)

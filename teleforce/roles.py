@@ -379,8 +379,9 @@ def add_role_parsers(sub) -> None:
                              "(default 0.1 s)")
     master.add_argument("--state-timeout-max-s", type=float, default=None, metavar="S",
                         help="the longest a jittery link may lengthen the timeout that drops enable: twice the "
-                             "longest gap between states it allowed, or twice the round trip; never while the link "
-                             "is silent (default 1.5 s; at least --state-timeout-s)")
+                             "longest gap between states it allowed, or three times the path's round trip (the "
+                             "least of the last 5 s); never while the link is silent (default 1.5 s; at least "
+                             "--state-timeout-s)")
     master.add_argument("--record", type=Path, metavar="DIR", help="write timeline.csv and master.json into DIR")
     add_plant_flag(master, "the scripted operator: the sizes of the objects it sees")
     pol = master.add_argument_group("latency policy (by the measured round trip; master/latency_policy.py)")

@@ -244,7 +244,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             D = normalised_distance(new_state.d_m)
             record.add(step.gesture.phase, t, t_r, sample.k_tm, sample.object_class, sample.d_star_m,
                        sample.f_s_star_n, new_state.d_m, D, new_state.f_s_n, machine.object_compression_m())
-        stale = state is None or state_timeout.expired(t)  # the station's: it drops enable
+        stale = state_timeout.expired(t)  # the station's: it drops enable (no state yet: expired)
         # torque from the last state only while fresh; mediated, the model bridges what the timeout allows
         fresh = state is not None and (t - state_rx_s <= STATE_TIMEOUT_S or (mmt is not None and not stale))
         torque = t_r if fresh else 0.0

@@ -70,9 +70,8 @@ FUNCTIONS = (
         "link that itself holds commands back (the master's stamps continuous, the arrivals in bursts) the "
         "timeout allows twice the longest such gap of the last 30 s that it allowed, or three times the "
         "path's round trip (the least of the last 5 s), at most 1 s (cmd_timeout_max_s), and stops anyway "
-        "once the machine has "
-        "moved 0.5 s at full speed on the last command (cmd_blind_run_s: 60 mm of the glove); a silence, a "
-        "frozen master or a gap that stopped the machine never lengthens it.",
+        "once the machine has moved 0.5 s at full speed on the last command (cmd_blind_run_s: 60 mm of the "
+        "glove); a silence, a frozen master or a gap that stopped the machine never lengthens it.",
         "IEC 62745: automatic stop on loss of signal; ISO 15817: remote operator control",
         "0 at the valves (spools neutral: the cylinders hydraulically locked)",
         "neutral within 150 ms (100 ms timeout + cycles) on a clean link",
