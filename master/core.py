@@ -178,11 +178,14 @@ class MasterCore:
         owner = self.state.owner if self.state is not None else ""
         return owner if owner != self.cfg.master_id else ""
 
+    def _bridged(self, now_ns: int) -> bool:
+        """Mediated, within the state stream's timeout: the local model's torque holds."""
+        return self.mediated is not None and not self.state_timeout.expired(now_ns * 1e-9)
+
     def torques(self, now_ns: int) -> tuple[float, ...]:
         """The torque to apply now: zero when the state is stale (centring spring only); under
         mediated control the local model's torque bridges a gap the state stream's timeout allows."""
-        bridged = self.mediated is not None and not self.state_timeout.expired(now_ns * 1e-9)
-        if not self.fresh(now_ns) and not bridged:
+        if not self.fresh(now_ns) and not self._bridged(now_ns):
             self.alarm = "no state" if self.state is None else "state stale"
             return ZERO
         if self.other_owner:
