@@ -14,6 +14,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
+from collections import deque
 
 from common.impairment import Channel, Schedule, StreamChannel
 from common.latency import Lifetime
@@ -76,8 +77,33 @@ class GatedStream:
         return self._last_s
 
 
+class RoundTrips:
+    """The round trip the relay gave the commands, paired as the simulated sweep's truth is
+    (``experiments.links.link_round_trip_p50_ms``): each chunk up (master → slave) with the delay
+    down of the first chunk the slave sent after that one was delivered. The sum of the two
+    directions' medians is not it: under skewed jitter the median of a sum exceeds the sum of
+    medians, and a stall's burst weighs on both directions at once."""
+
+    PENDING = 100_000  # chunks up awaiting a chunk down; older ones are forgotten
+
+    def __init__(self) -> None:
+        self._pending: deque[tuple[float, float, int]] = deque(maxlen=self.PENDING)  # (written_s, delay_ms, bytes)
+        self.trips_ms = Lifetime()
+
+    def up(self, read_s: float, written_s: float, size: int) -> None:
+        self._pending.append((written_s, (written_s - read_s) * 1e3, size))
+
+    def down(self, read_s: float, written_s: float, size: int) -> None:
+        delay_ms = (written_s - read_s) * 1e3
+        while self._pending and self._pending[0][0] <= read_s:
+            _, up_ms, n = self._pending.popleft()
+            self.trips_ms.add(up_ms + delay_ms, n)
+
+
 async def _pump(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, channel: GatedStream,
-                t0: float) -> None:
+                t0: float, delivered=None) -> None:
+    """Copy ``reader`` to ``writer`` through ``channel``; ``delivered(read_s, written_s, bytes)``
+    is told of every chunk written."""
     queue: asyncio.Queue = asyncio.Queue()
 
     async def deliver() -> None:
@@ -90,7 +116,10 @@ async def _pump(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, chan
             if delay > 0:
                 await asyncio.sleep(delay)
             writer.write(data)
-            channel.delays_ms.add((time.monotonic() - t0 - read_s) * 1e3, len(data))
+            written_s = time.monotonic() - t0
+            channel.delays_ms.add((written_s - read_s) * 1e3, len(data))
+            if delivered is not None:
+                delivered(read_s, written_s, len(data))
             await writer.drain()
 
     task = asyncio.create_task(deliver())
@@ -116,7 +145,7 @@ async def serve(listen: tuple[str, int], target: tuple[str, int], up: Schedule, 
     gate = gate or Gate()
     gate.origin = t0
     counter = [0]
-    open_links: dict[int, tuple[GatedStream, GatedStream]] = {}
+    open_links: dict[int, tuple[GatedStream, GatedStream, RoundTrips]] = {}
 
     async def handle(client_r: asyncio.StreamReader, client_w: asyncio.StreamWriter) -> None:
         counter[0] += 1
@@ -130,8 +159,9 @@ async def serve(listen: tuple[str, int], target: tuple[str, int], up: Schedule, 
         log.info("connection %d: %s → %s:%d", k, client_w.get_extra_info("peername"), *target)
         a = GatedStream(Channel(up, seed=2 * seed + 2 * k), gate, recovery)
         b = GatedStream(Channel(down, seed=2 * seed + 2 * k + 1), gate, recovery)
-        open_links[k] = (a, b)
-        await asyncio.gather(_pump(client_r, server_w, a, t0), _pump(server_r, client_w, b, t0),
+        trips = RoundTrips()
+        open_links[k] = (a, b, trips)
+        await asyncio.gather(_pump(client_r, server_w, a, t0, trips.up), _pump(server_r, client_w, b, t0, trips.down),
                              return_exceptions=True)
         _log_delays(k, *open_links.pop(k))
 
@@ -142,30 +172,30 @@ async def serve(listen: tuple[str, int], target: tuple[str, int], up: Schedule, 
             await server.serve_forever()
         else:
             await stop.wait()
-            for k, (a, b) in sorted(open_links.items()):
-                _log_delays(k, a, b)
+            for k, link in sorted(open_links.items()):
+                _log_delays(k, *link)
 
 
 DELAYS_LOGGED = "delays given"  # the relay log's line per connection: what it gave each direction
 
 
-def _log_delays(k: int, up: GatedStream, down: GatedStream) -> None:
-    """What the link gave each direction's bytes (the live sweep reads it from the log)."""
-    u, d = up.delays_ms.summary(), down.delays_ms.summary()
-    log.info("connection %d: %s: up p50 %s ms over %d bytes, down p50 %s ms over %d bytes",
-             k, DELAYS_LOGGED, u.get("p50", "nan"), u["n"], d.get("p50", "nan"), d["n"])
+def _log_delays(k: int, up: GatedStream, down: GatedStream, trips: RoundTrips) -> None:
+    """What the link gave each direction's bytes and the commands' round trip (the live sweep
+    reads the round trip from the log)."""
+    u, d, r = up.delays_ms.summary(), down.delays_ms.summary(), trips.trips_ms.summary()
+    log.info("connection %d: %s: up p50 %s ms over %d bytes, down p50 %s ms over %d bytes, "
+             "round trip p50 %s ms over %d bytes", k, DELAYS_LOGGED, u.get("p50", "nan"), u["n"],
+             d.get("p50", "nan"), d["n"], r.get("p50", "nan"), r["n"])
 
 
 def link_rtt_p50_ms(relay_log: str) -> float:
-    """The round trip the relay gave its busiest connection: its two directions' median delays."""
+    """The round trip the relay gave its busiest connection's commands (``RoundTrips``)."""
     import re
 
     best = (-1, float("nan"))
-    for m in re.finditer(rf"{DELAYS_LOGGED}: up p50 (\S+) ms over (\d+) bytes, down p50 (\S+) ms over (\d+)",
-                         relay_log):
-        n = int(m.group(2)) + int(m.group(4))
-        if n > best[0]:
-            best = (n, float(m.group(1)) + float(m.group(3)))
+    for m in re.finditer(rf"{DELAYS_LOGGED}: .* round trip p50 (\S+) ms over (\d+) bytes", relay_log):
+        if int(m.group(2)) > best[0]:
+            best = (int(m.group(2)), float(m.group(1)))
     return best[1]
 
 
