@@ -6,7 +6,8 @@ The readings of the paper's ambiguities are documented and switched in ``law_con
 
 Each equation is written once, for scalars: the loops call it every cycle with floats, where
 numpy's per-call overhead would be most of the cost. Arrays (or lists) are taken element by
-element, for offline analysis and tests.
+element, for offline analysis and tests. The loops call the floats-only form, ``fn.scalar``:
+looking at every argument for an array was a fifth of the simulated closed loop's time.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ def _elementwise(fn: Callable[..., float]) -> Callable[..., float | Array]:
                 return vectorised(args, kwargs)
         return fn(*args, **kwargs)
 
+    call.scalar = fn
     return call
 
 
@@ -114,7 +116,7 @@ def reaction_conventional(gain: float, y_m: float, ydot_s: float, f_s_n: float, 
     ``y_m`` and ``ydot_s`` are the non-dimensional Y_m and Ẏ_s. Not clipped, because the
     soft-object gain of Eq. 6 is computed from this raw value; use ``saturate`` for output.
     """
-    return gain * (cfg.k_p * (y_m - ydot_s) + k_tm * force_term(f_s_n, cfg))
+    return gain * (cfg.k_p * (y_m - ydot_s) + k_tm * force_term.scalar(f_s_n, cfg))
 
 
 @_elementwise
@@ -129,7 +131,7 @@ def reaction_improved(gain: float, y_m: float, ydot_s: float, f_s_n: float, k_tm
     - ``contact``: T_r,conv(k_tm) + sign(f_s)·T_s whenever T > 0, felt at first contact;
     - ``literal``: T·{K_p(Y_m − Ẏ_s) + k_tm·F_s + T_s}, Eq. 5 as printed.
     """
-    conv = reaction_conventional(gain, y_m, ydot_s, f_s_n, k_tm, cfg)
+    conv = reaction_conventional.scalar(gain, y_m, ydot_s, f_s_n, k_tm, cfg)
     if cfg.noticeable_torque == "literal":
         return conv + gain * cfg.t_s
     if gain > 0.0 and (decided or cfg.noticeable_torque == "contact"):

@@ -128,9 +128,9 @@ class GraspModel:
         if not self._cmds:
             self._pending_s = self._pending_y_s = 0.0  # no rounding drift
         y_applied = self._applied[1] if self._applied[0] == cmd_seq else None
-        f_pre = float(law.f_pre_n(ydot_s_mps, self.law.f_pre, self.law, f_s_n))
+        f_pre = float(law.f_pre_n.scalar(ydot_s_mps, self.law.f_pre, self.law, f_s_n))
         excess = f_s_n - f_pre
-        contact = float(law.overall_gain(f_s_n, f_pre, self.law)) > 0.0 and f_s_n > 0.0
+        contact = float(law.overall_gain.scalar(f_s_n, f_pre, self.law)) > 0.0 and f_s_n > 0.0
         self._in_contact = self._in_contact + 1 if contact else 0
         if contact:
             self._onset = self._onset or (d_m, excess)

@@ -43,20 +43,20 @@ class AxisReaction:
         see ``GraspClassifier.update``; ``f_pre_shift_n``: added to Eq. 4's threshold (the pose's
         gravity, ``ControlLawConfig.threshold_shift_n``)."""
         cfg = self.cfg
-        f_pre = float(law.f_pre_n(ydot_s_mps, self.curve, cfg, f_s_n - f_pre_shift_n)) + f_pre_shift_n
-        gain = float(law.overall_gain(f_s_n, f_pre, cfg))
+        f_pre = float(law.f_pre_n.scalar(ydot_s_mps, self.curve, cfg, f_s_n - f_pre_shift_n)) + f_pre_shift_n
+        gain = float(law.overall_gain.scalar(f_s_n, f_pre, cfg))
         ydot_s = ydot_s_mps / cfg.ydot_0s_mps
-        conv_unit = float(law.reaction_conventional(gain, y_m, ydot_s, f_s_n, 1, cfg))
+        conv_unit = float(law.reaction_conventional.scalar(gain, y_m, ydot_s, f_s_n, 1, cfg))
         eq6_unit = conv_unit  # Eq. 6's T_r (reading eq6_reaction): Eq. 2's, or Eq. 5's before classification
         if cfg.eq6_reaction == "eq5" and cfg.mode == "improved":
-            eq6_unit = float(law.reaction_improved(gain, y_m, ydot_s, f_s_n, 1, cfg))
+            eq6_unit = float(law.reaction_improved.scalar(gain, y_m, ydot_s, f_s_n, 1, cfg))
         at_rest = abs(ydot_s_mps) < cfg.rest_band_mps
         c = classified or self.classifier.update(t_s, gain, d_m, f_s_n, eq6_unit, held, at_rest)
         if cfg.mode == "improved":
             k_tm = c.k_tm if self.variable_gain else 1
-            raw = law.reaction_improved(gain, y_m, ydot_s, f_s_n, k_tm, cfg, c.object_class.decided)
+            raw = law.reaction_improved.scalar(gain, y_m, ydot_s, f_s_n, k_tm, cfg, c.object_class.decided)
         else:
             k_tm = 1
             raw = conv_unit
-        t_r = float(law.saturate(raw))
+        t_r = float(law.saturate.scalar(raw))
         return ReactionSample(f_pre, gain, t_r, conv_unit, k_tm, c.object_class, c.d_star_m, c.f_s_star_n)

@@ -85,8 +85,8 @@ class GraspGuard:
     def observe(self, t_s: float, state_seq: int, ydot_s_mps: float, f_s_n: float, d_m: float) -> None:
         """This cycle's sensor data, and the seq of the state that will carry them."""
         self.holding = False  # until this cycle's ``limit`` says otherwise
-        f_pre = float(law.f_pre_n(ydot_s_mps, self._law.f_pre, self._law, f_s_n))
-        touching = float(law.overall_gain(f_s_n, f_pre, self._law)) > 0.0
+        f_pre = float(law.f_pre_n.scalar(ydot_s_mps, self._law.f_pre, self._law, f_s_n))
+        touching = float(law.overall_gain.scalar(f_s_n, f_pre, self._law)) > 0.0
         if self.contact_seq is not None and self._ended(d_m, touching):
             self.contact_seq = None
         if self.contact_seq is None and self._onset is not None and not touching:

@@ -29,6 +29,11 @@ Physics (a pure function of the state, stepped in simulated time):
   contacts (a concrete block, an end stop) at any step size; the velocity comes from a
   quadratic in |ẏ| solved in closed form. Coulomb stiction holds the piston when the net push
   over the step is below the static friction.
+
+The step is written on floats and a tuple of the cylinder's figures (``CylinderParams.kernel``) so
+that numba compiles it (``common.jit``): the same arithmetic, about thirty times faster than the
+interpreter, which a sweep of thousands of simulated seconds and the simulated machine's node on
+a small board both feel.
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from common.config import bounded, check_bounds, require
+from common.jit import jit
 from slave.geometry import CylinderGeometry
 
 
@@ -87,9 +93,16 @@ class CylinderParams:
     standby_pa: float = bounded(0.5e6, 1e4, 5e6)  # pump pressure at neutral, all flow through the centre
     end_stop_n_per_m: float = bounded(5e7, 1e5, 1e10)
     end_stop_ns_per_m: float = bounded(2e5, 0.0, 1e8)
+    # the figures the compiled step reads, in ``_step``'s order (derived, not configured)
+    kernel: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_bounds(self)
+        g = self.geometry
+        object.__setattr__(self, "kernel", tuple(float(x) for x in (
+            g.a_c_m2, g.a_r_m2, g.stroke_m, self.mass_kg, self.supply_pa, self.tank_pa, self.valve_k,
+            self.spool_overlap, self.hold_back_pa, self.pump_flow_m3ps, self.standby_pa, self.gravity_n,
+            self.gravity_slope_n_per_m, *self.friction.expand_n, *self.friction.contract_n)))
         require(self.supply_pa > self.tank_pa, "need supply_pa > tank_pa")
         g = self.geometry
         # The valve's R must dominate a negative quadratic friction term at full opening,
@@ -120,9 +133,7 @@ class CylinderState(NamedTuple):
 
 def effective_opening(p: CylinderParams, spool: float) -> float:
     """Spool command in [−1, 1] → orifice opening after the overlap dead band."""
-    u = max(-1.0, min(1.0, spool))
-    open_ = (abs(u) - p.spool_overlap) / (1.0 - p.spool_overlap)
-    return math.copysign(open_, u) if open_ > 0.0 else 0.0
+    return _opening(p.spool_overlap, spool)
 
 
 def step(p: CylinderParams, s: CylinderState, spool: float, load_n: float,
@@ -133,68 +144,8 @@ def step(p: CylinderParams, s: CylinderState, spool: float, load_n: float,
     stroke (gravity, object, end stops); ``load_n_per_m`` is its stiffness and ``load_ns_per_m``
     the load's damping, both taken at the end of the step by the implicit update.
     """
-    g = p.geometry
-    a_c, a_r = g.a_c_m2, g.a_r_m2
-    u = effective_opening(p, spool)
-    p_max = 1.5 * p.supply_pa
-    if u == 0.0:
-        # Hydraulic lock: the piston stands, the loaded chamber carries the load.
-        if load_n >= 0.0:
-            p_r = p.hold_back_pa
-            p_c = (load_n + a_r * p_r) / a_c
-        else:
-            p_c = p.hold_back_pa
-            p_r = (a_c * p_c - load_n) / a_r
-        return CylinderState(s.y_m, 0.0, min(max(p_c, 0.0), p_max), min(max(p_r, 0.0), p_max))
-
-    ku2 = (p.valve_k * u) ** 2
-    r = (a_c**3 + a_r**3) / ku2
-    a_in, a_out = (a_c, a_r) if u > 0.0 else (a_r, a_c)  # the sides the pump's flow enters and leaves
-    sign = 1.0 if u > 0.0 else -1.0
-    tank_n = a_out * p.tank_pa
-    # The pump side at the relief pressure: the closed-centre valve, or an open centre shut enough.
-    v = _solve(p, s, sign * (a_in * p.supply_pa - tank_n), r, 0.0, load_n, load_n_per_m, load_ns_per_m, dt_s)
-    pump_pa = p.supply_pa
-    if p.pump_flow_m3ps > 0.0:
-        # Open centre: the pump pressure is what the centre's remaining opening builds from the
-        # flow the cylinder does not take, P = k·(Q_p − a·|ẏ|)² with k = P_0/(Q_p·(1 − |u|))²,
-        # quadratic in ẏ, so the step stays a closed-form quadratic. The true pressure is the
-        # smaller of the two, and so is the velocity.
-        q = p.pump_flow_m3ps
-        k = p.standby_pa / (q * (1.0 - min(abs(u), 0.999))) ** 2
-        v_oc = _solve(p, s, sign * (a_in * k * q * q - tank_n), r - k * a_in**3, 2.0 * k * q * a_in**2,
-                      load_n, load_n_per_m, load_ns_per_m, dt_s)
-        if v_oc is not None and (v is None or sign * v_oc < sign * v):
-            v = max(-q / a_in, min(q / a_in, v_oc))
-            pump_pa = min(p.supply_pa, k * (q - a_in * max(sign * v, 0.0)) ** 2)
-    if v is None:
-        v = 0.0
-    y = s.y_m + v * dt_s
-    flow_term = v * abs(v) / ku2
-    if u > 0.0:
-        p_c = pump_pa - a_c * a_c * flow_term
-        p_r = p.tank_pa + a_r * a_r * flow_term
-    else:
-        p_c = p.tank_pa - a_c * a_c * flow_term
-        p_r = pump_pa + a_r * a_r * flow_term
-    return CylinderState(y, v, min(max(p_c, 0.0), p_max), min(max(p_r, 0.0), p_max))
-
-
-def _solve(p: CylinderParams, s: CylinderState, f_u: float, r: float, r1: float, load_n: float,
-           load_n_per_m: float, load_ns_per_m: float, dt_s: float) -> float | None:
-    """Velocity at the end of the step for a driving force f_u − r1·|ẏ| − r·ẏ|ẏ| (None: no root)."""
-    push = p.mass_kg * s.v_mps + dt_s * (f_u - load_n)
-    direction = 1.0 if push >= 0.0 else -1.0
-    c2, c1, c0 = p.friction.expand_n if direction > 0.0 else p.friction.contract_n
-    if abs(push) <= dt_s * c0:
-        return 0.0  # stiction
-    a2 = dt_s * (r + c2)
-    a1 = p.mass_kg + dt_s * (c1 + r1 + load_ns_per_m) + dt_s * dt_s * max(load_n_per_m, 0.0)
-    a0 = -(abs(push) - dt_s * c0)
-    disc = a1 * a1 - 4.0 * a2 * a0
-    if disc < 0.0:
-        return None
-    return direction * (-2.0 * a0) / (a1 + math.sqrt(disc))  # the positive root, stable for any sign of a2
+    return CylinderState(*_step(p.kernel, s.y_m, s.v_mps, s.p_c_pa, s.p_r_pa, spool, load_n, load_n_per_m,
+                                load_ns_per_m, dt_s))
 
 
 def end_stop_load(p: CylinderParams, y_m: float) -> tuple[float, float, float]:
@@ -208,7 +159,7 @@ def end_stop_load(p: CylinderParams, y_m: float) -> tuple[float, float, float]:
 
 def gravity_load(p: CylinderParams, y_m: float) -> float:
     """The weight the cylinder carries, as a force resisting extension (boom, arm)."""
-    return p.gravity_n + p.gravity_slope_n_per_m * (y_m - 0.5 * p.geometry.stroke_m)
+    return _gravity(p.kernel, y_m)
 
 
 def free_steps(p: CylinderParams, s: CylinderState, spool: float, command: float, alpha: float, n: int,
@@ -219,9 +170,102 @@ def free_steps(p: CylinderParams, s: CylinderState, spool: float, command: float
     constant over the steps), with no stiffness or damping. None as soon as the piston leaves
     [0, ``y_limit_m``], where an end stop or a contact would load it: the caller then steps it
     one step at a time."""
+    free, y, v, p_c, p_r, spool = _free_steps(p.kernel, s.y_m, s.v_mps, s.p_c_pa, s.p_r_pa, spool, command, alpha,
+                                              n, dt_s, extra_load_n, y_limit_m)
+    return (CylinderState(y, v, p_c, p_r), spool) if free else None
+
+
+# The compiled kernel: floats and the cylinder's ``kernel`` tuple, nothing else.
+
+@jit
+def _opening(overlap: float, spool: float) -> float:
+    u = max(-1.0, min(1.0, spool))
+    open_ = (abs(u) - overlap) / (1.0 - overlap)
+    return math.copysign(open_, u) if open_ > 0.0 else 0.0
+
+
+@jit
+def _gravity(k, y_m: float) -> float:
+    return k[11] + k[12] * (y_m - 0.5 * k[2])
+
+
+@jit
+def _step(k, y_m, v_mps, p_c_pa, p_r_pa, spool, load_n, load_n_per_m, load_ns_per_m, dt_s):
+    """``step`` on floats → (y, v, p_c, p_r)."""
+    a_c, a_r, supply_pa, tank_pa, valve_k, hold_back_pa, q = k[0], k[1], k[4], k[5], k[6], k[8], k[9]
+    u = _opening(k[7], spool)
+    p_max = 1.5 * supply_pa
+    if u == 0.0:
+        # Hydraulic lock: the piston stands, the loaded chamber carries the load.
+        if load_n >= 0.0:
+            p_r = hold_back_pa
+            p_c = (load_n + a_r * p_r) / a_c
+        else:
+            p_c = hold_back_pa
+            p_r = (a_c * p_c - load_n) / a_r
+        return y_m, 0.0, min(max(p_c, 0.0), p_max), min(max(p_r, 0.0), p_max)
+
+    ku2 = (valve_k * u) ** 2
+    r = (a_c**3 + a_r**3) / ku2
+    if u > 0.0:  # the sides the pump's flow enters and leaves
+        a_in, a_out, sign = a_c, a_r, 1.0
+    else:
+        a_in, a_out, sign = a_r, a_c, -1.0
+    tank_n = a_out * tank_pa
+    # The pump side at the relief pressure: the closed-centre valve, or an open centre shut enough.
+    v = _solve(k, v_mps, sign * (a_in * supply_pa - tank_n), r, 0.0, load_n, load_n_per_m, load_ns_per_m, dt_s)
+    pump_pa = supply_pa
+    if q > 0.0:
+        # Open centre: the pump pressure is what the centre's remaining opening builds from the
+        # flow the cylinder does not take, P = c·(Q_p − a·|ẏ|)² with c = P_0/(Q_p·(1 − |u|))²,
+        # quadratic in ẏ, so the step stays a closed-form quadratic. The true pressure is the
+        # smaller of the two, and so is the velocity.
+        c = k[10] / (q * (1.0 - min(abs(u), 0.999))) ** 2
+        v_oc = _solve(k, v_mps, sign * (a_in * c * q * q - tank_n), r - c * a_in**3, 2.0 * c * q * a_in**2,
+                      load_n, load_n_per_m, load_ns_per_m, dt_s)
+        if not math.isnan(v_oc) and (math.isnan(v) or sign * v_oc < sign * v):
+            v = max(-q / a_in, min(q / a_in, v_oc))
+            pump_pa = min(supply_pa, c * (q - a_in * max(sign * v, 0.0)) ** 2)
+    if math.isnan(v):
+        v = 0.0
+    y = y_m + v * dt_s
+    flow_term = v * abs(v) / ku2
+    if u > 0.0:
+        p_c = pump_pa - a_c * a_c * flow_term
+        p_r = tank_pa + a_r * a_r * flow_term
+    else:
+        p_c = tank_pa - a_c * a_c * flow_term
+        p_r = pump_pa + a_r * a_r * flow_term
+    return y, v, min(max(p_c, 0.0), p_max), min(max(p_r, 0.0), p_max)
+
+
+@jit
+def _solve(k, v_mps, f_u, r, r1, load_n, load_n_per_m, load_ns_per_m, dt_s):
+    """Velocity at the end of the step for a driving force f_u − r1·|ẏ| − r·ẏ|ẏ| (nan: no root)."""
+    mass_kg = k[3]
+    push = mass_kg * v_mps + dt_s * (f_u - load_n)
+    if push >= 0.0:
+        direction, c2, c1, c0 = 1.0, k[13], k[14], k[15]
+    else:
+        direction, c2, c1, c0 = -1.0, k[16], k[17], k[18]
+    if abs(push) <= dt_s * c0:
+        return 0.0  # stiction
+    a2 = dt_s * (r + c2)
+    a1 = mass_kg + dt_s * (c1 + r1 + load_ns_per_m) + dt_s * dt_s * max(load_n_per_m, 0.0)
+    a0 = -(abs(push) - dt_s * c0)
+    disc = a1 * a1 - 4.0 * a2 * a0
+    if disc < 0.0:
+        return math.nan
+    return direction * (-2.0 * a0) / (a1 + math.sqrt(disc))  # the positive root, stable for any sign of a2
+
+
+@jit
+def _free_steps(k, y_m, v_mps, p_c_pa, p_r_pa, spool, command, alpha, n, dt_s, extra_load_n, y_limit_m):
+    """``free_steps`` on floats → (still free, y, v, p_c, p_r, spool)."""
     for _ in range(n):
-        if not 0.0 <= s.y_m <= y_limit_m:
-            return None
+        if not 0.0 <= y_m <= y_limit_m:
+            return False, y_m, v_mps, p_c_pa, p_r_pa, spool
         spool += alpha * (command - spool)
-        s = step(p, s, spool, gravity_load(p, s.y_m) + extra_load_n, 0.0, 0.0, dt_s)
-    return s, spool
+        y_m, v_mps, p_c_pa, p_r_pa = _step(k, y_m, v_mps, p_c_pa, p_r_pa, spool, _gravity(k, y_m) + extra_load_n,
+                                           0.0, 0.0, dt_s)
+    return True, y_m, v_mps, p_c_pa, p_r_pa, spool

@@ -22,6 +22,9 @@ from teleforce.bench import rates
 from teleforce.bench.cpu import _check_runs_there, export_revision
 
 SPEEDS = ("simulator_x_real_time", "closed_loop_x_real_time", "paper_x_real_time")
+# the first 0.1 s of both the machine and the loop, untimed above: numba's cache loaded (or, in a
+# fresh tree, the kernel compiled), the interpreter's imports done
+FIRST_CALL = "warm_up_s"
 
 # Run in the side's own tree: only what both this code and older revisions have (the bench's
 # two speed functions, run_control with its summary).
@@ -32,7 +35,11 @@ from teleforce.bench import _loop_speed, _machine_speed
 from teleforce.experiments.paper import run_control
 
 sim_s = float(sys.argv[1])
-out = {"simulator_x_real_time": _machine_speed(sim_s), "closed_loop_x_real_time": _loop_speed(sim_s)}
+started = time.perf_counter()  # both sides alike: a first short run (compiled code loaded or built) untimed
+_machine_speed(0.1), _loop_speed(0.1)
+warm_up_s = time.perf_counter() - started
+out = {"simulator_x_real_time": _machine_speed(sim_s), "closed_loop_x_real_time": _loop_speed(sim_s),
+       "warm_up_s": warm_up_s}
 figures, sim_total, started = {}, 0.0, time.perf_counter()
 for control in ("conventional", "improved"):
     _, summary = run_control(control, ControlLawConfig())
@@ -77,6 +84,7 @@ def run(against: str | None = None, rounds: int = 3, sim_s: float = 60.0, progre
     for side, runs in sides.items():
         result[side] = {**({"revision": old_rev} if side == "against" else {}),
                         **{key: round(statistics.median(r[key] for r in runs), 1) for key in SPEEDS},
+                        FIRST_CALL: [round(r[FIRST_CALL], 3) for r in runs],
                         "paper_figures": runs[0]["paper_figures"]}
     if against:
         result["speed_ratio_this_over_against"] = {key: round(result["this"][key] / result["against"][key], 2)
