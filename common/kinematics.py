@@ -117,7 +117,10 @@ class BoomArm:
 
     def potential_j(self, y_boom_m: float, y_arm_m: float, payload_kg: float = 0.0) -> float:
         """V = g·Σ m·z of boom, arm and payload."""
-        theta1, psi = self.angles_rad(y_boom_m, y_arm_m)
+        return self._potential(self.boom_joint.angle_rad(y_boom_m), self.arm_joint.angle_rad(y_arm_m), payload_kg)
+
+    def _potential(self, theta1: float, theta2: float, payload_kg: float) -> float:
+        psi = theta1 - (math.pi - theta2)
         z_elbow = self.boom_m * math.sin(theta1)
         return G_MPS2 * (self.boom_mass_kg * self.boom_com_m * math.sin(theta1)
                          + self.arm_mass_kg * (z_elbow + self.arm_com_m * math.sin(psi))
@@ -125,19 +128,20 @@ class BoomArm:
 
     def gravity_n(self, y_boom_m: float, y_arm_m: float, payload_kg: float = 0.0) -> tuple[float, float]:
         """(boom, arm) cylinder forces that gravity puts on the pistons, resisting extension:
-        ∂V/∂y by central differences (1 mm), one-sided at the stroke's ends."""
-        return (self._dv(0, y_boom_m, y_arm_m, payload_kg), self._dv(1, y_boom_m, y_arm_m, payload_kg))
+        ∂V/∂y by central differences (1 mm), one-sided at the stroke's ends. Each joint's angle
+        is computed once per stroke it is taken at (the simulator asks every few ms)."""
+        boom, arm = self.boom_joint, self.arm_joint
+        theta1, theta2 = boom.angle_rad(y_boom_m), arm.angle_rad(y_arm_m)
+        b_lo, b_hi = _around(y_boom_m, boom.stroke_m)
+        a_lo, a_hi = _around(y_arm_m, arm.stroke_m)
+        v = self._potential
+        return ((v(boom.angle_rad(b_hi), theta2, payload_kg) - v(boom.angle_rad(b_lo), theta2, payload_kg)) / (b_hi - b_lo),
+                (v(theta1, arm.angle_rad(a_hi), payload_kg) - v(theta1, arm.angle_rad(a_lo), payload_kg)) / (a_hi - a_lo))
 
-    def _dv(self, which: int, y_boom_m: float, y_arm_m: float, payload_kg: float) -> float:
-        h = 1e-3
-        stroke = (self.boom_joint if which == 0 else self.arm_joint).stroke_m
-        y = (y_boom_m, y_arm_m)[which]
-        lo, hi = max(0.0, y - h), min(stroke, y + h)
 
-        def v(at: float) -> float:
-            return self.potential_j(at, y_arm_m, payload_kg) if which == 0 else self.potential_j(y_boom_m, at, payload_kg)
-
-        return (v(hi) - v(lo)) / (hi - lo)
+def _around(y_m: float, stroke_m: float, h_m: float = 1e-3) -> tuple[float, float]:
+    """The strokes a central difference at ``y_m`` is taken between, within the stroke."""
+    return max(0.0, y_m - h_m), min(stroke_m, y_m + h_m)
 
 
 def gravity_basis(linkage: BoomArm, axis: int, y_boom_m: float, y_arm_m: float) -> tuple[float, float]:
