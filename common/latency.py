@@ -201,14 +201,17 @@ class LinkMonitor:
     """Everything the master measures on the command/state link: fed each command sent
     (``on_command``) and each state received (``on_state``).
 
-    The round trip is measured once per command, when the first state that echoes it or a newer
-    one arrives: the time since it was sent, less the slave's hold of the echoed command. Taken
-    from the echoed command alone, it would sample only the commands that came through fastest:
+    The round trip is measured once per command, from the first state the slave sent after the
+    command arrived: the time since it was sent, less how long before that state it arrived,
+    which the state reports for the slave's newest commands (``State.recent_seqs``). Taken from
+    the echoed command alone, it would sample only the commands that came through fastest:
     after a stall on an in-order link the newest command of the burst, sent last, waited least,
-    and over a reordering link the newest is most often the one that overtook the others.
+    and over a reordering link the newest is most often the one that overtook the others; and a
+    command superseded before any state was sent would count the slave's wait for the next one
+    as link time.
     """
 
-    def __init__(self, window_s: float = 5.0) -> None:
+    def __init__(self, window_s: float = 5.0, recent: int = 16) -> None:
         self.rtt = Window(window_s)
         self.rtt_hist = Histogram()
         self.rtt_lifetime = Lifetime()
@@ -220,20 +223,26 @@ class LinkMonitor:
         self.offset = ClockOffset()
         self.jitter = Jitter()
         self._last_rx: float | None = None
-        self._unacked: deque[tuple[int, float]] = deque(maxlen=self.UNACKED)  # (seq, sent_s), oldest first
+        self._unacked: dict[int, float] = {}  # seq → sent_s, oldest first
+        self._acked_through = -1  # the newest command measured
+        self._recent = recent  # how many arrivals a state reports at most
         self.last_rtt_ms: float = -1.0
 
-    UNACKED = 4096  # commands awaiting their echo: 8 s at 500 Hz; older ones are forgotten
+    UNACKED = 4096  # commands awaiting their round trip: 8 s at 500 Hz; older ones (lost) are forgotten
 
     def on_command(self, seq: int, sent_s: float) -> None:
-        """A command sent: its round trip is measured when it is first echoed (seq only grows)."""
-        self._unacked.append((seq, sent_s))
+        """A command sent: its round trip is measured from the state that reports its arrival."""
+        self._unacked[seq] = sent_s
+        if len(self._unacked) > self.UNACKED:
+            del self._unacked[next(iter(self._unacked))]
 
     def on_state(self, now_s: float, cmd_seq: int, cmd_sent_s: float, cmd_rx_remote_s: float,
-                 state_sent_remote_s: float, echo_valid: bool) -> list[float]:
+                 state_sent_remote_s: float, echo_valid: bool,
+                 recent: tuple[tuple[int, float], ...]) -> list[float]:
         """A state received, echoing command ``cmd_seq`` (sent at ``cmd_sent_s``, received and the
-        state sent at the remote times given); ``echo_valid``: the echo is of our own command.
-        Returns the round trips (ms) it measured: one per command it is the first echo of."""
+        state sent at the remote times given); ``echo_valid``: the echo is of our own command;
+        ``recent``: (seq, s before this state it arrived) of our commands that reached the slave
+        since its previous state, oldest arrival first (``State.recent_seqs``). Returns the round trips (ms) it measured."""
         if self._last_rx is not None:
             self.inter_arrival.add(now_s, (now_s - self._last_rx) * 1e3)
         self._last_rx = now_s
@@ -241,25 +250,40 @@ class LinkMonitor:
         if not echo_valid:
             return []
         self.offset.add(cmd_sent_s, cmd_rx_remote_s, state_sent_remote_s, now_s)
-        hold_s = state_sent_remote_s - cmd_rx_remote_s
-        measured = []
-        # Acknowledged: the commands up to the echoed one, and sent no later than it. An echo of an
-        # earlier run's command (a restarted master of the same id) acknowledges none of this run's.
-        while self._unacked and self._unacked[0][0] <= cmd_seq and self._unacked[0][1] <= cmd_sent_s + 1e-9:
-            _, sent_s = self._unacked.popleft()
-            rtt_ms = (now_s - sent_s - hold_s) * 1e3
-            if rtt_ms < 0.0:  # clocks that disagree with the echo: not a round trip
-                continue
-            measured.append(rtt_ms)
-            self.last_rtt_ms = rtt_ms
-            self.rtt.add(now_s, rtt_ms)
-            self.rtt_hist.add(rtt_ms)
-            self.rtt_lifetime.add(rtt_ms)
+        measured: list[float] = []
+        before = self._acked_through
+        for seq, hold_s in recent:  # each reported command with its own wait at the slave
+            sent_s = self._unacked.pop(seq, None)
+            if sent_s is not None:
+                self._measured(now_s, sent_s, hold_s, seq, measured)
+        # Commands this state could not list, which came with the oldest it lists: more arrived
+        # since the previous state than a state lists (a burst after a stall on an in-order link).
+        # Others never listed were lost (or the state that listed them was): not measured.
+        if len(recent) >= self._recent:
+            through, hold_s = min(seq for seq, _ in recent) - 1, recent[0][1]
+            while self._unacked:
+                seq, sent_s = next(iter(self._unacked.items()))
+                if seq > min(through, cmd_seq) or sent_s > cmd_sent_s + 1e-9:
+                    break
+                del self._unacked[seq]
+                if seq > before:  # one older than a command measured before was lost: no round trip
+                    self._measured(now_s, sent_s, hold_s, seq, measured)
         theta = self.offset.offset_s
         if theta is not None:
             self.one_way_up.add(now_s, ((cmd_rx_remote_s - cmd_sent_s) - theta) * 1e3)
             self.one_way_down.add(now_s, ((now_s - state_sent_remote_s) + theta) * 1e3)
         return measured
+
+    def _measured(self, now_s: float, sent_s: float, hold_s: float, seq: int, out: list[float]) -> None:
+        rtt_ms = (now_s - sent_s - hold_s) * 1e3
+        if rtt_ms < 0.0:  # clocks that disagree with the echo: not a round trip
+            return
+        out.append(rtt_ms)
+        self.last_rtt_ms = rtt_ms
+        self.rtt.add(now_s, rtt_ms)
+        self.rtt_hist.add(rtt_ms)
+        self.rtt_lifetime.add(rtt_ms)
+        self._acked_through = max(self._acked_through, seq)
 
     def on_use(self, now_s: float, age_s: float) -> None:
         self.age.add(now_s, age_s * 1e3)

@@ -14,7 +14,7 @@ from typing import Any, ClassVar
 
 import msgpack
 
-VERSION = 5
+VERSION = 6
 N_AXES = 4
 MAX_ID_LEN = 64
 MAX_PAYLOAD = 4096
@@ -62,6 +62,15 @@ def _floats(lo: float, hi: float, n: int = N_AXES):
             if type(x) not in _NUMBER or not lo <= x <= hi:
                 one(name, x)  # raises, with the reason
         return tuple(map(float, v))
+    return check
+
+
+def _ints(lo: int, hi: int, max_items: int):
+    def check(name: str, v: Any) -> tuple[int, ...]:
+        if type(v) not in (list, tuple) or len(v) > max_items or \
+                not all(type(x) is int and lo <= x <= hi for x in v):
+            raise DecodeError(f"bad {name}", f"expected a list of at most {max_items} integers in [{lo}, {hi}]")
+        return tuple(v)
     return check
 
 
@@ -181,6 +190,13 @@ class State(Message):
     cmd_master: str = ""  # the master whose command is echoed ("": none yet)
     guard_holding: bool = False  # the grasp guard holds the glove on a contact the master has not seen
     contact_d_m: float = -1.0  # d* of the contact the grasp guard has seen, from every cycle (−1: none)
+    # The commands of ``cmd_master`` that arrived since the previous state (the newest RECENT,
+    # oldest first, stale ones too) and how long before this state each arrived, µs: every
+    # command's round trip, from the first state after it came (``common.latency.LinkMonitor``)
+    recent_seqs: tuple[int, ...] = ()
+    recent_holds_us: tuple[int, ...] = ()
+
+    RECENT: ClassVar = 16
 
     SPEC: ClassVar = {"seq": _int(0, U63), "slave": _str(), "stamp_ns": _int(0, U63),
                       "cmd_seq": _int(-1, U63), "cmd_stamp_ns": _int(0, U63), "cmd_rx_ns": _int(0, U63),
@@ -188,7 +204,12 @@ class State(Message):
                       "p_c_pa": _floats(0.0, 1e9), "p_r_pa": _floats(0.0, 1e9), "f_s_n": _floats(-1e7, 1e7),
                       "d_m": _float(-10.0, 10.0), "spool": _floats(-1.0, 1.0), "safety": _str(),
                       "faults": _strs(), "owner": _str(), "cmd_master": _str(),
-                      "guard_holding": _bool, "contact_d_m": _float(-1.0, 10.0)}
+                      "guard_holding": _bool, "contact_d_m": _float(-1.0, 10.0),
+                      "recent_seqs": _ints(0, U63, RECENT), "recent_holds_us": _ints(0, U63, RECENT)}
+
+    def __post_init__(self) -> None:
+        if len(self.recent_seqs) != len(self.recent_holds_us):
+            raise DecodeError("bad recent", "recent_seqs and recent_holds_us differ in length")
 
 
 @dataclass(frozen=True, slots=True)

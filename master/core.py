@@ -81,7 +81,7 @@ class MasterCore:
     def __init__(self, cfg: MasterConfig) -> None:
         self.cfg = cfg
         self.reaction = AxisReaction(cfg.law)
-        self.link = LinkMonitor()
+        self.link = LinkMonitor(recent=State.RECENT)
         self.rejected = RejectCounter()
         self.seq = 0
         self.sent = 0
@@ -127,7 +127,8 @@ class MasterCore:
         # Only the echo of our own command is a round trip on our clock.
         echo = state.cmd_seq >= 0 and state.cmd_stamp_ns > 0 and state.cmd_master == self.cfg.master_id
         self.link.on_state(now_ns * 1e-9, state.cmd_seq, state.cmd_stamp_ns * 1e-9, state.cmd_rx_ns * 1e-9,
-                           state.stamp_ns * 1e-9, echo)
+                           state.stamp_ns * 1e-9, echo,
+                           tuple(zip(state.recent_seqs, (h * 1e-6 for h in state.recent_holds_us))))
         self.state, self.state_rx_ns = state, now_ns
         self.state_timeout.on_message(now_ns * 1e-9, state.stamp_ns * 1e-9, self.link.last_rtt_ms * 1e-3)
         if self.mediated is not None:

@@ -24,6 +24,7 @@ and the state says so (``State.guard_holding``).
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 
 from common.axes import AXES, GLOVE
@@ -110,6 +111,9 @@ class SlaveCore:
         self.cmd_timeout = LinkTimeout(cfg.cmd_timeout)
         self.playout: PlayoutBuffer[tuple[Command, int]] = PlayoutBuffer(PlayoutConfig(max_depth_s=cfg.playout_max_s))
         self._arrival_ns = 0  # the newest accepted command's arrival (cmd_rx_ns: the applied one's)
+        # (master, seq, arrival ns) of the commands decoded since the last state, stale ones too
+        # (the newest when more came): each state tells the master when they came (State.recent_seqs)
+        self._recent: deque[tuple[str, int, int]] = deque(maxlen=State.RECENT)
         n = len(AXES)
         # Per quantity and axis: its newest value, when it came (None: never) and whether it is in
         # range. A profile may carry all axes in one frame or each in its own: each is watched.
@@ -158,6 +162,7 @@ class SlaveCore:
         """The liveliness token of ``master_id`` disappeared: it stopped, so a restarted master of that
         id numbers its commands afresh (its old stream is forgotten)."""
         self._streams.pop(master_id, None)
+        self._recent = deque((r for r in self._recent if r[0] != master_id), maxlen=State.RECENT)
         if self.ownership.lost(master_id):
             self.latch.trigger("owner_lost")
 
@@ -183,6 +188,7 @@ class SlaveCore:
         except DecodeError as exc:
             self.rejected.count(exc)
             return False
+        self._recent.append((cmd.master, cmd.seq, now_ns))
         stream = self._stream(cmd.master)
         if not stream.accept(cmd.seq):
             self.rejected.count(DecodeError("stale seq", f"{cmd.seq} after {stream.highest}"))
@@ -343,6 +349,9 @@ class SlaveCore:
         f_s = tuple(c.driving_force_n(pc, pr) for c, pc, pr in zip(self.cfg.cylinders, p_c, p_r))
         cmd = self.cmd
         self.seq += 1
+        recent = [(seq, (send_ns - rx_ns) // 1000) for master, seq, rx_ns in self._recent
+                  if cmd is not None and master == cmd.master]
+        self._recent.clear()
         return State(
             seq=self.seq, slave=self.cfg.slave_id, stamp_ns=send_ns,
             cmd_seq=cmd.seq if cmd else -1, cmd_stamp_ns=cmd.stamp_ns if cmd else 0,
@@ -351,7 +360,8 @@ class SlaveCore:
             d_m=self.cfg.glove.finger_distance_m(stroke[GLOVE]), spool=self.spools,
             safety=self.latch.state, faults=self.faults, owner=self.owner or "",
             cmd_master=cmd.master if cmd else "", guard_holding=self.guard.holding,
-            contact_d_m=self.guard.d_star_m if self.guard.contact_seq is not None else -1.0)
+            contact_d_m=self.guard.d_star_m if self.guard.contact_seq is not None else -1.0,
+            recent_seqs=tuple(seq for seq, _ in recent), recent_holds_us=tuple(max(0, h) for _, h in recent))
 
     def stats(self) -> dict:
         return {"commands": self.commands.summary(), "commands_applied": self.applied,

@@ -32,7 +32,7 @@ def putter(endpoint: str, pki: str, role: str, master_id: str, seconds: float) -
         while time.monotonic() < t_end:
             seq += 1
             y = 0.0 if seq % 400 < 100 else 0.8  # centred (to be granted), then drive the glove
-            pub.put(msgpack.packb({"v": 5, "state_seq": -1, "guard": False, "seq": seq, "master": master_id, "stamp_ns": time.monotonic_ns(),
+            pub.put(msgpack.packb({"v": 6, "state_seq": -1, "guard": False, "seq": seq, "master": master_id, "stamp_ns": time.monotonic_ns(),
                                    "y_m": [y, 0.0, 0.0, 0.0], "enable": True, "estop": False, "rtt_ms": 0.5,
                                    "release": False}))
             time.sleep(0.002)

@@ -41,7 +41,7 @@ class Client:
         if seq is None:
             self.seq += 1
             seq = self.seq
-        self.cmd.put(msgpack.packb({"v": 5, "state_seq": -1, "guard": False, "seq": seq, "master": "client", "stamp_ns": time.monotonic_ns(),
+        self.cmd.put(msgpack.packb({"v": 6, "state_seq": -1, "guard": False, "seq": seq, "master": "client", "stamp_ns": time.monotonic_ns(),
                                     "y_m": [y_glove, 0.0, 0.0, 0.0], "enable": enable, "estop": False,
                                     "rtt_ms": -1.0, "release": False}))
 
@@ -108,7 +108,7 @@ def test_malformed_and_replayed_commands_are_counted_and_ignored(system):
     t0 = time.time()
     for _ in range(10):
         raw.put(b"\xc1garbage")  # not msgpack
-        raw.put(msgpack.packb({"v": 5, "state_seq": -1, "guard": False, "seq": client.seq + 1000, "master": "client", "stamp_ns": 1,
+        raw.put(msgpack.packb({"v": 6, "state_seq": -1, "guard": False, "seq": client.seq + 1000, "master": "client", "stamp_ns": 1,
                                "y_m": [float("nan"), 0, 0, 0], "enable": True, "estop": False, "rtt_ms": -1.0,
                                "release": False}))
         client.send(-1.0, seq=3)  # a replayed old seq asking the glove to open at full speed

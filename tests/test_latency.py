@@ -43,18 +43,48 @@ def test_link_monitor_rtt_subtracts_the_hold_time():
     m = LinkMonitor()
     # sent at 10.000, arrived remotely at 500.0004 (remote clock), held 3 ms, back at 10.0038
     m.on_command(7, 10.000)
-    assert m.on_state(10.0038, 7, 10.000, 500.0004, 500.0034, True) == [pytest.approx(0.8)]
+    assert m.on_state(10.0038, 7, 10.000, 500.0004, 500.0034, True, ((7, 0.003),)) == [pytest.approx(0.8)]
     assert m.last_rtt_ms == pytest.approx(0.8)
     # a restarted master of the same id: the slave still echoes the old run's command 900, which
     # acknowledges none of this run's
     fresh = LinkMonitor()
     fresh.on_command(1, 20.0)
-    assert fresh.on_state(20.002, 900, 9.5, 499.5, 510.0, True) == [] and fresh.last_rtt_ms == -1.0
-    assert fresh.on_state(20.006, 1, 20.0, 510.0022, 510.0032, True) == [pytest.approx(5.0)]
+    assert fresh.on_state(20.002, 900, 9.5, 499.5, 510.0, True, ((900, 10.5),)) == [] and fresh.last_rtt_ms == -1.0
+    assert fresh.on_state(20.006, 1, 20.0, 510.0022, 510.0032, True, ((1, 0.001),)) == [pytest.approx(5.0)]
     s = m.summary(10.0038)
     assert s["rtt_ms"]["p50"] == pytest.approx(0.8)
     assert s["one_way_ms"]["up"]["p50"] == pytest.approx(0.4) and "symmetric" in s["one_way_ms"]["assumption"]
 
+
+
+def test_link_monitor_measures_every_command_with_its_own_hold():
+    """The master sends every 4 ms, the slave answers every 5 ms: a state can follow two commands.
+    Each is measured with how long before the state it arrived, so the older one is not read 4 ms
+    long; a command the slave never lists was lost and is not measured."""
+    m = LinkMonitor(recent=4)
+    m.on_command(1, 0.000)
+    m.on_command(2, 0.004)
+    m.on_command(3, 0.008)  # lost on the way
+    m.on_command(4, 0.012)
+    # 1 arrived at remote 100.0002 and 2 at 100.0042; the state at 100.0045 echoes 2, back at 0.0048
+    assert m.on_state(0.0048, 2, 0.004, 100.0042, 100.0045, True, ((1, 0.0043), (2, 0.0003))) == \
+        [pytest.approx(0.5), pytest.approx(0.5)]
+    # 4 arrives at 100.0122 and the next state lists it; 3 is never measured
+    assert m.on_state(0.0128, 4, 0.012, 100.0122, 100.0125, True, ((4, 0.0003),)) == \
+        [pytest.approx(0.5)]
+    assert 3 in m._unacked
+
+
+def test_link_monitor_takes_a_burst_longer_than_a_state_lists_at_the_oldest_listed():
+    """After a stall on an in-order link, six commands arrive at once and the state lists the newest
+    four: the two older ones came with them, so they take the oldest listed one's hold."""
+    m = LinkMonitor(recent=4)
+    m.on_command(1, 0.000)
+    assert m.on_state(0.001, 1, 0.000, 50.0004, 50.0005, True, ((1, 0.0001),)) == [pytest.approx(0.9)]
+    for k in range(2, 8):
+        m.on_command(k, 0.004 * (k - 1))  # 2..7 sent at 4..24 ms, all arriving at remote 50.100
+    rtts = m.on_state(0.1002, 7, 0.024, 50.100, 50.1001, True, tuple((k, 0.0001) for k in range(4, 8)))
+    assert sorted(rtts) == pytest.approx(sorted(100.1 - 4.0 * (k - 1) for k in range(2, 8)))
 
 def test_histogram_and_jitter():
     h = Histogram()

@@ -256,16 +256,14 @@ def test_mediated_control_keeps_the_foam_k_tm_where_improved_loses_it(delay_swee
     assert _mean(delay_sweep, "improved", 600.0, "foam_k_tm") < 0.8 * _mean(delay_sweep, "improved", 0.0, "foam_k_tm")
 
 
-@pytest.mark.parametrize("link", [
-    pytest.param("datagram", marks=pytest.mark.xfail(strict=True, reason=(
-        "214 ms against the link's 299: a command overtaken by a newer one is never echoed, and its round "
-        "trip is read from the newer one's; needs the slave to echo every command it received (issue 27)"))),
-    "stream"])
+@pytest.mark.parametrize("link", ["datagram", "stream"])
 def test_the_masters_round_trip_reads_the_link_under_jitter(link):
     """300 ms added, 50 ms σ of jitter each way: the master's RTT p50 within 5 % of the round trip
     the link gave its messages (head-of-line waits included on a stream). It read 185 ms on a
-    300 ms datagram link when it measured only states newer than the last (the fastest ones), and
-    364 ms on a 385 ms stream while it measured the echoed command alone (the last of a burst)."""
+    300 ms datagram link when it measured only states newer than the last (the fastest ones), 364 ms
+    on a 385 ms stream while it measured the echoed command alone (the last of a burst), and 214 ms
+    on the datagram link while an overtaken command was read from the newer one's echo (now each
+    state lists the arrivals since the one before: ``State.recent_seqs``)."""
     from common.law_config import ControlLawConfig
     from teleforce.experiments.latency_sim import Condition, run_condition
     from teleforce.experiments.links import LinkModel

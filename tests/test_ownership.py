@@ -99,3 +99,22 @@ def test_core_grants_the_first_centred_enable_and_refuses_the_second_master():
         core.on_commands([(cmd("b", k).encode(), clock.ns)])
         core.step(clock.ns, 0.005)
     assert core.owner == "b" and core.latch.state == "running"
+
+
+def test_a_state_lists_the_arrivals_of_the_echoed_masters_recent_commands_only():
+    """Each state tells the master when the commands since the previous state came (stale ones too),
+    for its round trip per command; another master's commands, numbered in their own stream, are
+    not listed."""
+    core = SlaveCore(SlaveConfig(), devices_for(None))
+    core.on_command(10 * MS, cmd("a", 1).encode())
+    core.on_command(11 * MS, cmd("b", 1).encode())  # refused: a owns the machine
+    core.on_command(14 * MS, cmd("a", 3).encode())
+    core.on_command(15 * MS, cmd("a", 2).encode())  # overtaken: stale, but it arrived
+    state = core.state(16 * MS)
+    assert state.cmd_master == "a" and state.cmd_seq == 3
+    assert state.recent_seqs == (1, 3, 2) and state.recent_holds_us == (6000, 2000, 1000)
+    core.on_command(18 * MS, cmd("a", 4).encode())
+    assert core.state(19 * MS).recent_seqs == (4,)  # the next state lists only what came since
+    core.on_command(20 * MS, cmd("a", 5).encode())
+    core.owner_gone("a")  # a restarted "a" numbers afresh: its old arrivals are forgotten
+    assert core.state(21 * MS).recent_seqs == ()

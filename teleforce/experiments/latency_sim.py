@@ -23,6 +23,7 @@ and a passivity controller on the stick (``master.passivity``).
 from __future__ import annotations
 
 import heapq
+from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -32,6 +33,7 @@ from common.glove import normalised_distance
 from common.config import require
 from common.impairment import Channel, Impairment, Schedule
 from common.latency import LinkMonitor
+from common.messages import State
 from common.link_timeout import LinkTimeout, LinkTimeoutConfig
 from master.arm_model import ArmConfig, ArmModel, PassivityObserver, oscillation_energy
 from master.controls import CONTROLS
@@ -107,6 +109,7 @@ class _State:
     running: bool
     guard_holding: bool = False
     contact_d_m: float = -1.0
+    recent: tuple[tuple[int, float], ...] = ()  # (seq, s before this state it arrived), as State.recent_seqs
 
 
 def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None = None,
@@ -136,7 +139,8 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     playout: PlayoutBuffer[tuple[_Cmd, float]] = PlayoutBuffer(cond.playout)
     newest_seq = -1
     reaction = AxisReaction(law)
-    link = LinkMonitor()
+    link = LinkMonitor(recent=State.RECENT)
+    arrived: deque[tuple[int, float]] = deque(maxlen=State.RECENT)  # the slave's arrivals since its last state
     arm_model = ArmModel(arm or ArmConfig(), PERIOD_S)
     passivity = PassivityObserver()
     mmt = MediatedReaction(law) if mediated else None  # the master's local model and Fig. 5 on measured states
@@ -179,6 +183,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         d = machine.cfg.linkage.finger_distance_m(float(stroke[GLOVE]))
         while up_q and up_q[0][0] <= t:
             arrival, _, c = heapq.heappop(up_q)
+            arrived.append((c.seq, arrival))
             if c.seq > newest_seq:  # older than the newest received: dropped, as the slave does
                 newest_seq = c.seq
                 timeout.on_message(arrival, c.stamp_s, c.rtt_ms * 1e-3)
@@ -211,7 +216,9 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         machine.command([spool] + [0.0] * (len(AXES) - 1))
         s = _State(seq, t, cmd.seq if cmd else -1, cmd.stamp_s if cmd else 0.0, cmd_rx_s, ydot, f_s, d, running,
                    guard is not None and guard.holding,
-                   guard.d_star_m if guard is not None and guard.contact_seq is not None else -1.0)
+                   guard.d_star_m if guard is not None and guard.contact_seq is not None else -1.0,
+                   tuple((k, t - at) for k, at in arrived))
+        arrived.clear()
         arrival = down(t, 400)
         if arrival is not None:
             heapq.heappush(down_q, (arrival, seq, s))
@@ -221,8 +228,10 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         while down_q and down_q[0][0] <= t:
             arrival, _, st = heapq.heappop(down_q)
             # Every state that arrives feeds the monitor, an overtaken one too; it measures each
-            # command's round trip once, at its first echo (common.latency.LinkMonitor).
-            rtts_ms += link.on_state(arrival, st.cmd_seq, st.cmd_stamp_s, st.cmd_rx_s, st.stamp_s, st.cmd_seq >= 0)
+            # command's round trip once, from the first state that reports its arrival
+            # (common.latency.LinkMonitor).
+            rtts_ms += link.on_state(arrival, st.cmd_seq, st.cmd_stamp_s, st.cmd_rx_s, st.stamp_s, st.cmd_seq >= 0,
+                                     st.recent)
             if state is None or st.seq > state.seq:
                 state, state_rx_s, new_state = st, arrival, st
                 state_timeout.on_message(arrival, st.stamp_s, link.last_rtt_ms * 1e-3)

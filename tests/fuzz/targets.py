@@ -44,7 +44,8 @@ def command_is_valid(body) -> bool:
 
 def state_is_valid(body) -> bool:
     keys = {"v", "seq", "slave", "stamp_ns", "cmd_seq", "cmd_stamp_ns", "cmd_rx_ns", "hold_ns", "y_s_m",
-            "ydot_s_mps", "p_c_pa", "p_r_pa", "f_s_n", "d_m", "spool", "safety", "faults", "owner", "cmd_master", "guard_holding", "contact_d_m"}
+            "ydot_s_mps", "p_c_pa", "p_r_pa", "f_s_n", "d_m", "spool", "safety", "faults", "owner", "cmd_master", "guard_holding", "contact_d_m",
+            "recent_seqs", "recent_holds_us"}
     return (type(body) is dict and set(body) == keys and body["v"] == VERSION and type(body["v"]) is int
             and _int(body["seq"], 0, U63) and _str(body["slave"]) and _int(body["stamp_ns"], 0, U63)
             and _int(body["cmd_seq"], -1, U63) and all(_int(body[k], 0, U63) for k in ("cmd_stamp_ns", "cmd_rx_ns", "hold_ns"))
@@ -53,7 +54,10 @@ def state_is_valid(body) -> bool:
             and _num(body["d_m"], -10, 10) and _nums(body["spool"], -1, 1) and _str(body["safety"])
             and type(body["faults"]) is list and len(body["faults"]) <= 16 and all(_str(f) for f in body["faults"])
             and _str(body["owner"]) and _str(body["cmd_master"]) and type(body["guard_holding"]) is bool
-            and _num(body["contact_d_m"], -1, 10))
+            and _num(body["contact_d_m"], -1, 10)
+            and all(type(body[k]) is list and len(body[k]) <= 16 and all(_int(x, 0, U63) for x in body[k])
+                    for k in ("recent_seqs", "recent_holds_us"))
+            and len(body["recent_seqs"]) == len(body["recent_holds_us"]))
 
 
 def message(data: bytes) -> None:
