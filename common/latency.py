@@ -203,7 +203,7 @@ class LinkMonitor:
 
     The round trip is measured once per command, from the first state the slave sent after the
     command arrived: the time since it was sent, less how long before that state it arrived,
-    which the state reports for the slave's newest commands (``State.recent_seqs``). Taken from
+    which each state lists for the commands since the one before (``State.recent_seqs``). Taken from
     the echoed command alone, it would sample only the commands that came through fastest:
     after a stall on an in-order link the newest command of the burst, sent last, waited least,
     and over a reordering link the newest is most often the one that overtook the others; and a
@@ -242,7 +242,8 @@ class LinkMonitor:
         """A state received, echoing command ``cmd_seq`` (sent at ``cmd_sent_s``, received and the
         state sent at the remote times given); ``echo_valid``: the echo is of our own command;
         ``recent``: (seq, s before this state it arrived) of our commands that reached the slave
-        since its previous state, oldest arrival first (``State.recent_seqs``). Returns the round trips (ms) it measured."""
+        since its previous state, oldest arrival first (``State.recent_seqs``). Returns the round
+        trips (ms) it measured."""
         if self._last_rx is not None:
             self.inter_arrival.add(now_s, (now_s - self._last_rx) * 1e3)
         self._last_rx = now_s
