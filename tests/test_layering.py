@@ -78,3 +78,20 @@ def test_no_two_modules_import_each_other():
     assert len(imports) > 100  # the walk found the packages' modules
     circles = sorted({tuple(sorted((a, b))) for a, bs in imports.items() for b in bs if a in imports.get(b, ())})
     assert not circles, circles
+
+
+def test_numba_is_imported_by_one_module_and_loaded_only_when_a_cylinder_steps():
+    """The compiled step costs the nodes that never simulate nothing: the command line, the plant
+    file and the slave's and master's cores do not load numba (55 MB more in the router's RSS
+    while they did); the simulated machine's first step does."""
+    import subprocess
+    import sys
+
+    users = sorted(p for pkg in PACKAGES for p, names in imports_of(pkg).items() if "numba" in names)
+    assert users == ["common/jit.py"], users
+    probe = ("import sys, teleforce.cli, slave.core, master.core, slave.sim.plant, slave.sim.machine\n"
+             "before = 'numba' in sys.modules\n"
+             "slave.sim.machine.SimulatedMachine().advance(0.01)\n"
+             "print(before, 'numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.stdout.split() == ["False", "True"], out.stdout + out.stderr
