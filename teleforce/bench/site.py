@@ -12,7 +12,10 @@ value alone, and the router's CPU per pair.
 What is measured is the router only while the generator keeps up: a generator that overran its
 schedule, or that could not make every pair's traffic reach both sides, is named, with the N at
 which it became the limit; and on this host every process shares the same cores, so the total
-demand is reported beside the cores there are.
+demand is reported beside the cores there are. The generator runs at a lower priority (nice
+``GENERATOR_NICE``): on a site the others' machines and stations are other hosts, and here it
+should take the cores the router and the real pair leave, not the other way round; its
+schedule's overruns say when that was not enough.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from pathlib import Path
 from teleforce.bench import rates, rtt
 
 WARMUP_S = 3.0
+GENERATOR_NICE = 10
 
 
 def _rss_mb(pid: int) -> float:
@@ -64,8 +68,8 @@ def one(n: int, duration_s: float, can_port: int) -> dict:
         try:
             if n > 1:
                 generator = subprocess.Popen(
-                    [sys.executable, "-m", "teleforce.bench.site_load", "--connect", router, "--pairs", str(n - 1),
-                     "--duration-s", str(WARMUP_S + duration_s + 1.0)],
+                    ["nice", "-n", str(GENERATOR_NICE), sys.executable, "-m", "teleforce.bench.site_load",
+                     "--connect", router, "--pairs", str(n - 1), "--duration-s", str(WARMUP_S + duration_s + 1.0)],
                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=rates.ROLE_ENV)
                 _ready(generator, 30.0 + 0.5 * n)
             ps.start("slave", ["slave", *client, *can, "--stats", str(stats["slave"])])
