@@ -12,6 +12,7 @@ from common.jit import jit
 
 @jit
 def opening(overlap: float, spool: float) -> float:
+    """Spool command in [−1, 1] → orifice opening after the overlap dead band."""
     u = max(-1.0, min(1.0, spool))
     open_ = (abs(u) - overlap) / (1.0 - overlap)
     return math.copysign(open_, u) if open_ > 0.0 else 0.0
@@ -19,6 +20,7 @@ def opening(overlap: float, spool: float) -> float:
 
 @jit
 def gravity(k, y_m: float) -> float:
+    """``hydraulics.gravity_load``."""
     return k[11] + k[12] * (y_m - 0.5 * k[2])
 
 

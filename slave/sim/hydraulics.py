@@ -91,16 +91,11 @@ class CylinderParams:
     standby_pa: float = bounded(0.5e6, 1e4, 5e6)  # pump pressure at neutral, all flow through the centre
     end_stop_n_per_m: float = bounded(5e7, 1e5, 1e10)
     end_stop_ns_per_m: float = bounded(2e5, 0.0, 1e8)
-    # the figures the compiled step reads, in ``_step``'s order (derived, not configured)
+    # the figures the compiled step reads, in ``cylinder_kernel``'s order (derived, not configured)
     kernel: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_bounds(self)
-        g = self.geometry
-        object.__setattr__(self, "kernel", tuple(float(x) for x in (
-            g.a_c_m2, g.a_r_m2, g.stroke_m, self.mass_kg, self.supply_pa, self.tank_pa, self.valve_k,
-            self.spool_overlap, self.hold_back_pa, self.pump_flow_m3ps, self.standby_pa, self.gravity_n,
-            self.gravity_slope_n_per_m, *self.friction.expand_n, *self.friction.contract_n)))
         require(self.supply_pa > self.tank_pa, "need supply_pa > tank_pa")
         g = self.geometry
         # The valve's R must dominate a negative quadratic friction term at full opening,
@@ -108,6 +103,10 @@ class CylinderParams:
         r_full = (g.a_c_m2**3 + g.a_r_m2**3) / self.valve_k**2
         require(r_full + min(self.friction.expand_n[0], self.friction.contract_n[0]) > 0.0,
                 "valve too large for the friction curve's negative quadratic term")
+        object.__setattr__(self, "kernel", tuple(float(x) for x in (
+            g.a_c_m2, g.a_r_m2, g.stroke_m, self.mass_kg, self.supply_pa, self.tank_pa, self.valve_k,
+            self.spool_overlap, self.hold_back_pa, self.pump_flow_m3ps, self.standby_pa, self.gravity_n,
+            self.gravity_slope_n_per_m, *self.friction.expand_n, *self.friction.contract_n)))
 
     def stall_force_n(self, spool: float) -> float:
         """F_u: the driving force at zero flow for an opening of this sign."""
@@ -127,11 +126,6 @@ class CylinderState(NamedTuple):
 
     def driving_force_n(self, geometry: CylinderGeometry) -> float:
         return geometry.driving_force_n(self.p_c_pa, self.p_r_pa)
-
-
-def effective_opening(p: CylinderParams, spool: float) -> float:
-    """Spool command in [−1, 1] → orifice opening after the overlap dead band."""
-    return _kernel().opening(p.spool_overlap, spool)
 
 
 def step(p: CylinderParams, s: CylinderState, spool: float, load_n: float,
