@@ -104,3 +104,13 @@ def free_steps(k, y_m, v_mps, p_c_pa, p_r_pa, spool, command, alpha, n, dt_s, ex
         y_m, v_mps, p_c_pa, p_r_pa = step(k, y_m, v_mps, p_c_pa, p_r_pa, spool, gravity(k, y_m) + extra_load_n,
                                            0.0, 0.0, dt_s)
     return True, y_m, v_mps, p_c_pa, p_r_pa, spool
+
+
+def warm() -> None:
+    """Compile (or load from numba's cache) every function for the argument types the simulator
+    passes, before any loop runs: compiled at its first free motion instead, a real-time simulated
+    machine held its sensors silent for a second, and the slave stopped on it."""
+    k = (1e-3, 5e-4, 0.3, 40.0, 9e6, 0.0, 6e-8, 0.02, 3e5, 0.0, 5e5, 0.0, 0.0, 0.0, 4e4, 380.0, 0.0, 4e4, 580.0)
+    free_steps(k, 0.1, 0.0, 0.0, 0.0, 0.5, 0.5, 0.5, 1, 0.001, 0.0, 1.0)
+    step(k, 0.1, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.001)
+    gravity(k, 0.1)

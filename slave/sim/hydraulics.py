@@ -171,10 +171,12 @@ _KERNEL = None
 
 
 def _kernel():
-    """``slave.sim.cylinder_kernel``, imported (and numba with it) when a cylinder first steps."""
+    """``slave.sim.cylinder_kernel``, imported (and numba with it) and compiled when a cylinder
+    first steps: a simulated machine's first settling step, before its loop starts."""
     global _KERNEL
     if _KERNEL is None:
         from slave.sim import cylinder_kernel
 
+        cylinder_kernel.warm()
         _KERNEL = cylinder_kernel
     return _KERNEL
