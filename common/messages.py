@@ -8,9 +8,11 @@ and logs and then ignores. A bad payload never crashes a loop and never moves a 
 
 from __future__ import annotations
 
+import functools
 import math
+import time
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, Callable, ClassVar
 
 import msgpack
 
@@ -27,6 +29,20 @@ class DecodeError(ValueError):
     def __init__(self, reason: str, detail: str = "") -> None:
         super().__init__(f"{reason}: {detail}" if detail else reason)
         self.reason = reason
+
+
+@functools.cache
+def _late_key(name: str) -> bytes:
+    return msgpack.packb(name)
+
+
+def _u64s(value: int | tuple[int, ...]) -> bytes:
+    """msgpack of an unsigned integer, or an array of them, each in the 9-byte uint64 form."""
+    if type(value) is int:
+        return b"\xcf" + value.to_bytes(8, "big")
+    n = len(value)
+    return (bytes([0x90 | n]) if n < 16 else b"\xdc" + n.to_bytes(2, "big")) + \
+        b"".join(b"\xcf" + v.to_bytes(8, "big") for v in value)
 
 
 # Field kinds: how each field is checked and converted.
@@ -117,6 +133,27 @@ class Message:
     def encode(self) -> bytes:
         return msgpack.packb({"v": VERSION, **self.as_dict()}, use_bin_type=True)
 
+    LATE: ClassVar[tuple[str, ...]] = ()  # fields of the send time: written last by ``encode_sent``
+
+    def encode_sent(self, late: Callable[[int], dict[str, int | tuple[int, ...]]],
+                    clock: Callable[[], int] = time.monotonic_ns) -> tuple[bytes, int]:
+        """The payload, and the send time ``clock()`` read after everything else was packed: the
+        ``LATE`` fields come from ``late(send time)`` (unsigned integers, or tuples of them) and go
+        last, as fixed-width unsigned 64-bit integers, so packing them takes no measurable time.
+        A round trip measured from such stamps is the link's and the receivers', not the time the
+        sender spent building and packing."""
+        body = {"v": VERSION, **self.as_dict()}
+        for name in self.LATE:
+            del body[name]
+        head = msgpack.packb(body, use_bin_type=True)
+        n = len(body) + len(self.LATE)
+        fields = head[1:] if head[0] & 0xF0 == 0x80 else head[3:]  # past fixmap / map16's header
+        header = bytes([0x80 | n]) if n < 16 else b"\xde" + n.to_bytes(2, "big")
+        sent_ns = clock()
+        values = late(sent_ns)
+        tail = b"".join(_late_key(name) + _u64s(values[name]) for name in self.LATE)
+        return header + fields + tail, sent_ns
+
     @classmethod
     def try_decode(cls, payload: bytes):
         """The message, or None for a bad payload: for observers (status line, display) that
@@ -161,6 +198,7 @@ class Command(Message):
     state_seq: int = -1  # the newest state the master had received when it sent this (−1: none)
     guard: bool = False  # ask the slave's grasp guard to hold closings the master has not seen
 
+    LATE: ClassVar = ("stamp_ns",)
     SPEC: ClassVar = {"seq": _int(0, U63), "master": _str(), "stamp_ns": _int(0, U63),
                       "y_m": _floats(-1.0, 1.0), "enable": _bool, "estop": _bool, "rtt_ms": _float(-1.0, 1e7),
                       "release": _bool, "state_seq": _int(-1, U63), "guard": _bool}
@@ -197,6 +235,7 @@ class State(Message):
     recent_holds_us: tuple[int, ...] = ()
 
     RECENT: ClassVar = 16
+    LATE: ClassVar = ("stamp_ns", "hold_ns", "recent_holds_us")
 
     SPEC: ClassVar = {"seq": _int(0, U63), "slave": _str(), "stamp_ns": _int(0, U63),
                       "cmd_seq": _int(-1, U63), "cmd_stamp_ns": _int(0, U63), "cmd_rx_ns": _int(0, U63),

@@ -25,7 +25,9 @@ first (``AxisLaw.gravity_n``), so that only work on the environment is felt.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 from common.axes import AXES, GLOVE
 from common.config import require
@@ -229,6 +231,13 @@ class MasterCore:
                        enable=switches.enable, estop=switches.estop, rtt_ms=round(self.link.last_rtt_ms, 4),
                        state_seq=self.state.seq if self.state is not None else -1,
                        guard=self.cfg.guard or self.policy.guard)
+
+    def encode_sent(self, cmd: Command, clock: Callable[[], int] = time.monotonic_ns) -> bytes:
+        """``cmd``'s payload, stamped from ``clock`` once the rest is packed (``Message.encode_sent``);
+        its round trip is measured from that stamp."""
+        payload, sent_ns = cmd.encode_sent(lambda t: {"stamp_ns": t}, clock)
+        self.link.on_command(cmd.seq, sent_ns * 1e-9)
+        return payload
 
     def release_command(self, now_ns: int) -> Command:
         """Sticks centred, enable off, and the machine given up."""

@@ -78,7 +78,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                     object_pub.put(SimObject(wanted).encode())
                     published_object, last_object_put = wanted, now
             if core.command_due(op):
-                cmd_pub.put(core.command(time.monotonic_ns(), op).encode())  # stamped as it leaves
+                cmd_pub.put(core.encode_sent(core.command(time.monotonic_ns(), op)))  # stamped as it leaves
                 if record is not None and scripted is not None and not scripted.done:
                     sticks.append((now - t0, scripted.step.gesture.phase, op.y_m[GLOVE]))
             mediated = core.mediated is not None and core.state is not None
@@ -121,7 +121,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
                 elif now - done_at >= 0.2:  # not on the loss of our liveliness token
                     break
         for _ in range(3):  # give the machine up for the next station (lost commands: the owner times out)
-            cmd_pub.put(core.release_command(time.monotonic_ns()).encode())
+            cmd_pub.put(core.encode_sent(core.release_command(time.monotonic_ns())))
             time.sleep(0.005)
         stats = _stats(core, rate, time.monotonic())
     if record is not None:

@@ -6,6 +6,12 @@ vcan), ``virtual`` inside one process. For ``udp_multicast`` teleforce uses pyth
 IPv4 group and port (239.74.163.2:43113) and, unless ``loopback_only`` is off, pins the sockets
 to the loopback interface, so simulated CAN traffic never leaves the host (python-can's IPv6
 default group cannot be routed over loopback).
+
+On that loopback bus a node may send the frames of one cycle together (``CanPort.send_all``): one
+datagram carrying python-can's own message map of each frame, as a msgpack array in send order;
+a single frame is the map alone, python-can's format unchanged. Each datagram costs a system
+call on both sides, and the simulated machine sends four frames a cycle. Any python-can program
+reads both through the ``udp_multicast_lo`` interface (``LoopbackUdpMulticastBus``).
 """
 
 from __future__ import annotations
@@ -16,10 +22,13 @@ import struct
 import time
 from collections import deque
 from dataclasses import dataclass
+from typing import Iterable
 
 import can
+import msgpack
 from can.interfaces.udp_multicast import UdpMulticastBus
 from can.interfaces.udp_multicast.bus import SO_TIMESTAMPNS, GeneralPurposeUdpMulticastBus
+from can.interfaces.udp_multicast.utils import pack_message
 
 from common.config import require
 from slave.can_codec import frame_bits
@@ -58,6 +67,7 @@ class CanPort:
         self._window_s = load_window_s
         self._bits: deque[tuple[float, int]] = deque()
         self.sent = self.received = self.send_errors = self.error_frames = 0
+        self._batched = isinstance(self._bus, LoopbackUdpMulticastBus)
 
     def send(self, frame_id: int, data: bytes, extended: bool = False) -> bool:
         try:
@@ -69,25 +79,52 @@ class CanPort:
         self._account(len(data), extended)
         return True
 
+    def send_all(self, frames: Iterable[tuple[int, bytes, bool]]) -> int:
+        """The frames of one cycle, in order (id, data, extended); how many went. On the simulated
+        loopback bus they go in one datagram; on others one by one, as ``send``."""
+        frames = list(frames)
+        if not self._batched or len(frames) < 2:
+            return sum(self.send(*frame) for frame in frames)
+        try:
+            self._bus.send_all([can.Message(arbitration_id=i, data=d, is_extended_id=x) for i, d, x in frames])
+        except can.CanError:
+            self.send_errors += len(frames)
+            return 0
+        self.sent += len(frames)
+        for _, data, extended in frames:
+            self._account(len(data), extended)
+        return len(frames)
+
     def recv(self, timeout_s: float = 0.0) -> tuple[int, bytes, float] | None:
         """(frame id, data, receive stamp in s) or None. The stamp is the kernel's where the
         interface gives one (socketcan, udp_multicast): wall-clock based, for differences only."""
         msg = self._bus.recv(timeout=timeout_s)
-        if msg is not None and msg.is_error_frame:
+        return None if msg is None else self._frame(msg)
+
+    def drain(self) -> list[tuple[int, bytes, float]]:
+        """Every frame waiting now, oldest first, without blocking."""
+        if self._batched:  # every datagram waiting, each read once
+            return [frame for msg in self._bus.drain() if (frame := self._frame(msg)) is not None]
+        frames = []
+        while (msg := self._bus.recv(timeout=0.0)) is not None:
+            if (frame := self._frame(msg)) is not None:
+                frames.append(frame)
+        return frames
+
+    def _frame(self, msg: can.Message) -> tuple[int, bytes, float] | None:
+        if msg.is_error_frame:
             self.error_frames += 1  # the controller's report of a bus error (socketcan)
             return None
-        if msg is None or msg.is_remote_frame:
+        if msg.is_remote_frame:
             return None
         self.received += 1
         self._account(msg.dlc, msg.is_extended_id)
         return msg.arbitration_id, bytes(msg.data), msg.timestamp
 
-    def drain(self) -> list[tuple[int, bytes, float]]:
-        """Every frame waiting now, oldest first, without blocking."""
-        frames = []
-        while (frame := self.recv(0.0)) is not None:
-            frames.append(frame)
-        return frames
+    @property
+    def undecodable(self) -> int:
+        """Datagrams on the simulated bus that carried no python-can frame (counted, dropped)."""
+        return getattr(self._bus, "undecodable", 0)
 
     def _account(self, dlc: int, extended: bool) -> None:
         now = time.monotonic()
@@ -184,8 +221,35 @@ class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
         self._tx.close()
 
 
+def _as_map(m: can.Message) -> dict:
+    """python-can's message map (``udp_multicast.utils.pack_message``'s; a test checks they agree)."""
+    return {"timestamp": m.timestamp, "arbitration_id": m.arbitration_id, "is_extended_id": m.is_extended_id,
+            "is_remote_frame": m.is_remote_frame, "is_error_frame": m.is_error_frame, "channel": m.channel,
+            "dlc": m.dlc, "data": m.data, "is_fd": m.is_fd, "bitrate_switch": m.bitrate_switch,
+            "error_state_indicator": m.error_state_indicator}
+
+
+def pack_frames(messages: list[can.Message]) -> bytes:
+    """One datagram for the frames: python-can's own for one, an array of its maps for several."""
+    if len(messages) == 1:
+        return pack_message(messages[0])
+    return msgpack.packb([_as_map(m) for m in messages], use_bin_type=True)
+
+
+def unpack_frames(data: bytes, stamp_s: float) -> list[can.Message]:
+    """The frames of one datagram (one map, or an array of them), each stamped ``stamp_s``;
+    ValueError for anything else."""
+    try:
+        body = msgpack.unpackb(data, raw=False)
+        maps = body if type(body) is list else [body]
+        return [can.Message(check=True, **{**m, "timestamp": stamp_s}) for m in maps]
+    except Exception as exc:  # msgpack and can.Message raise several kinds on garbage
+        raise ValueError(f"not python-can frames: {type(exc).__name__}: {exc}") from None
+
+
 class LoopbackUdpMulticastBus(UdpMulticastBus):
-    """python-can's ``udp_multicast`` bus (same wire format), confined to loopback."""
+    """python-can's ``udp_multicast`` bus (same wire format, plus several frames in one datagram),
+    confined to loopback."""
 
     def __init__(self, channel: str = UdpMulticastBus.DEFAULT_GROUP_IPv4, port: int = 43113,
                  hop_limit: int = 1, **kwargs: object) -> None:
@@ -197,3 +261,34 @@ class LoopbackUdpMulticastBus(UdpMulticastBus):
                 f"udp_multicast on loopback needs an IPv4 group such as python-can's default "
                 f"{UdpMulticastBus.DEFAULT_GROUP_IPv4}; got {channel!r} ({exc})") from None
         self._can_protocol = can.CanProtocol.CAN_FD
+        self._pending: deque[can.Message] = deque()  # the rest of a datagram that carried several frames
+        self.undecodable = 0
+
+    def send_all(self, messages: list[can.Message]) -> None:
+        """Several frames in one datagram, in order."""
+        self._multicast.send(pack_frames(messages))
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        while not self._pending:
+            result = self._multicast.recv(timeout)
+            if not result:
+                return None, False
+            data, _, stamp_s = result
+            try:
+                self._pending.extend(unpack_frames(data, stamp_s))
+            except ValueError:
+                self.undecodable += 1  # counted and dropped: python-can's recv waits on for a frame
+                return None, False
+        return self._pending.popleft(), False
+
+    def drain(self) -> list[can.Message]:
+        """Every frame waiting, oldest first, without blocking; a datagram that carries no
+        python-can frame is counted (``undecodable``) and dropped."""
+        out = list(self._pending)
+        self._pending.clear()
+        while (result := self._multicast.recv(0.0)) is not None:
+            try:
+                out.extend(unpack_frames(result[0], result[2]))
+            except ValueError:
+                self.undecodable += 1
+        return out

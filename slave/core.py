@@ -24,8 +24,10 @@ and the state says so (``State.guard_holding``).
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Callable
 
 from common.axes import AXES, GLOVE
 from common.config import require
@@ -344,13 +346,28 @@ class SlaveCore:
 
     def state(self, send_ns: int) -> State:
         """The state to publish, stamped ``send_ns`` (take it just before sending)."""
+        return self._state(send_ns)[0]
+
+    def encode_state(self, clock: Callable[[], int] = time.monotonic_ns) -> tuple[State, bytes]:
+        """The state and its payload, stamped from ``clock`` once the rest is packed
+        (``Message.encode_sent``): its hold and its arrivals' holds run to the send itself."""
+        state, arrivals_ns = self._state(clock())
+        rx_ns = self.cmd_rx_ns if self.cmd is not None else None
+
+        def late(sent_ns: int) -> dict:
+            return {"stamp_ns": sent_ns, "hold_ns": 0 if rx_ns is None else sent_ns - rx_ns,
+                    "recent_holds_us": tuple(max(0, (sent_ns - a) // 1000) for a in arrivals_ns)}
+
+        return state, state.encode_sent(late, clock)[0]
+
+    def _state(self, send_ns: int) -> tuple[State, tuple[int, ...]]:
+        """The state stamped ``send_ns``, and the arrival times of the commands it lists."""
         ydot = tuple(est.ydot_mps for est in self.estimators)
         stroke, p_c, p_r = (self._sensors[k] for k in SENSORS)  # zeros until a sensor is heard
         f_s = tuple(c.driving_force_n(pc, pr) for c, pc, pr in zip(self.cfg.cylinders, p_c, p_r))
         cmd = self.cmd
         self.seq += 1
-        recent = [(seq, (send_ns - rx_ns) // 1000) for master, seq, rx_ns in self._recent
-                  if cmd is not None and master == cmd.master]
+        recent = [(seq, rx_ns) for master, seq, rx_ns in self._recent if cmd is not None and master == cmd.master]
         self._recent.clear()
         return State(
             seq=self.seq, slave=self.cfg.slave_id, stamp_ns=send_ns,
@@ -361,7 +378,9 @@ class SlaveCore:
             safety=self.latch.state, faults=self.faults, owner=self.owner or "",
             cmd_master=cmd.master if cmd else "", guard_holding=self.guard.holding,
             contact_d_m=self.guard.d_star_m if self.guard.contact_seq is not None else -1.0,
-            recent_seqs=tuple(seq for seq, _ in recent), recent_holds_us=tuple(max(0, h) for _, h in recent))
+            recent_seqs=tuple(seq for seq, _ in recent),
+            recent_holds_us=tuple(max(0, (send_ns - rx_ns) // 1000) for _, rx_ns in recent)), \
+            tuple(rx_ns for _, rx_ns in recent)
 
     def stats(self) -> dict:
         return {"commands": self.commands.summary(), "commands_applied": self.applied,

@@ -64,10 +64,9 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
                 while gone:
                     core.owner_gone(gone.popleft().rsplit("/", 1)[-1])
                 spools, transition = core.step(now_ns, rate.period_s)
-                for frame in devices.command_frames(spools, now):
-                    port.send(*frame)
-                state = core.state(time.monotonic_ns())  # stamped as it leaves: the hold is exact
-                state_pub.put(state.encode())
+                port.send_all(devices.command_frames(spools, now))
+                state, payload = core.encode_state(time.monotonic_ns)  # stamped as it leaves: the hold is exact
+                state_pub.put(payload)
                 if transition is not None or core.faults != last_faults:
                     # Every transition, and every change of what a stop waits for, is an event.
                     reason = ", ".join(core.faults) or "all clear"
@@ -84,8 +83,7 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
                     latency_pub.put(LatencyReport("slave", now_ns, stats(now)).encode())
         finally:
             for _ in range(3):  # neutral on the way out; the valve drivers time out anyway
-                for frame in devices.command_frames(NEUTRAL):
-                    port.send(*frame)
+                port.send_all(devices.command_frames(NEUTRAL))
             final = stats(time.monotonic())
     if stats_path is not None:
         stats_path.write_text(json.dumps(final, indent=2) + "\n")

@@ -155,6 +155,68 @@ def test_udp_multicast_drain_polls_without_blocking():
         assert a.sent == 3 and b.received == 3
 
 
+def test_a_cycles_frames_go_in_one_datagram_that_python_can_reads_frame_by_frame():
+    """send_all on the simulated bus: one datagram (an array of python-can's message maps), read
+    back in order by a port's drain and, frame by frame, by any python-can program through the
+    udp_multicast_lo interface; one frame alone stays python-can's own datagram."""
+    import time
+
+    import can
+    import msgpack
+    from can.interfaces.udp_multicast.utils import pack_message
+
+    from slave.can_bus import _as_map, pack_frames
+
+    cfg = CanConfig(port=47127)
+    outside = can.Bus(interface="udp_multicast_lo", channel=cfg.channel, port=cfg.port)
+    try:
+        with CanPort(cfg) as a, CanPort(cfg) as b:
+            frames = [(0x300 + k, bytes([k] * (k + 1)), k == 2) for k in range(4)]
+            assert a.send_all(frames) == 4 and a.sent == 4
+            time.sleep(0.05)
+            got = b.drain()
+            assert [(i, d) for i, d, _ in got] == [(i, d) for i, d, _ in frames]
+            assert len({stamp for _, _, stamp in got}) == 1  # one datagram, one kernel stamp
+            seen = [outside.recv(timeout=1.0) for _ in frames]
+            assert [(m.arbitration_id, bytes(m.data), m.is_extended_id) for m in seen] == frames
+            assert b.bus_load() == a.bus_load() > 0.0
+    finally:
+        outside.shutdown()
+    one = can.Message(arbitration_id=0x123, data=b"\x01\x02", is_extended_id=False)
+    assert pack_frames([one]) == pack_message(one)
+    assert msgpack.unpackb(pack_frames([one, one]), raw=False) == [msgpack.unpackb(pack_message(one), raw=False)] * 2
+    assert _as_map(one).keys() == msgpack.unpackb(pack_message(one), raw=False).keys()
+
+
+def test_a_datagram_that_is_no_frame_is_counted_and_dropped():
+    import socket
+    import time
+
+    cfg = CanConfig(port=47129)
+    with CanPort(cfg) as a, CanPort(cfg) as b:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
+            for junk in (b"\xc1garbage", b"\x93\x01\x02\x03", b"\x81\xa1x\x01"):
+                s.sendto(junk, (cfg.channel, cfg.port))
+        a.send(0x201, bytes(8))
+        time.sleep(0.05)
+        assert [f[0] for f in b.drain()] == [0x201] and b.undecodable == 3
+        s2 = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s2.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
+        s2.sendto(b"\xc1", (cfg.channel, cfg.port))
+        s2.close()
+        a.send(0x202, bytes(8))
+        frame = b.recv(timeout_s=1.0)  # the blocking read skips it too
+        assert frame is not None and frame[0] == 0x202 and b.undecodable == 4
+
+
+def test_send_all_on_a_bus_without_datagrams_sends_frame_by_frame():
+    cfg = CanConfig(interface="virtual", channel="tf-send-all")
+    with CanPort(cfg) as a, CanPort(cfg) as b:
+        assert a.send_all([(0x100, bytes(8), False), (0x101, bytes(2), False)]) == 2
+        assert [f[0] for f in b.drain()] == [0x100, 0x101]
+
+
 def test_bad_can_config_is_refused():
     from common.config import ConfigError
 

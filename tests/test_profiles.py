@@ -169,4 +169,5 @@ def test_the_listener_imports_nothing_of_teleforce():
     tree = ast.parse(LISTENER.read_text())
     roots = {(a.name if isinstance(n, ast.Import) else n.module).split(".")[0]
              for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)) for a in getattr(n, "names", [])}
-    assert roots <= {"json", "socket", "sys", "time", "cantools", "canopen", "can"}, roots
+    # msgpack: python-can's own framing of udp_multicast (a datagram of several frames is an array of its maps)
+    assert roots <= {"json", "socket", "sys", "time", "cantools", "canopen", "can", "msgpack"}, roots

@@ -79,8 +79,7 @@ def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop:
                 stroke, p_c, p_r = machine.sense()
                 for axis in reversed_strokes:
                     stroke[axis] = machine.cfg.cylinders[axis].geometry.stroke_m - stroke[axis]
-                for frame in side.frames(now, stroke, p_c, p_r, tuple(machine.spool_positions)):
-                    port.send(*frame)
+                port.send_all(side.frames(now, stroke, p_c, p_r, tuple(machine.spool_positions)))
                 for payload, _ in requests.take_all() if requests else ():
                     _place(machine, objects, payload)
                 cycle += 1

@@ -53,7 +53,7 @@ def run_bench(quick: bool = False, progress=lambda line: None, plant_path=None) 
     progress("simulator speed")
     result["simulator"] = simulator(quick, plant_or_default(plant_path))
     progress("round trip: raw UDP, bare zenoh-python, full stack")
-    result["rtt"] = rtt.run(quick)
+    result["rtt"] = rtt.run(quick, rounds=1 if quick else 5)
     progress("sim + slave + master at their default rates: loops, CPU, CAN bus load")
     result["default_rates"] = rates.default_rates(5.0 if quick else 20.0, rtt.free_port,
                                                         40000 + os.getpid() % 20000, plant=plant_path)

@@ -15,7 +15,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "rtt":
         from teleforce.bench.rtt import run as run_rtt
 
-        result = run_rtt(quick=args.quick)
+        result = run_rtt(quick=args.quick, rounds=args.rounds or 5)
     elif args.what == "cpu":
         from teleforce.bench import cpu as bench_cpu
 
@@ -25,7 +25,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
             for p in profiles:
                 devices_for(p)  # a bad profile stops here
-        result = bench_cpu.run(args.against, args.rounds, 5.0 if args.quick else 20.0,
+        result = bench_cpu.run(args.against, args.rounds or 3, 5.0 if args.quick else 20.0,
                                progress=lambda line: print(f"bench cpu: {line}", file=sys.stderr),
                                deployed=args.deployed, profiles=profiles, flame=args.flame)
     elif args.what == "site":
@@ -36,7 +36,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     elif args.what == "sim":
         from teleforce.bench import sim as bench_sim
 
-        result = bench_sim.run(args.against, args.rounds, 20.0 if args.quick else 60.0,
+        result = bench_sim.run(args.against, args.rounds or 3, 20.0 if args.quick else 60.0,
                                progress=lambda line: print(f"bench sim: {line}", file=sys.stderr))
     else:
         from slave.sim.plant import plant_or_default
@@ -51,6 +51,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
         args.out.write_text(text + "\n")
     print(text)
     return 0
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected at least 1, got {value}")
+    return value
 
 
 def _counts(text: str) -> list[int]:
@@ -88,7 +98,9 @@ def add_parser(sub) -> None:
                        help="cpu: also run this code with each role at its deployed priority (SCHED_FIFO where "
                             "permitted, as teleforce demo, soak and the systemd units start them), round by round "
                             "beside it at this process's priority")
-    bench.add_argument("--rounds", type=int, default=3, metavar="N", help="cpu, sim: rounds per side (default 3)")
+    bench.add_argument("--rounds", type=_positive, metavar="N",
+                       help="rtt, cpu, sim: rounds per side, alternating (default 5 for rtt, whose host-wide swings "
+                            "are the largest, 3 for cpu and sim)")
     bench.add_argument("--profiles", metavar="NAME,...",
                        help="cpu: this code on each of these machine profiles (files or shipped names, e.g. "
                             "teleforce,j1939,canopen), round by round, the first the reference of the CPU ratios: "

@@ -1,13 +1,16 @@
 """``teleforce bench rtt``: the full stack's round trip beside bare zenoh-python and raw UDP.
 
 All three in one run, on loopback, each between two OS processes, at the same message rate and
-payload size (a msgpack State's size), times taken on one host's monotonic clock:
+payload size (a msgpack State's size), times taken on one host's monotonic clock. Bare zenoh and
+the full stack alternate over ``rounds`` rounds, so both see the same minutes of a shared host;
+the ratio reported is the median of the rounds' ratios (each round's beside it):
 
 * raw UDP: a Python socket ping-pong; the echo side replies at once;
 * bare zenoh-python: two sessions, ping and pong keys, the echo replying from its subscriber
   callback, the pinger stamping the pong on arrival in its callback;
 * full stack: ``teleforce sim``, ``slave`` and ``master`` as in the demo; the RTT is the master's
-  own figure (command send → echo in the state, arrival stamps, the slave's hold time subtracted).
+  own figure (command send → echo in the state, arrival stamps, the slave's hold time subtracted)
+  over its last 5 s, after the stack's start-up.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -121,7 +125,11 @@ def zenoh_pingpong(n: int, size: int, period_s: float) -> dict:
 
 
 # -- full stack --------------------------------------------------------------------------------
+WARMUP_S = 2.0  # the full stack's start-up (sessions, the simulator's compiled step), not measured
+
+
 def full_stack(duration_s: float) -> dict:
+    """The master's round trip over its last ``duration_s`` (at most its 5 s window), after ``WARMUP_S``."""
     port, can_port = free_port(), 40000 + os.getpid() % 20000
     endpoint = f"tcp/127.0.0.1:{port}"
     base = [sys.executable, "-m", "teleforce.cli"]
@@ -133,8 +141,8 @@ def full_stack(duration_s: float) -> dict:
         try:
             time.sleep(1.0)
             master = subprocess.run([*base, "master", "--connect", endpoint, "--log-level", "WARNING",
-                                     "--duration-s", str(duration_s), "--stats", str(stats)],
-                                    env=ROLE_ENV, timeout=duration_s + 30)
+                                     "--duration-s", str(WARMUP_S + duration_s), "--stats", str(stats)],
+                                    env=ROLE_ENV, timeout=WARMUP_S + duration_s + 30)
             if master.returncode != 0:
                 raise RuntimeError("the master failed in the full-stack run")
             result = json.loads(stats.read_text())
@@ -143,21 +151,29 @@ def full_stack(duration_s: float) -> dict:
                 p.terminate()
             for p in procs:
                 p.wait(timeout=10)
-    return {"rtt_ms": result["rtt_lifetime_ms"], "one_way_ms": result["one_way_ms"], "loop": result["loop"],
+    return {"rtt_ms": result["rtt_ms"], "rtt_whole_run_ms": result["rtt_lifetime_ms"], "one_way_ms": result["one_way_ms"], "loop": result["loop"],
             "commands_sent": result["commands_sent"], "states_received": result["states_received"]}
 
 
-def run(quick: bool = False) -> dict:
-    n = 500 if quick else 3000
+def run(quick: bool = False, rounds: int = 5) -> dict:
+    if rounds < 1:
+        raise ValueError("rounds must be at least 1")
+    n = 500 if quick else 1000  # 5 s at 200 Hz: the master's window
     size = state_payload_size()
     period = 0.005  # the slave's state rate, 200 Hz
     udp = udp_pingpong(n, size, period)
-    bare = zenoh_pingpong(n, size, period)
-    stack = full_stack(n * period)
-    return {"payload_bytes": size, "period_ms": period * 1e3, "raw_udp_rtt_ms": udp, "bare_zenoh_rtt_ms": bare,
-            "full_stack": stack,
-            "ratio_p50_full_stack_over_bare_zenoh": round(stack["rtt_ms"]["p50"] / bare["p50"], 3),
-            "ratio_p50_bare_zenoh_over_raw_udp": round(bare["p50"] / udp["p50"], 3)}
+    bare, stack = [], []
+    for _ in range(rounds):
+        bare.append(zenoh_pingpong(n, size, period))
+        stack.append(full_stack(n * period))
+    ratios = [round(f["rtt_ms"]["p50"] / b["p50"], 3) for b, f in zip(bare, stack)]
+    middle = sorted(range(rounds), key=lambda k: ratios[k])[(rounds - 1) // 2]  # the median round
+    return {"payload_bytes": size, "period_ms": period * 1e3, "rounds": rounds, "raw_udp_rtt_ms": udp,
+            "bare_zenoh_rtt_ms": bare[middle], "full_stack": stack[middle],
+            "ratio_p50_full_stack_over_bare_zenoh": statistics.median(ratios),
+            "ratio_p50_full_stack_over_bare_zenoh_per_round": ratios,
+            "p50_ms_per_round": {"bare_zenoh": [b["p50"] for b in bare], "full_stack": [f["rtt_ms"]["p50"] for f in stack]},
+            "ratio_p50_bare_zenoh_over_raw_udp": round(bare[middle]["p50"] / udp["p50"], 3)}
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """A CAN listener written against a shipped DBC or EDS files alone: python-can's udp_multicast
-framing with cantools or python-canopen, no teleforce import. It joins python-can's multicast
+framing (a datagram is python-can's message map, or an array of them: the frames a node sent
+together) with cantools or python-canopen, no teleforce import. It joins python-can's multicast
 group on the loopback interface (as teleforce's simulated buses do, so nothing leaves the host),
 decodes every frame for ``seconds`` and prints one JSON object.
 
@@ -14,7 +15,8 @@ import socket
 import sys
 import time
 
-from can.interfaces.udp_multicast.utils import unpack_message
+import can
+import msgpack
 
 GROUP = "239.74.163.2"  # python-can's default IPv4 group
 
@@ -34,8 +36,10 @@ def frames(port: int, seconds: float):
             data = sock.recv(4096)
         except socket.timeout:
             continue
-        msg = unpack_message(data)
-        yield msg.arbitration_id, bytes(msg.data), msg.is_extended_id
+        body = msgpack.unpackb(data, raw=False)
+        for fields in body if isinstance(body, list) else [body]:
+            msg = can.Message(check=True, **fields)
+            yield msg.arbitration_id, bytes(msg.data), msg.is_extended_id
 
 
 def with_dbc(path: str, port: int, seconds: float) -> dict:
