@@ -142,3 +142,20 @@ def test_under_mediated_control_the_models_torque_bridges_what_the_state_timeout
         assert core.alarm == alarm, mediated
         core.torques(275 * ms + 350 * ms)  # past the timeout: the centring spring alone, whatever the control
         assert core.alarm == "state stale", mediated
+
+
+def test_a_commands_round_trip_runs_from_its_send_stamp_read_after_packing():
+    """encode_sent: the command's stamp, and the send its round trip is measured from, come from
+    the clock once the command is packed, not from when it was built."""
+    from common.messages import Command, State
+
+    core = MasterCore(MasterConfig())
+    cmd = core.command(10_000_000, OperatorInput(CENTRE, enable=True, estop=False))  # built at 10 ms
+    sent = Command.decode(core.encode_sent(cmd, lambda: 10_200_000))  # packed and sent at 10.2 ms
+    assert sent.stamp_ns == 10_200_000 and sent.seq == cmd.seq
+    state = State(seq=1, slave="slave", stamp_ns=11_000_000, cmd_seq=cmd.seq, cmd_stamp_ns=sent.stamp_ns,
+                  cmd_rx_ns=10_400_000, hold_ns=600_000, y_s_m=(0.0,) * 4, ydot_s_mps=(0.0,) * 4, p_c_pa=(0.0,) * 4,
+                  p_r_pa=(0.0,) * 4, f_s_n=(0.0,) * 4, d_m=0.7, spool=(0.0,) * 4, safety="running", faults=(),
+                  owner="master", cmd_master="master", recent_seqs=(cmd.seq,), recent_holds_us=(600,))
+    core.on_state(11_200_000, state.encode())  # 11.2 − 10.2 − 0.6 ms
+    assert core.link.last_rtt_ms == pytest.approx(0.4)

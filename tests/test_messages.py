@@ -121,3 +121,29 @@ def test_every_message_spec_names_its_fields_in_order():
     assert len({c.__name__ for c in kinds}) >= 7
     for c in kinds:  # as_dict walks SPEC: a field missing from it would not go on the wire
         assert [f.name for f in dataclasses.fields(c)] == list(c.SPEC), c.__name__
+
+
+def test_the_send_fields_are_read_from_the_clock_after_packing_and_go_last():
+    """encode_sent: the same message on the wire, its send-time fields from one clock reading
+    taken once the rest was packed, last, each in the fixed 9-byte uint64 form."""
+    packed_before_clock = []
+
+    def clock():
+        packed_before_clock.append(True)
+        return 123_456_789_000
+
+    s = State(seq=7, slave="s", stamp_ns=1, cmd_seq=3, cmd_stamp_ns=2, cmd_rx_ns=100, hold_ns=0, y_s_m=(0.1,) * 4,
+              ydot_s_mps=(0.0,) * 4, p_c_pa=(1e6,) * 4, p_r_pa=(2e6,) * 4, f_s_n=(5.0,) * 4, d_m=0.3,
+              spool=(0.0,) * 4, safety="running", faults=(), recent_seqs=(2, 3), recent_holds_us=(0, 0))
+    payload, sent_ns = s.encode_sent(lambda t: {"stamp_ns": t, "hold_ns": t - 100, "recent_holds_us": (5, 4)}, clock)
+    assert sent_ns == 123_456_789_000 and packed_before_clock == [True]
+    got = State.decode(payload)
+    assert got.stamp_ns == sent_ns and got.hold_ns == sent_ns - 100 and got.recent_holds_us == (5, 4)
+    assert got.recent_seqs == (2, 3) and got.y_s_m == s.y_s_m and got.seq == 7
+    body = msgpack.unpackb(payload, raw=False)
+    assert list(body)[-3:] == ["stamp_ns", "hold_ns", "recent_holds_us"] and body.keys() == {"v", *State.SPEC}
+    assert payload.endswith(b"\xcf" + (5).to_bytes(8, "big") + b"\xcf" + (4).to_bytes(8, "big"))
+    c = Command(seq=1, master="m", stamp_ns=0, y_m=(0.0,) * 4, enable=True, estop=False, rtt_ms=-1.0)
+    payload, sent_ns = c.encode_sent(lambda t: {"stamp_ns": t}, lambda: 42)
+    assert Command.decode(payload) == Command(seq=1, master="m", stamp_ns=42, y_m=(0.0,) * 4, enable=True,
+                                              estop=False, rtt_ms=-1.0)

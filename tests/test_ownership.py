@@ -1,6 +1,6 @@
 """Exclusive control: the slave's ownership state machine, and through SlaveCore."""
 
-from common.messages import Command
+from common.messages import Command, State
 from slave.devices import devices_for
 from slave.core import SlaveConfig, SlaveCore
 from slave.ownership import Ownership
@@ -118,3 +118,16 @@ def test_a_state_lists_the_arrivals_of_the_echoed_masters_recent_commands_only()
     core.on_command(20 * MS, cmd("a", 5).encode())
     core.owner_gone("a")  # a restarted "a" numbers afresh: its old arrivals are forgotten
     assert core.state(21 * MS).recent_seqs == ()
+
+
+def test_the_published_state_holds_run_to_its_send():
+    """encode_state stamps the state once it is packed: its hold and its arrivals' holds are
+    measured to that stamp, not to when the state was built."""
+    core = SlaveCore(SlaveConfig(), devices_for(None))
+    core.on_command(10 * MS, cmd("a", 1).encode())
+    core.on_command(14 * MS, cmd("a", 2).encode())
+    readings = iter([16 * MS, 17 * MS])  # built at 16 ms, sent at 17
+    state, payload = core.encode_state(lambda: next(readings))
+    sent = State.decode(payload)
+    assert state.stamp_ns == 16 * MS and sent.stamp_ns == 17 * MS
+    assert sent.hold_ns == 3 * MS and sent.recent_seqs == (1, 2) and sent.recent_holds_us == (7000, 3000)
