@@ -1,6 +1,6 @@
 """Wire messages: versioned msgpack maps, validated on decode (see docs/protocol.md).
 
-Every message is a msgpack map with string keys and ``"v": 4``. Decoding checks the version, the
+Every message is a msgpack map with string keys and ``"v": 6``. Decoding checks the version, the
 exact key set, every type (an int is not a bool), list lengths, that numbers are finite and within
 range; anything else raises ``DecodeError`` with a short reason, which the receiving loop counts
 and logs and then ignores. A bad payload never crashes a loop and never moves a valve.
@@ -9,115 +9,19 @@ and logs and then ignores. A bad payload never crashes a loop and never moves a 
 from __future__ import annotations
 
 import functools
-import math
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar
+from typing import Annotated, Any, Callable, ClassVar
 
 import msgpack
+import msgspec
+
+from common.wire import (MAX_ID_LEN, MAX_PAYLOAD, N_AXES, U63, DecodeError, _bool, _float, _floats, _int, _ints,
+                         _map, _str, _strs, key, map_of, u64s)
 
 VERSION = 6
-N_AXES = 4
-MAX_ID_LEN = 64
-MAX_PAYLOAD = 4096
-U63 = (1 << 63) - 1
-
-
-class DecodeError(ValueError):
-    """A payload that is not a valid message; ``reason`` is short and stable, for counting."""
-
-    def __init__(self, reason: str, detail: str = "") -> None:
-        super().__init__(f"{reason}: {detail}" if detail else reason)
-        self.reason = reason
-
-
-@functools.cache
-def _late_key(name: str) -> bytes:
-    return msgpack.packb(name)
-
-
-def _u64s(value: int | tuple[int, ...]) -> bytes:
-    """msgpack of an unsigned integer, or an array of them, each in the 9-byte uint64 form."""
-    if type(value) is int:
-        return b"\xcf" + value.to_bytes(8, "big")
-    n = len(value)
-    return (bytes([0x90 | n]) if n < 16 else b"\xdc" + n.to_bytes(2, "big")) + \
-        b"".join(b"\xcf" + v.to_bytes(8, "big") for v in value)
-
-
-# Field kinds: how each field is checked and converted.
-def _int(lo: int, hi: int):
-    def check(name: str, v: Any) -> int:
-        if type(v) is not int or not lo <= v <= hi:
-            raise DecodeError(f"bad {name}", f"expected an integer in [{lo}, {hi}], got {v!r}")
-        return v
-    return check
-
-
-_NUMBER = (int, float)  # exact types: a bool is not a number here
-
-
-def _float(lo: float, hi: float):
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise ValueError("bounds must be finite: lo <= v <= hi then also rejects NaN and infinities")
-
-    def check(name: str, v: Any) -> float:
-        if type(v) not in _NUMBER or not lo <= v <= hi:
-            raise DecodeError(f"bad {name}", f"expected a finite number in [{lo}, {hi}], got {v!r}")
-        return float(v)
-    return check
-
-
-def _floats(lo: float, hi: float, n: int = N_AXES):
-    one = _float(lo, hi)
-
-    def check(name: str, v: Any) -> tuple[float, ...]:
-        if type(v) not in (list, tuple) or len(v) != n:
-            raise DecodeError(f"bad {name}", f"expected a list of {n} numbers")
-        for x in v:  # inline: this runs for every list of every state and command
-            if type(x) not in _NUMBER or not lo <= x <= hi:
-                one(name, x)  # raises, with the reason
-        return tuple(map(float, v))
-    return check
-
-
-def _ints(lo: int, hi: int, max_items: int):
-    def check(name: str, v: Any) -> tuple[int, ...]:
-        if type(v) not in (list, tuple) or len(v) > max_items or \
-                not all(type(x) is int and lo <= x <= hi for x in v):
-            raise DecodeError(f"bad {name}", f"expected a list of at most {max_items} integers in [{lo}, {hi}]")
-        return tuple(v)
-    return check
-
-
-def _bool(name: str, v: Any) -> bool:
-    if type(v) is not bool:
-        raise DecodeError(f"bad {name}", f"expected true or false, got {v!r}")
-    return v
-
-
-def _str(max_len: int = MAX_ID_LEN):
-    def check(name: str, v: Any) -> str:
-        if type(v) is not str or len(v) > max_len:
-            raise DecodeError(f"bad {name}", f"expected a string of at most {max_len} characters")
-        return v
-    return check
-
-
-def _strs(max_items: int = 16):
-    one = _str()
-
-    def check(name: str, v: Any) -> tuple[str, ...]:
-        if type(v) not in (list, tuple) or len(v) > max_items:
-            raise DecodeError(f"bad {name}", f"expected a list of at most {max_items} strings")
-        return tuple(one(name, x) for x in v)
-    return check
-
-
-def _map(name: str, v: Any) -> dict:
-    if type(v) is not dict or not all(type(k) is str for k in v):
-        raise DecodeError(f"bad {name}", "expected a map with string keys")
-    return v
+_V = key("v") + msgpack.packb(VERSION)  # the version entry, first in every map
+_ENCODER = msgspec.msgpack.Encoder()
 
 
 class Message:
@@ -131,7 +35,7 @@ class Message:
         return {name: (list(v) if type(v := getattr(self, name)) is tuple else v) for name in self.SPEC}
 
     def encode(self) -> bytes:
-        return msgpack.packb({"v": VERSION, **self.as_dict()}, use_bin_type=True)
+        return map_of(_ENCODER.encode(self), len(self.SPEC), _V, 1)  # msgspec packs the fields in their order
 
     LATE: ClassVar[tuple[str, ...]] = ()  # fields of the send time: written last by ``encode_sent``
 
@@ -142,17 +46,14 @@ class Message:
         last, as fixed-width unsigned 64-bit integers, so packing them takes no measurable time.
         A round trip measured from such stamps is the link's and the receivers', not the time the
         sender spent building and packing."""
-        body = {"v": VERSION, **self.as_dict()}
+        body = msgspec.to_builtins(self)
         for name in self.LATE:
             del body[name]
-        head = msgpack.packb(body, use_bin_type=True)
-        n = len(body) + len(self.LATE)
-        fields = head[1:] if head[0] & 0xF0 == 0x80 else head[3:]  # past fixmap / map16's header
-        header = bytes([0x80 | n]) if n < 16 else b"\xde" + n.to_bytes(2, "big")
+        fields = _ENCODER.encode(body)
         sent_ns = clock()
         values = late(sent_ns)
-        tail = b"".join(_late_key(name) + _u64s(values[name]) for name in self.LATE)
-        return header + fields + tail, sent_ns
+        tail = b"".join(key(name) + u64s(values[name]) for name in self.LATE)
+        return map_of(fields, len(body), _V, 1, tail, len(self.LATE)), sent_ns
 
     @classmethod
     def try_decode(cls, payload: bytes):
@@ -165,8 +66,21 @@ class Message:
 
     @classmethod
     def decode(cls, payload: bytes):
+        """Through msgspec: the wire type checks every field and the exact key set, then the
+        message is decoded into its own class; a payload refused goes to ``checked`` for its reason."""
         if len(payload) > MAX_PAYLOAD:
             raise DecodeError("too large", f"{len(payload)} bytes")
+        strict, typed = _decoders(cls)
+        try:
+            strict.decode(payload)
+            return typed.decode(payload)
+        except (msgspec.ValidationError, msgspec.DecodeError) as exc:
+            cls.checked(payload)  # raises with the reason
+            raise DecodeError("refused", str(exc)) from None  # (the two validators disagree: a bug)
+
+    @classmethod
+    def checked(cls, payload: bytes):
+        """The Python checks: the message, or DecodeError naming what is wrong."""
         try:
             body = msgpack.unpackb(payload, raw=False, strict_map_key=True)
         except Exception as exc:  # msgpack raises several types for garbage
@@ -180,6 +94,16 @@ class Message:
             missing, extra = sorted(cls.SPEC.keys() - keys), sorted(map(str, keys - cls.SPEC.keys()))
             raise DecodeError("bad keys", f"missing {missing}, unexpected {extra}")
         return cls(**{name: check(name, body[name]) for name, check in cls.SPEC.items()})
+
+
+@functools.cache
+def _decoders(cls: type) -> tuple[msgspec.msgpack.Decoder, msgspec.msgpack.Decoder]:
+    """A message class's two msgspec decoders: its wire type (every key required, none other, each
+    field's kind), and the class itself (msgspec sets the fields and calls ``__post_init__``)."""
+    fields = [("v", Annotated[int, msgspec.Meta(ge=VERSION, le=VERSION)]),
+              *((name, kind.wire) for name, kind in cls.SPEC.items())]
+    wire = msgspec.defstruct(f"{cls.__name__}Wire", fields, forbid_unknown_fields=True)
+    return msgspec.msgpack.Decoder(wire), msgspec.msgpack.Decoder(cls)
 
 
 @dataclass(frozen=True, slots=True)

@@ -147,3 +147,39 @@ def test_the_send_fields_are_read_from_the_clock_after_packing_and_go_last():
     payload, sent_ns = c.encode_sent(lambda t: {"stamp_ns": t}, lambda: 42)
     assert Command.decode(payload) == Command(seq=1, master="m", stamp_ns=42, y_m=(0.0,) * 4, enable=True,
                                               estop=False, rtt_ms=-1.0)
+
+
+_VALUES = st.one_of(st.integers(-2, 2**64 - 1), st.floats(), st.booleans(), st.text(max_size=70),
+                    st.lists(st.one_of(st.floats(), st.integers(-2, 2**63), st.text(max_size=3)), max_size=17),
+                    st.dictionaries(st.text(max_size=3), st.integers(-2**63, 2**64 - 1), max_size=2))
+
+
+def _agree(cls, body):
+    payload = msgpack.packb(body)
+    try:
+        slow = cls.checked(payload)
+    except DecodeError:
+        slow = None
+    try:
+        fast = cls.decode(payload)
+    except DecodeError:
+        fast = None
+    assert fast == slow, (body, fast, slow)
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_msgspec_and_the_python_checks_accept_the_same_payloads(data):
+    """decode (msgspec's C validation) and checked (the Python checks, which name the reasons)
+    accept the same maps and give the same messages: valid ones with one field replaced, or
+    dropped, or one added."""
+    for cls, valid in ((Command, command()), (State, state(recent_seqs=(1, 2), recent_holds_us=(3, 4))),
+                       (LatencyReport, LatencyReport("master", 5, {"rtt_ms": {"n": 0}})), (SimObject, SimObject("foam"))):
+        body = msgpack.unpackb(valid.encode())
+        name = data.draw(st.sampled_from(sorted(body) + ["extra"]))
+        if data.draw(st.booleans()) and name in body:
+            del body[name]
+        else:
+            body[name] = data.draw(_VALUES)
+        _agree(cls, body)
+        _agree(cls, msgpack.unpackb(valid.encode()))  # and the valid one itself

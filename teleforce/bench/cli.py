@@ -27,7 +27,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 devices_for(p)  # a bad profile stops here
         result = bench_cpu.run(args.against, args.rounds or 3, 5.0 if args.quick else 20.0,
                                progress=lambda line: print(f"bench cpu: {line}", file=sys.stderr),
-                               deployed=args.deployed, profiles=profiles, flame=args.flame)
+                               deployed=args.deployed, profiles=profiles, flame=args.flame,
+                               together=args.together)
     elif args.what == "site":
         from teleforce.bench import site as bench_site
 
@@ -98,6 +99,10 @@ def add_parser(sub) -> None:
                        help="cpu: also run this code with each role at its deployed priority (SCHED_FIFO where "
                             "permitted, as teleforce demo, soak and the systemd units start them), round by round "
                             "beside it at this process's priority")
+    bench.add_argument("--together", action="store_true",
+                       help="cpu: run the sides of each round at once (each stack on its own ports), so every "
+                            "side sees the same seconds of a shared host; each node then shares the cores with "
+                            "the other stacks")
     bench.add_argument("--rounds", type=_positive, metavar="N",
                        help="rtt, cpu, sim: rounds per side, alternating (default 5 for rtt, whose host-wide swings "
                             "are the largest, 3 for cpu and sim)")

@@ -4,7 +4,7 @@ Each round runs sim + slave + master (``rates.default_rates``) once with this co
 ``against``, once with the source tree of that git revision (``git archive`` into a temporary
 directory, run with the same interpreter and libraries), and with ``deployed``, once with this
 code at the roles' deployed priorities (SCHED_FIFO where permitted), alternating, so every side
-sees the same machine in the same minutes. The figures are the medians over the rounds: CPU per process (% of one
+sees the same machine in the same minutes; with ``together``, at once, in the same seconds. The figures are the medians over the rounds: CPU per process (% of one
 core), the loops' period p99 and overruns per 1 000 cycles, and the master's round trip.
 """
 
@@ -16,6 +16,7 @@ import statistics
 import subprocess
 import tarfile
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from io import BytesIO
 from pathlib import Path
 
@@ -97,10 +98,14 @@ def _profiles(profiles: list[str], rounds: int, duration_s: float, progress) -> 
 
 
 def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, progress=lambda line: None,
-        deployed: bool = False, profiles: list[str] | None = None, flame: Path | None = None) -> dict:
+        deployed: bool = False, profiles: list[str] | None = None, flame: Path | None = None,
+        together: bool = False) -> dict:
     """``profiles``: this code on each machine profile instead, round by round (the first the
     reference of the ratios). ``flame``: a directory; after the rounds, one more run per side
-    under py-spy writes FLAME/SIDE-ROLE.svg (not counted in the figures: sampling costs CPU)."""
+    under py-spy writes FLAME/SIDE-ROLE.svg (not counted in the figures: sampling costs CPU).
+    ``together``: each round runs every side at once, each stack on its own ports, so all see the
+    same seconds of the host (on a shared host, one run's CPU swings more between minutes than
+    between revisions); every node then shares the cores with the other stacks."""
     if rounds < 1 or duration_s <= 0.0:
         raise ValueError("rounds must be at least 1 and the duration > 0")
     if flame is not None:
@@ -114,14 +119,23 @@ def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, p
         sides: dict[str, list[dict]] = {"this": [], **({"against": []} if against else {}),
                                         **({"deployed": []} if deployed else {})}
         label = {"this": "this code", "against": (old_rev or "")[:10], "deployed": "this code, deployed priorities"}
+        def one_run(k: int, n: int, side: str) -> dict:
+            can_port = 40000 + (os.getpid() + len(sides) * k + n) % 20000  # a bus of its own per run
+            return _figures(rates.default_rates(duration_s, rtt.free_port, can_port,
+                                                code_dir=old_dir if side == "against" else None,
+                                                deployed=side == "deployed"))
+
         for k in range(rounds):
+            if together:
+                progress(f"round {k + 1}/{rounds}: {', '.join(label[side] for side in sides)}, at once")
+                with ThreadPoolExecutor(len(sides)) as pool:
+                    runs = [pool.submit(one_run, k, n, side) for n, side in enumerate(sides)]
+                    for side, done in zip(sides, runs):
+                        sides[side].append(done.result())
+                continue
             for n, side in enumerate(sides):
                 progress(f"round {k + 1}/{rounds}: {label[side]}")
-                can_port = 40000 + (os.getpid() + len(sides) * k + n) % 20000  # a bus of its own per run
-                figures = rates.default_rates(duration_s, rtt.free_port, can_port,
-                                              code_dir=old_dir if side == "against" else None,
-                                              deployed=side == "deployed")
-                sides[side].append(_figures(figures))
+                sides[side].append(one_run(k, n, side))
         if flame is not None:
             flame.mkdir(parents=True, exist_ok=True)
             for n, side in enumerate(sides):
@@ -130,7 +144,7 @@ def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, p
                 rates.default_rates(duration_s, rtt.free_port, 40000 + (os.getpid() + 7 * n) % 20000,
                                     code_dir=old_dir if side == "against" else None, deployed=side == "deployed",
                                     flame=flame / name)
-    result = {"rounds": rounds, "duration_s_per_round": duration_s,
+    result = {"rounds": rounds, "duration_s_per_round": duration_s, "sides_at_once": together,
               "note": "medians over the rounds; CPU from /proc/<pid>/stat after start-up, % of one core",
               "this": _median(sides["this"])}
     if against:
