@@ -59,9 +59,12 @@ class MasterConfig:
     latency: LatencyPolicyConfig = field(default_factory=LatencyPolicyConfig)
     guard: bool = False  # ask for the slave's grasp guard (control "guarded")
     mediated: bool = False  # T_r from the local grasp model, with TDPA on the stick (control "mediated")
+    stats_window_s: float = 5.0  # the round trip's and the one-way statistics' window (stats, latency reports)
 
     def __post_init__(self) -> None:
         require(self.rate_hz > 0.0 and self.state_timeout_s > 0.0, "rate_hz and state_timeout_s must be > 0")
+        # at most 60 s: a window keeps 20 000 samples, 80 s of round trips at 250 commands a second
+        require(0.5 <= self.stats_window_s <= 60.0, f"stats_window_s must lie in [0.5, 60] s, got {self.stats_window_s}")
         require(self.command_every >= 1, "command_every must be at least 1")
         require(self.state_timeout_max_s >= self.state_timeout_s,
                 f"state_timeout_max_s ({self.state_timeout_max_s}) must be >= state_timeout_s ({self.state_timeout_s})")
@@ -83,7 +86,7 @@ class MasterCore:
     def __init__(self, cfg: MasterConfig) -> None:
         self.cfg = cfg
         self.reaction = AxisReaction(cfg.law)
-        self.link = LinkMonitor(recent=State.RECENT)
+        self.link = LinkMonitor(cfg.stats_window_s, recent=State.RECENT)
         self.rejected = RejectCounter()
         self.seq = 0
         self.sent = 0

@@ -219,7 +219,7 @@ def cmd_master(args: argparse.Namespace) -> int:
                        state_timeout_s=args.state_timeout_s, law=law,
                        state_timeout_max_s=max(args.state_timeout_s, MasterConfig().state_timeout_max_s
                                                if args.state_timeout_max_s is None else args.state_timeout_max_s),
-                       latency=policy, guard=guard, mediated=mediated)
+                       latency=policy, guard=guard, mediated=mediated, stats_window_s=args.stats_window_s)
     if args.operator == "lines":
         from master.operator import LineDevice
 
@@ -382,6 +382,9 @@ def add_role_parsers(sub) -> None:
                              "longest gap between states it allowed, or three times the path's round trip (the "
                              "least of the last 5 s); never while the link is silent (default 1.5 s; at least "
                              "--state-timeout-s)")
+    master.add_argument("--stats-window-s", type=float, default=5.0, metavar="S",
+                        help="the window of the round-trip and one-way statistics in --stats and the latency "
+                             "reports, the newest S seconds (default 5; 0.5 to 60)")
     master.add_argument("--record", type=Path, metavar="DIR", help="write timeline.csv and master.json into DIR")
     add_plant_flag(master, "the scripted operator: the sizes of the objects it sees")
     pol = master.add_argument_group("latency policy (by the measured round trip; master/latency_policy.py)")

@@ -4,9 +4,9 @@ For each N of ``--pairs``: a router; a load generator (``teleforce.bench.site_lo
 machine/station pairs' traffic through it; and one real pair, simulated machine, slave and
 master, all clients of that router, running the paper scenario. Over the measurement window:
 the router's CPU and memory (VmRSS), the generator's own CPU and whether it kept its schedule,
-every other process's CPU; at the end, the real pair's RTT p50 and p99 over the master's last
-5 s (its window: the steady state, under the whole load; its whole run's beside it, start-up
-included) and the states it lost over the whole run (by sequence number). The figure is the real pair's RTT p99 at N over its
+every other process's CPU; at the end, the real pair's RTT p50 and p99 over the
+measurement window (the master's statistics window set to it: the steady state, under the whole
+load; its whole run's beside it, start-up included) and the states it lost over the whole run (by sequence number). The figure is the real pair's RTT p99 at N over its
 value alone, and the router's CPU per pair.
 
 What is measured is the router only while the generator keeps up: a generator that overran its
@@ -74,7 +74,7 @@ def one(n: int, duration_s: float, can_port: int) -> dict:
                 _ready(generator, 30.0 + 0.5 * n)
             ps.start("slave", ["slave", *client, *can, "--stats", str(stats["slave"])])
             ps.start("sim", ["sim", *client, *can])
-            ps.start("master", ["master", *client, "--stats", str(stats["master"])])
+            ps.start("master", ["master", *client, "--stats", str(stats["master"]), "--stats-window-s", str(duration_s)])
             time.sleep(WARMUP_S)
             before = rates.cpu_seconds(generator.pid) if generator else 0.0
             t0 = time.monotonic()
@@ -122,5 +122,5 @@ def run(pairs: list[int], duration_s: float = 20.0, progress=lambda line: None) 
     return {"duration_s_per_run": duration_s, "cpu_available_percent": 100 * cores, "runs": rows,
             "generator_limited_from_pairs": min(limited) if limited else None,
             "note": f"{cores} cores shared by the router, the real pair and the generator; RTT the real pair "
-                    "master's over its last 5 s, states lost over its whole run; CPU over the window after start-up, % of one "
+                    "master's over the measurement window, states lost over its whole run; CPU over the window after start-up, % of one "
                     "core; the first run (the fewest pairs) is the reference of the RTT ratio"}
