@@ -159,3 +159,13 @@ def test_a_commands_round_trip_runs_from_its_send_stamp_read_after_packing():
                   owner="master", cmd_master="master", recent_seqs=(cmd.seq,), recent_holds_us=(600,))
     core.on_state(11_200_000, state.encode())  # 11.2 − 10.2 − 0.6 ms
     assert core.link.last_rtt_ms == pytest.approx(0.4)
+
+
+def test_the_statistics_window_is_set_and_bounded():
+    from common.config import ConfigError
+
+    assert MasterCore(MasterConfig(stats_window_s=20.0)).link.rtt.window_s == 20.0
+    assert MasterCore(MasterConfig()).link.rtt.window_s == 5.0
+    for bad in (0.1, 61.0):
+        with pytest.raises(ConfigError, match="stats_window_s"):
+            MasterConfig(stats_window_s=bad)
