@@ -16,9 +16,11 @@ reads both through the ``udp_multicast_lo`` interface (``LoopbackUdpMulticastBus
 
 from __future__ import annotations
 
+import ctypes
 import select
 import socket
 import struct
+import sys
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -155,7 +157,9 @@ class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
     membership reports off the host's network interfaces. Frames go out through a second socket
     of their own port, so this node can tell its own frames from the others' without unpacking
     them and, as on socketcan, does not receive them (multicast on one host loops every datagram
-    back to every member, the sender included).
+    back to every member, the sender included). A socket filter drops them in the kernel, so a
+    cycle's drain makes no read for them (``drop_own_datagrams``); the check in ``recv`` stays for
+    a kernel that refuses the filter.
     """
 
     def _create_socket(self, address_family: socket.AddressFamily) -> socket.socket:
@@ -174,11 +178,12 @@ class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
             # Kernel receive stamps, as socketcan gives: velocity estimates need the sample times.
             sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
             self.timestamp_nanosecond = True
+            tx.bind(("127.0.0.1", 0))
+            tx.setblocking(False)
+            self.own_filtered = drop_own_datagrams(sock, tx.getsockname()[1])  # before the first can come
             sock.bind(("", self.port))
             sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, socket.inet_aton(self.group) + lo)
             sock.setblocking(False)  # receiving polls (recv below); waiting goes through select
-            tx.bind(("127.0.0.1", 0))
-            tx.setblocking(False)
         except OSError:
             sock.close()
             tx.close()
@@ -219,6 +224,34 @@ class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
     def shutdown(self) -> None:
         super().shutdown()
         self._tx.close()
+
+
+SO_ATTACH_FILTER = 26  # linux/asm-generic/socket.h
+_LOOPBACK = 0x7F000001
+
+
+def drop_own_datagrams(sock: socket.socket, own_port: int) -> bool:
+    """Attach a classic BPF filter to ``sock`` that drops datagrams from 127.0.0.1:``own_port``
+    (this node's sending socket); whether the kernel took it. On a UDP socket the filter sees the
+    datagram from its UDP header (source port at offset 0) and the IP header at SKF_NET_OFF."""
+    if not sys.platform.startswith("linux"):
+        return False
+    skf_net_off = -0x100000
+    program = [
+        (0x28, 0, 0, 0),                                     # ldh [0]: UDP source port
+        (0x15, 0, 3, own_port),                              # jeq own_port, else accept
+        (0x20, 0, 0, (skf_net_off + 12) & 0xFFFFFFFF),       # ld [net + 12]: IPv4 source address
+        (0x15, 0, 1, _LOOPBACK),                             # jeq 127.0.0.1, else accept
+        (0x06, 0, 0, 0),                                     # ret 0: drop
+        (0x06, 0, 0, 0xFFFFFFFF),                            # ret all: accept
+    ]
+    code = ctypes.create_string_buffer(b"".join(struct.pack("HBBI", *op) for op in program))
+    fprog = struct.pack("HL", len(program), ctypes.addressof(code))  # struct sock_fprog
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, SO_ATTACH_FILTER, fprog)
+    except OSError:
+        return False
+    return True
 
 
 def _as_map(m: can.Message) -> dict:

@@ -155,6 +155,31 @@ def test_udp_multicast_drain_polls_without_blocking():
         assert a.sent == 3 and b.received == 3
 
 
+def test_a_nodes_own_datagrams_are_dropped_in_the_kernel():
+    """The socket filter: a node's receiving socket never holds its own frames (its drain makes
+    no read for them), while the other node's frames and a plain python-can node's still come."""
+    import time
+
+    import can
+
+    cfg = CanConfig(port=47131)
+    with CanPort(cfg) as a, CanPort(cfg) as b, \
+            can.Bus(interface="udp_multicast_lo", channel=cfg.channel, port=cfg.port) as plain:
+        group = a._bus._multicast
+        assert group.own_filtered
+        for k in range(3):
+            a.send(0x300 + k, bytes([k] * 8))
+        a.send_all([(0x310, bytes(8), False), (0x311, bytes(8), False)])
+        time.sleep(0.05)
+        with pytest.raises(BlockingIOError):  # nothing queued at all, not merely skipped
+            group._socket.recvmsg(group.max_buffer, group.received_ancillary_buffer_size)
+        assert [f[0] for f in b.drain()] == [0x300, 0x301, 0x302, 0x310, 0x311]
+        b.send(0x320, bytes(8))
+        plain.send(can.Message(arbitration_id=0x321, data=bytes(8), is_extended_id=False))
+        time.sleep(0.05)
+        assert [f[0] for f in a.drain()] == [0x320, 0x321]
+
+
 def test_a_cycles_frames_go_in_one_datagram_that_python_can_reads_frame_by_frame():
     """send_all on the simulated bus: one datagram (an array of python-can's message maps), read
     back in order by a port's drain and, frame by frame, by any python-can program through the
