@@ -246,7 +246,7 @@ def drop_own_datagrams(sock: socket.socket, own_port: int) -> bool:
         (0x06, 0, 0, 0xFFFFFFFF),                            # ret all: accept
     ]
     code = ctypes.create_string_buffer(b"".join(struct.pack("HBBI", *op) for op in program))
-    fprog = struct.pack("HL", len(program), ctypes.addressof(code))  # struct sock_fprog
+    fprog = struct.pack("HP", len(program), ctypes.addressof(code))  # struct sock_fprog
     try:
         sock.setsockopt(socket.SOL_SOCKET, SO_ATTACH_FILTER, fprog)
     except OSError:
