@@ -16,13 +16,29 @@ import numpy as np
 ONE_WAY_ASSUMPTION = "symmetric path at the minimum-RTT sample (clock offset from that sample)"
 
 
+_QUANTILES = (0.50, 0.95, 0.99)
+
+
 def percentiles(values) -> dict:
-    """n, p50, p95, p99 and max of a collection of numbers ({"n": 0} when empty)."""
-    if not values:
+    """n, p50, p95, p99 and max of a collection of numbers ({"n": 0} when empty).
+
+    numpy's default ("linear") percentiles, from one partial sort: ``np.percentile``'s own checks
+    and dispatch cost more than the sort on the few thousand values of a window, and the latency
+    reports ask for six windows twice a second."""
+    n = len(values)
+    if not n:
         return {"n": 0}
-    p50, p95, p99 = np.percentile(np.fromiter(values, float), [50, 95, 99])
-    return {"n": len(values), "p50": round(float(p50), 4), "p95": round(float(p95), 4),
-            "p99": round(float(p99), 4), "max": round(float(max(values)), 4)}
+    a = np.fromiter(values, float, count=n)
+    ranks = [q * (n - 1) for q in _QUANTILES]
+    below = [int(r) for r in ranks]
+    a.partition(sorted({*below, *(min(i + 1, n - 1) for i in below), n - 1}))
+    out = {"n": n}
+    for name, r, i in zip(("p50", "p95", "p99"), ranks, below):
+        lo, hi, t = float(a[i]), float(a[min(i + 1, n - 1)]), r - i
+        # numpy's lerp, from the nearer end
+        out[name] = round(hi - (hi - lo) * (1.0 - t) if t >= 0.5 else lo + (hi - lo) * t, 4)
+    out["max"] = round(float(a[n - 1]), 4)
+    return out
 
 
 class Window:

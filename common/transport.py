@@ -145,15 +145,34 @@ class Inbox(Protocol):
 
 
 class _ZPublisher:
-    def __init__(self, pub: zenoh.Publisher) -> None:
+    """``matching`` is asked on every state by a loop that publishes only while someone listens,
+    and it changes a few times a run: the first ask declares a matching listener, which keeps the
+    answer (each ``matching_status`` is a call into Zenoh and its locks)."""
+
+    def __init__(self, pub: zenoh.Publisher, keep: Callable[[object], None]) -> None:
         self._pub = pub
+        self._keep = keep  # the session undeclares what it keeps, the listener with the rest
+        self._listening = False
+        self._matching: bool | None = None
+        self._lock = threading.Lock()
 
     def put(self, payload: bytes) -> None:
         self._pub.put(payload)
 
     @property
     def matching(self) -> bool:
-        return self._pub.matching_status.matching
+        if not self._listening:
+            self._listening = True
+            self._keep(self._pub.declare_matching_listener(self._on_matching))
+            now = self._pub.matching_status.matching
+            with self._lock:
+                if self._matching is None:  # else the listener has already said, later than ``now``
+                    self._matching = now
+        return bool(self._matching)
+
+    def _on_matching(self, status: zenoh.MatchingStatus) -> None:
+        with self._lock:
+            self._matching = status.matching
 
 
 class _ZInbox:
@@ -219,7 +238,7 @@ class Session:
             key, express=real_time, priority=zenoh.Priority.REAL_TIME if real_time else zenoh.Priority.DATA,
             congestion_control=zenoh.CongestionControl.DROP)
         self._keep.append(pub)
-        return _ZPublisher(pub)
+        return _ZPublisher(pub, self._keep.append)
 
     def inbox(self, key: str, capacity: int = 64) -> _ZInbox:
         box = _ZInbox(capacity)

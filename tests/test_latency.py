@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.latency import ClockOffset, Histogram, Jitter, LinkMonitor, SequenceTracker, Window
+from common.latency import ClockOffset, Histogram, Jitter, LinkMonitor, SequenceTracker, Window, percentiles
 from common.rate import Rate
 
 
@@ -15,6 +15,18 @@ def test_window_percentiles_forget_old_values():
     s = w.summary(0.99)
     assert s["n"] == 100 and s["p50"] == pytest.approx(49.5) and s["max"] == 99.0
     assert w.summary(1.5)["n"] == 50  # values older than 1 s are gone
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.lists(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False), min_size=1, max_size=300))
+def test_percentiles_are_numpys_linear_percentiles(values):
+    """The partial sort gives np.percentile's figures exactly (after the rounding to 4 places)."""
+    import numpy as np
+
+    p50, p95, p99 = np.percentile(np.array(values), [50, 95, 99])
+    assert percentiles(values) == {"n": len(values), "p50": round(float(p50), 4), "p95": round(float(p95), 4),
+                                   "p99": round(float(p99), 4), "max": round(max(values), 4)}
+    assert percentiles([]) == {"n": 0}
 
 
 def test_sequence_tracker_loss_reorder_duplicates():

@@ -44,9 +44,10 @@ class Processes:
     role at its deployed priority (``teleforce.launch``: SCHED_FIFO where permitted), else all at
     this process's."""
 
-    def __init__(self, code_dir: Path | None = None, deployed: bool = False) -> None:
+    def __init__(self, code_dir: Path | None = None, deployed: bool = False, log_dir: Path | None = None) -> None:
         self.procs: dict[str, subprocess.Popen] = {}
         self.deployed = deployed
+        self.log_dir = log_dir  # each process's stderr in NAME.log there (warnings and up), else dropped
         # ``python -m`` puts the working directory first on the path: run there, not just PYTHONPATH
         self.cwd = code_dir
         self.env = ROLE_ENV if code_dir is None else {**ROLE_ENV, "PYTHONPATH": str(code_dir)}
@@ -55,8 +56,22 @@ class Processes:
         argv = [*BASE, *args, "--log-level", "WARNING"]
         if self.deployed:
             argv = at_priority(argv, args[0])
-        self.procs[name] = subprocess.Popen(argv, env=self.env, cwd=self.cwd,
-                                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        err = open(self.log_dir / f"{name}.log", "wb") if self.log_dir is not None else subprocess.DEVNULL
+        try:
+            self.procs[name] = subprocess.Popen(argv, env=self.env, cwd=self.cwd, stdout=subprocess.DEVNULL, stderr=err)
+        finally:
+            if err is not subprocess.DEVNULL:
+                err.close()  # the child holds its own copy
+
+    def stats(self, name: str, path: Path) -> dict:
+        """The stats file a process wrote on its way out; a clear error, with the end of its log,
+        when it wrote none (it crashed, or hung and was killed)."""
+        if path.exists():
+            return json.loads(path.read_text())
+        log = self.log_dir / f"{name}.log" if self.log_dir is not None else None
+        tail = log.read_text(errors="replace").strip()[-1500:] if log is not None and log.exists() else ""
+        code = self.procs[name].returncode
+        raise RuntimeError(f"{name} wrote no statistics (exit code {code}){': ' + tail if tail else ''}")
 
     def cpu_percent(self, window_s: float) -> dict[str, float]:
         """Each process's CPU over the next ``window_s``, % of one core."""
@@ -112,7 +127,7 @@ def default_rates(duration_s: float, free_port, can_port: int, plant: Path | Non
     path prefix; each process's flame graph over the window is written beside it (py-spy)."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     can = ["--can-port", str(can_port), *(["--profile", profile] if profile else [])]
-    with tempfile.TemporaryDirectory() as tmp, Processes(code_dir, deployed) as ps:
+    with tempfile.TemporaryDirectory() as tmp, Processes(code_dir, deployed, log_dir=Path(tmp)) as ps:
         stats = {role: Path(tmp) / f"{role}.json" for role in ("slave", "master")}
         ps.start("slave", ["slave", "--listen", endpoint, *can, "--stats", str(stats["slave"])])
         plant_flag = ["--plant", str(plant)] if plant is not None else []
@@ -126,7 +141,7 @@ def default_rates(duration_s: float, free_port, can_port: int, plant: Path | Non
             if spy.returncode != 0:
                 raise RuntimeError(f"py-spy failed: {err.decode(errors='replace').strip()[-300:]}")
         ps.stop()
-        slave, master = (json.loads(stats[r].read_text()) for r in ("slave", "master"))
+        slave, master = (ps.stats(r, stats[r]) for r in ("slave", "master"))
     return {"cpu_percent_of_one_core": cpu,
             "slave_loop": slave["loop"], "master_loop": master["loop"], "rtt_ms": master["rtt_ms"],
             "slave_stops": slave.get("stops", {}), "device_faults": slave.get("device_faults", {}),
