@@ -229,7 +229,6 @@ class MasterCore:
                           else min(0.05, (now_ns - self._last_command_ns) * 1e-9))
             self.mediated.on_command(self.seq, y_m[GLOVE], interval_s)
         self._last_command_ns = now_ns
-        self.link.on_command(self.seq, now_ns * 1e-9)
         return Command(seq=self.seq, master=self.cfg.master_id, stamp_ns=now_ns, y_m=y_m,
                        enable=switches.enable, estop=switches.estop, rtt_ms=round(self.link.last_rtt_ms, 4),
                        state_seq=self.state.seq if self.state is not None else -1,
@@ -237,7 +236,7 @@ class MasterCore:
 
     def encode_sent(self, cmd: Command, clock: Callable[[], int] = time.monotonic_ns) -> bytes:
         """``cmd``'s payload, stamped from ``clock`` once the rest is packed (``Message.encode_sent``);
-        its round trip is measured from that stamp."""
+        its round trip is measured from that stamp (a command built but never sent awaits none)."""
         payload, sent_ns = cmd.encode_sent(lambda t: {"stamp_ns": t}, clock)
         self.link.on_command(cmd.seq, sent_ns * 1e-9)
         return payload
@@ -246,7 +245,6 @@ class MasterCore:
         """Sticks centred, enable off, and the machine given up."""
         self.seq += 1
         self.sent += 1
-        self.link.on_command(self.seq, now_ns * 1e-9)
         return Command(seq=self.seq, master=self.cfg.master_id, stamp_ns=now_ns, y_m=ZERO, enable=False,
                        estop=False, rtt_ms=round(self.link.last_rtt_ms, 4), release=True)
 
