@@ -6,10 +6,9 @@ answer comes from a matching listener declared at the first ask.
 
 import subprocess
 import sys
-import time
 
 from common.transport import ZenohConfig, open_session
-from conftest import free_tcp_port
+from conftest import free_tcp_port, wait_for
 
 SUBSCRIBER = """
 import sys, time
@@ -21,14 +20,6 @@ with open_session(ZenohConfig(connect=(sys.argv[1],))) as s:
 """
 
 
-def _until(pub, wanted: bool, timeout_s: float = 10.0) -> float:
-    t0 = time.monotonic()
-    while pub.matching != wanted:
-        assert time.monotonic() - t0 < timeout_s, f"matching still {not wanted} after {timeout_s} s"
-        time.sleep(0.01)
-    return time.monotonic() - t0
-
-
 def test_matching_follows_a_subscriber_in_another_process():
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     with open_session(ZenohConfig(listen=(endpoint,))) as session:
@@ -38,8 +29,8 @@ def test_matching_follows_a_subscriber_in_another_process():
             sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, endpoint], stdout=subprocess.PIPE, text=True)
             try:
                 assert sub.stdout.readline().strip() == "ready"
-                _until(pub, True)
+                wait_for(lambda: pub.matching, 10.0, "the subscriber's match")
             finally:
                 sub.kill()
                 sub.wait()
-            _until(pub, False)  # its session's socket closed with it
+            wait_for(lambda: not pub.matching, 10.0, "the match to end")  # its session's socket closed with it
