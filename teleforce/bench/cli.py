@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from common.config import ConfigError
 from teleforce.flags import command
 from teleforce.identify.cli import add_plant_flag
 
@@ -20,6 +21,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from teleforce.bench import cpu as bench_cpu
 
         profiles = args.profiles.split(",") if args.profiles else None
+        if profiles and args.floor:
+            raise ConfigError("bench cpu: --floor measures this code's own nodes, not --profiles")
         if profiles:
             from slave.devices import devices_for
 
@@ -28,7 +31,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         result = bench_cpu.run(args.against, args.rounds or 3, 5.0 if args.quick else 20.0,
                                progress=lambda line: print(f"bench cpu: {line}", file=sys.stderr),
                                deployed=args.deployed, profiles=profiles, flame=args.flame,
-                               together=args.together)
+                               together=args.together, floor=args.floor)
     elif args.what == "site":
         from teleforce.bench import site as bench_site
 
@@ -103,6 +106,10 @@ def add_parser(sub) -> None:
                        help="cpu: run the sides of each round at once (each stack on its own ports), so every "
                             "side sees the same seconds of a shared host; each node then shares the cores with "
                             "the other stacks")
+    bench.add_argument("--floor", action="store_true",
+                       help="cpu: each round also runs this code with the slave, then the master, replaced by its "
+                            "I/O alone (its Zenoh session, keys and rate, the slave's CAN bus; no logic): what the "
+                            "transport costs each node, and the share of its CPU that is its logic")
     bench.add_argument("--rounds", type=_positive, metavar="N",
                        help="rtt, cpu, sim: rounds per side, alternating (default 5 for rtt, whose host-wide swings "
                             "are the largest, 3 for cpu and sim)")

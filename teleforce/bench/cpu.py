@@ -97,15 +97,34 @@ def _profiles(profiles: list[str], rounds: int, duration_s: float, progress) -> 
     return result
 
 
+def _floor(result: dict, floors: dict[str, list[float]]) -> dict:
+    """The I/O floor per node (median), the share of this code's CPU above it (its logic), and,
+    beside another revision, the share of that logic a node at 0.6× the other's CPU would keep."""
+    out: dict = {"note": "the node replaced by its I/O alone (teleforce.bench.floor): its Zenoh session, "
+                         "keys and rate, the slave's CAN bus, payloads built once; % of one core"}
+    for role, values in floors.items():
+        base = round(statistics.median(values), 1)
+        this = result["this"]["cpu_percent_of_one_core"][role]
+        entry = {"io_alone": base, "this": this, "logic_share": round((this - base) / this, 3) if this else None}
+        if "against" in result:
+            old = result["against"]["cpu_percent_of_one_core"][role]
+            entry["logic_kept_at_0.6x_against"] = round((0.6 * old - base) / (this - base), 3) if this > base else None
+        out[role] = entry
+    return out
+
+
 def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, progress=lambda line: None,
         deployed: bool = False, profiles: list[str] | None = None, flame: Path | None = None,
-        together: bool = False) -> dict:
+        together: bool = False, floor: bool = False) -> dict:
     """``profiles``: this code on each machine profile instead, round by round (the first the
     reference of the ratios). ``flame``: a directory; after the rounds, one more run per side
     under py-spy writes FLAME/SIDE-ROLE.svg (not counted in the figures: sampling costs CPU).
     ``together``: each round runs every side at once, each stack on its own ports, so all see the
     same seconds of the host (on a shared host, one run's CPU swings more between minutes than
-    between revisions); every node then shares the cores with the other stacks."""
+    between revisions); every node then shares the cores with the other stacks. ``floor``: each
+    round also runs this code with the slave, then the master, replaced by its I/O alone
+    (``teleforce.bench.floor``), alternating with the others: what each node's transport costs,
+    and so how much of its CPU is its logic."""
     if rounds < 1 or duration_s <= 0.0:
         raise ValueError("rounds must be at least 1 and the duration > 0")
     if flame is not None:
@@ -118,6 +137,7 @@ def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, p
             _check_runs_there(old_dir)
         sides: dict[str, list[dict]] = {"this": [], **({"against": []} if against else {}),
                                         **({"deployed": []} if deployed else {})}
+        floors: dict[str, list[float]] = {"slave": [], "master": []} if floor else {}
         label = {"this": "this code", "against": (old_rev or "")[:10], "deployed": "this code, deployed priorities"}
         def one_run(k: int, n: int, side: str) -> dict:
             can_port = 40000 + (os.getpid() + len(sides) * k + n) % 20000  # a bus of its own per run
@@ -126,6 +146,10 @@ def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, p
                                                 deployed=side == "deployed"))
 
         for k in range(rounds):
+            for n, role in enumerate(floors):
+                progress(f"round {k + 1}/{rounds}: this code, the {role} as its I/O alone")
+                can_port = 40000 + (os.getpid() + len(sides) * k + 10 + n) % 20000
+                floors[role].append(rates.floor_rates(role, duration_s, rtt.free_port, can_port)[role])
             if together:
                 progress(f"round {k + 1}/{rounds}: {', '.join(label[side] for side in sides)}, at once")
                 with ThreadPoolExecutor(len(sides)) as pool:
@@ -151,6 +175,8 @@ def run(against: str | None = None, rounds: int = 3, duration_s: float = 20.0, p
         result["against"] = {"revision": old_rev, **_median(sides["against"])}
         this, old = result["this"]["cpu_percent_of_one_core"], result["against"]["cpu_percent_of_one_core"]
         result["cpu_ratio_this_over_against"] = {n: round(this[n] / old[n], 3) for n in this if old.get(n)}
+    if floor:
+        result["floor"] = _floor(result, floors)
     if deployed:
         result["deployed"] = {"priorities": {role: " ".join(at_priority([], role)) or "as this process"
                                              for role in ("sim", "slave", "master")}, **_median(sides["deployed"])}

@@ -52,8 +52,9 @@ class Processes:
         self.cwd = code_dir
         self.env = ROLE_ENV if code_dir is None else {**ROLE_ENV, "PYTHONPATH": str(code_dir)}
 
-    def start(self, name: str, args: list[str]) -> None:
-        argv = [*BASE, *args, "--log-level", "WARNING"]
+    def start(self, name: str, args: list[str], base: list[str] = BASE) -> None:
+        """``base``: the program (teleforce's command line; ``--log-level WARNING`` is added to it)."""
+        argv = [*base, *args, *(["--log-level", "WARNING"] if base is BASE else [])]
         if self.deployed:
             argv = at_priority(argv, args[0])
         err = open(self.log_dir / f"{name}.log", "wb") if self.log_dir is not None else subprocess.DEVNULL
@@ -148,6 +149,32 @@ def default_rates(duration_s: float, free_port, can_port: int, plant: Path | Non
             "can_bus_load": {"share_of_bitrate": slave["bus_load"],
                              "note": "frames the slave sent and saw over its last second, at the profile's bit "
                                      "rate, with worst-case bit stuffing"}}
+
+
+FLOOR = [sys.executable, "-m", "teleforce.bench.floor"]
+
+
+def floor_rates(role: str, duration_s: float, free_port, can_port: int) -> dict[str, float]:
+    """sim + slave + master at their default rates, ``role`` (slave or master) replaced by its I/O
+    alone (``teleforce.bench.floor``): CPU per process over ``duration_s``."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    can = ["--can-port", str(can_port)]
+    with tempfile.TemporaryDirectory() as tmp, Processes(log_dir=Path(tmp)) as ps:
+        if role == "slave":
+            ps.start("slave", ["slave", "--listen", endpoint, *can], base=FLOOR)
+        else:
+            ps.start("slave", ["slave", "--listen", endpoint, *can])
+        ps.start("sim", ["sim", "--connect", endpoint, *can])
+        if role == "master":
+            ps.start("master", ["master", "--connect", endpoint], base=FLOOR)
+        else:
+            ps.start("master", ["master", "--connect", endpoint])
+        time.sleep(3.0)
+        cpu = ps.cpu_percent(duration_s)
+        dead = [name for name, p in ps.procs.items() if p.poll() is not None]
+        if dead:
+            raise RuntimeError(f"bench cpu --floor: {', '.join(dead)} exited during the run")
+    return cpu
 
 
 def pairs(n: int, duration_s: float, free_port) -> dict:
