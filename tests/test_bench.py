@@ -35,12 +35,13 @@ def test_quick_bench_json_has_every_figure(tmp_path, capsys):
 
 @pytest.mark.long
 def test_bench_cpu_beside_another_revision_and_the_deployed_priorities(tmp_path):
-    """`bench cpu --against REV` runs that revision's own code beside this one, and `--deployed`
-    this code at the roles' deployed priorities (their figures are printed, not judged); a name
-    that is no revision is refused with one clear line."""
+    """`bench cpu --against REV` runs that revision's own code beside this one, `--deployed`
+    this code at the roles' deployed priorities and `--floor` the slave and the master as their
+    I/O alone (their figures are printed, not judged); a name that is no revision is refused
+    with one clear line."""
     out, flames = tmp_path / "cpu.json", tmp_path / "flame"
     proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "bench", "cpu", "--quick", "--rounds", "1",
-                           "--against", "HEAD", "--deployed", "--flame", str(flames), "--out", str(out)],
+                           "--against", "HEAD", "--deployed", "--floor", "--flame", str(flames), "--out", str(out)],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     b = json.loads(out.read_text())
@@ -56,6 +57,10 @@ def test_bench_cpu_beside_another_revision_and_the_deployed_priorities(tmp_path)
         assert all(v > 0 for v in side["cpu_percent_of_one_core"].values())
         assert side["slave_period_p99_ms"] > 0 and side["rtt_p50_ms"] > 0
     assert set(b["cpu_ratio_this_over_against"]) == set(b["cpu_ratio_deployed_over_this"]) == {"slave", "sim", "master"}
+    for role in ("slave", "master"):
+        floor = b["floor"][role]
+        assert floor["io_alone"] > 0 and floor["this"] == b["this"]["cpu_percent_of_one_core"][role]
+        assert "logic_share" in floor and "logic_kept_at_0.6x_against" in floor
     bad = subprocess.run([sys.executable, "-m", "teleforce.cli", "bench", "cpu", "--against", "no-such-revision"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "not a revision" in bad.stderr and "Traceback" not in bad.stderr

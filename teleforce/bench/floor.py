@@ -21,6 +21,7 @@ from common.keys import Keys
 from common.messages import Command
 from common.rate import Rate
 from common.transport import ZenohConfig, open_session
+from master.core import MasterConfig
 from slave.can_bus import CanConfig, CanPort
 from slave.core import NEUTRAL, SlaveConfig, SlaveCore
 from slave.devices import devices_for
@@ -47,17 +48,17 @@ def slave_floor(endpoint: str, can_port: int, stop: threading.Event) -> int:
 
 def master_floor(endpoint: str, stop: threading.Event) -> int:
     """The master's edges at 500 Hz until ``stop``, a command every second cycle; the cycles run."""
-    keys = Keys()
+    keys, cfg = Keys(), MasterConfig()
     payload = Command(1, "master", time.monotonic_ns(), (0.0,) * 4, False, False, -1.0).encode()
     with open_session(ZenohConfig(connect=(endpoint,))) as session:
         cmd_pub = session.publisher(keys.cmd)
         states = session.inbox(keys.state)
         session.token(keys.alive("master", "master"))
-        rate = Rate(0.002)
+        rate = Rate(1.0 / cfg.rate_hz)
         while not stop.is_set():
             rate.wait()
             states.take_all()
-            if rate.cycles % 2 == 0:
+            if rate.cycles % cfg.command_every == 0:
                 cmd_pub.put(payload)
     return rate.cycles
 
