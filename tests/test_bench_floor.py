@@ -68,9 +68,30 @@ def test_the_masters_io_alone_puts_a_command_every_second_cycle():
                 proc.kill()
 
 
+def test_the_masters_io_alone_may_read_states_without_commanding():
+    endpoint, keys = f"tcp/127.0.0.1:{free_tcp_port()}", Keys()
+    with open_session(ZenohConfig(listen=(endpoint,))) as session:
+        commands = session.inbox(keys.cmd)
+        alive: list = []
+        session.watch_alive(keys.alive("master", "master"), lambda key, up: alive.append(up))
+        proc = subprocess.Popen([*FLOOR, "master", "--connect", endpoint, "--command-every", "0"],
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            wait_for(lambda: True in alive, 20, "the floor master's liveliness token")
+            time.sleep(0.3)
+            assert commands.take_all() == []
+            assert _stop(proc) == 0, proc.stderr.read()[-2000:]
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+
+
 def test_the_floor_refuses_a_missing_endpoint_and_profiles():
     bad = subprocess.run([*FLOOR, "slave"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "slave needs --listen" in bad.stderr
+    bad = subprocess.run([*FLOOR, "master", "--connect", "tcp/127.0.0.1:9", "--command-every", "-1"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--command-every" in bad.stderr
     bad = subprocess.run([sys.executable, "-m", "teleforce.cli", "bench", "cpu", "--floor", "--profiles", "j1939"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "--floor" in bad.stderr and "Traceback" not in bad.stderr

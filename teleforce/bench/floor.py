@@ -46,9 +46,11 @@ def slave_floor(endpoint: str, can_port: int, stop: threading.Event) -> int:
     return rate.cycles
 
 
-def master_floor(endpoint: str, stop: threading.Event) -> int:
-    """The master's edges at 500 Hz until ``stop``, a command every second cycle; the cycles run."""
+def master_floor(endpoint: str, stop: threading.Event, command_every: int | None = None) -> int:
+    """The master's edges at 500 Hz until ``stop``, a command every ``command_every`` cycles (the
+    master's own interval by default; 0: none, the states read alone); the cycles run."""
     keys, cfg = Keys(), MasterConfig()
+    every = cfg.command_every if command_every is None else command_every
     payload = Command(1, "master", time.monotonic_ns(), (0.0,) * 4, False, False, -1.0).encode()
     with open_session(ZenohConfig(connect=(endpoint,))) as session:
         cmd_pub = session.publisher(keys.cmd)
@@ -58,7 +60,7 @@ def master_floor(endpoint: str, stop: threading.Event) -> int:
         while not stop.is_set():
             rate.wait()
             states.take_all()
-            if rate.cycles % cfg.command_every == 0:
+            if every and rate.cycles % every == 0:
                 cmd_pub.put(payload)
     return rate.cycles
 
@@ -70,6 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--listen", help="slave: the endpoint to listen on")
     parser.add_argument("--connect", help="master: the endpoint to connect to")
     parser.add_argument("--can-port", type=int, default=CanConfig().port, help="slave: the simulated bus's port")
+    parser.add_argument("--command-every", type=int, default=None, metavar="N",
+                        help="master: a command every N cycles (default the master's own, 2; 0: none, so that "
+                             "the slave's floor with and without commands gives what receiving them costs)")
     args = parser.parse_args(argv)
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
@@ -80,7 +85,9 @@ def main(argv: list[str] | None = None) -> int:
     else:
         if not args.connect:
             parser.error("master needs --connect")
-        master_floor(args.connect, stop)
+        if args.command_every is not None and args.command_every < 0:
+            parser.error("--command-every must be 0 or more")
+        master_floor(args.connect, stop, args.command_every)
     return 0
 
 
