@@ -66,12 +66,16 @@ def master_floor(endpoint: str, stop: threading.Event, command_every: int | None
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m teleforce.bench.floor",
-                                     description="A node's I/O alone (teleforce bench cpu --floor).")
-    parser.add_argument("role", choices=("slave", "master"))
-    parser.add_argument("--listen", help="slave: the endpoint to listen on")
-    parser.add_argument("--connect", help="master: the endpoint to connect to")
-    parser.add_argument("--can-port", type=int, default=CanConfig().port, help="slave: the simulated bus's port")
+    parser = argparse.ArgumentParser(
+        prog="python -m teleforce.bench.floor",
+        description="A node's I/O alone, at its rate, on its keys and bus, without its logic: what the transport "
+                    "costs it (teleforce bench cpu --floor runs these; docs/bench.md). Stops on Ctrl-C.")
+    parser.add_argument("role", choices=("slave", "master"), help="slave: 200 Hz, listening, on the simulated CAN "
+                        "bus; master: 500 Hz, connecting")
+    parser.add_argument("--listen", metavar="ENDPOINT", help="slave: the endpoint to listen on, e.g. tcp/127.0.0.1:7447")
+    parser.add_argument("--connect", metavar="ENDPOINT", help="master: the endpoint to connect to")
+    parser.add_argument("--can-port", type=int, default=CanConfig().port, metavar="PORT",
+                        help=f"slave: the simulated bus's UDP port (default {CanConfig().port})")
     parser.add_argument("--command-every", type=int, default=None, metavar="N",
                         help="master: a command every N cycles (default the master's own, 2; 0: none, so that "
                              "the slave's floor with and without commands gives what receiving them costs)")
