@@ -1,6 +1,7 @@
 """`bench cpu --floor`'s nodes: each does its node's I/O, on the node's keys and bus, at its rate,
 and stops on SIGINT (real Zenoh sessions in two processes, the real simulated CAN bus)."""
 
+import contextlib
 import signal
 import subprocess
 import sys
@@ -47,43 +48,42 @@ def test_the_slaves_io_alone_takes_commands_drains_the_bus_and_puts_states_at_it
             proc.kill()
 
 
-def test_the_masters_io_alone_puts_a_command_every_second_cycle():
-    endpoint, keys = f"tcp/127.0.0.1:{free_tcp_port()}", Keys()
+@contextlib.contextmanager
+def _floor_master(*flags):
+    """A floor master connected to a session of this process: (the session, its command inbox,
+    the process), which must stop cleanly on SIGINT."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     with open_session(ZenohConfig(listen=(endpoint,))) as session:
-        commands = session.inbox(keys.cmd)
-        proc = subprocess.Popen([*FLOOR, "master", "--connect", endpoint], stderr=subprocess.PIPE, text=True)
+        commands = session.inbox(Keys().cmd)
+        proc = subprocess.Popen([*FLOOR, "master", "--connect", endpoint, *flags], stderr=subprocess.PIPE, text=True)
         try:
-            got: list = []
-            wait_for(lambda: bool(got.extend(commands.take_all()) or len(got) >= 5), 20, "the floor master's commands")
-            assert isinstance(Command.decode(got[-1][0]), Command)
-            got.clear()
-            t0 = time.monotonic()
-            time.sleep(0.4)
-            got += commands.take_all()
-            elapsed = time.monotonic() - t0
-            assert 0.5 * elapsed * 250 <= len(got) <= 1.5 * elapsed * 250 + 5  # every second 2 ms cycle
+            yield session, commands, proc
             assert _stop(proc) == 0, proc.stderr.read()[-2000:]
         finally:
             if proc.poll() is None:
                 proc.kill()
+
+
+def test_the_masters_io_alone_puts_a_command_every_second_cycle():
+    with _floor_master() as (_, commands, _):
+        got: list = []
+        wait_for(lambda: bool(got.extend(commands.take_all()) or len(got) >= 5), 20, "the floor master's commands")
+        assert isinstance(Command.decode(got[-1][0]), Command)
+        got.clear()
+        t0 = time.monotonic()
+        time.sleep(0.4)
+        got += commands.take_all()
+        elapsed = time.monotonic() - t0
+        assert 0.5 * elapsed * 250 <= len(got) <= 1.5 * elapsed * 250 + 5  # every second 2 ms cycle
 
 
 def test_the_masters_io_alone_may_read_states_without_commanding():
-    endpoint, keys = f"tcp/127.0.0.1:{free_tcp_port()}", Keys()
-    with open_session(ZenohConfig(listen=(endpoint,))) as session:
-        commands = session.inbox(keys.cmd)
-        alive: list = []
-        session.watch_alive(keys.alive("master", "master"), lambda key, up: alive.append(up))
-        proc = subprocess.Popen([*FLOOR, "master", "--connect", endpoint, "--command-every", "0"],
-                                stderr=subprocess.PIPE, text=True)
-        try:
-            wait_for(lambda: True in alive, 20, "the floor master's liveliness token")
-            time.sleep(0.3)
-            assert commands.take_all() == []
-            assert _stop(proc) == 0, proc.stderr.read()[-2000:]
-        finally:
-            if proc.poll() is None:
-                proc.kill()
+    alive: list = []
+    with _floor_master("--command-every", "0") as (session, commands, _):
+        session.watch_alive(Keys().alive("master", "master"), lambda key, up: alive.append(up))
+        wait_for(lambda: True in alive, 20, "the floor master's liveliness token")
+        time.sleep(0.3)
+        assert commands.take_all() == []
 
 
 def test_the_floor_refuses_a_missing_endpoint_and_profiles():
