@@ -27,28 +27,27 @@ from slave.core import NEUTRAL, SlaveConfig, SlaveCore
 from slave.devices import devices_for
 
 
-def slave_floor(endpoint: str, can_port: int, stop: threading.Event) -> int:
-    """The slave's edges at 200 Hz until ``stop``; the cycles run."""
-    keys, devices = Keys(), devices_for(None)
-    payload = SlaveCore(SlaveConfig(), devices).encode_state()[1]  # a real state's size
-    frames = [tuple(f) for f in devices.command_frames(NEUTRAL)]
+def slave_floor(endpoint: str, can_port: int, stop: threading.Event) -> None:
+    """The slave's edges at 200 Hz until ``stop``."""
+    keys, cfg, devices = Keys(), SlaveConfig(), devices_for(None)
+    payload = SlaveCore(cfg, devices).encode_state()[1]  # a real state's size
+    frames = devices.command_frames(NEUTRAL)
     with open_session(ZenohConfig(listen=(endpoint,))) as session, CanPort(CanConfig(port=can_port)) as port:
         commands = session.inbox(keys.cmd)
         state_pub = session.publisher(keys.state)
         session.token(keys.alive("slave", "slave"))
-        rate = Rate(1.0 / SlaveConfig().rate_hz)
+        rate = Rate(1.0 / cfg.rate_hz)
         while not stop.is_set():
             rate.wait()
             commands.take_all()
             port.drain()
             port.send_all(frames)
             state_pub.put(payload)
-    return rate.cycles
 
 
-def master_floor(endpoint: str, stop: threading.Event, command_every: int | None = None) -> int:
+def master_floor(endpoint: str, stop: threading.Event, command_every: int | None = None) -> None:
     """The master's edges at 500 Hz until ``stop``, a command every ``command_every`` cycles (the
-    master's own interval by default; 0: none, the states read alone); the cycles run."""
+    master's own interval by default; 0: none, the states read alone)."""
     keys, cfg = Keys(), MasterConfig()
     every = cfg.command_every if command_every is None else command_every
     payload = Command(1, "master", time.monotonic_ns(), (0.0,) * 4, False, False, -1.0).encode()
@@ -62,7 +61,6 @@ def master_floor(endpoint: str, stop: threading.Event, command_every: int | None
             states.take_all()
             if every and rate.cycles % every == 0:
                 cmd_pub.put(payload)
-    return rate.cycles
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -160,15 +160,9 @@ def floor_rates(role: str, duration_s: float, free_port, can_port: int) -> dict[
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     can = ["--can-port", str(can_port)]
     with tempfile.TemporaryDirectory() as tmp, Processes(log_dir=Path(tmp)) as ps:
-        if role == "slave":
-            ps.start("slave", ["slave", "--listen", endpoint, *can], base=FLOOR)
-        else:
-            ps.start("slave", ["slave", "--listen", endpoint, *can])
+        ps.start("slave", ["slave", "--listen", endpoint, *can], base=FLOOR if role == "slave" else BASE)
         ps.start("sim", ["sim", "--connect", endpoint, *can])
-        if role == "master":
-            ps.start("master", ["master", "--connect", endpoint], base=FLOOR)
-        else:
-            ps.start("master", ["master", "--connect", endpoint])
+        ps.start("master", ["master", "--connect", endpoint], base=FLOOR if role == "master" else BASE)
         time.sleep(3.0)
         cpu = ps.cpu_percent(duration_s)
         dead = [name for name, p in ps.procs.items() if p.poll() is not None]
