@@ -11,8 +11,10 @@ of the glove and of the object between the forks, learnt online from the states:
   the master asks for the slave's grasp guard, which holds them at the contact (under the law's
   default reading of Eq. 5 the guard holds only past Fig. 5's decision, so they stay). In free motion
   d̂ = d: there is nothing to feel ahead, and Fig. 5's d* must be where the contact began;
-- the object, once ``confirm_states`` states in a row show the contact (a single state past f_pre
-  in free motion is noise, rendered as measured and never remembered): where it began, the
+- the object, once ``confirm_states`` states in a row show a contact that began on a closing
+  glove (a single state past f_pre in free motion is noise, and a reaction that begins as the
+  piston starts to close, from rest or from opening, is its own acceleration: both are rendered
+  as measured and never remembered): where it began, the
   deepest squeeze measured and the force excess there, e = f_s − f_pre(ẏ_s) (Eq. 4: what the
   object adds to free motion), and its local stiffness k = −∂e/∂d, learnt from the states in
   contact. It is kept while the glove is held on the object (by the guard, or the operator:
@@ -99,6 +101,7 @@ class GraspModel:
         self._stiff_ref: tuple[float, float] | None = None  # (d, e)
         self._added = 0.0  # the force the model adds to the measurement, rendered (rate-bounded)
         self._in_contact = 0  # consecutive states in contact
+        self._approached = False  # the latest contact began with the glove closing
         self._onset: tuple[float, float] | None = None  # (d, e) of the first state of the latest contact
 
     def on_command(self, seq: int, y_m: float, dt_s: float) -> None:
@@ -133,8 +136,10 @@ class GraspModel:
         contact = float(law.overall_gain.scalar(f_s_n, f_pre, self.law)) > 0.0 and f_s_n > 0.0
         self._in_contact = self._in_contact + 1 if contact else 0
         if contact:
+            if self._in_contact == 1:  # closing (ẏ_s > 0, Eq. 4's expanding branch) in the state before
+                self._approached = self._meas is not None and self._meas[3] > self.cfg.moving_mps
             self._onset = self._onset or (d_m, excess)
-            if self.object is not None or self._in_contact >= self.cfg.confirm_states:
+            if self.object is not None or (self._in_contact >= self.cfg.confirm_states and self._approached):
                 self._squeezed(d_m, excess)  # (before that, rendered as measured)
         elif guard_holding and self.object is None:
             self._squeezed(*(self._onset or (d_m, 1.0)))  # the slave's guard stopped the glove on it: an object

@@ -51,7 +51,7 @@ from slave.servo import VelocityServo
 
 @dataclass(frozen=True, slots=True)
 class GuardConfig:
-    past_contact_m: float = bounded(0.004, 0.0, 0.2)  # closing allowed beyond d* before the operator has seen it
+    past_contact_m: float = bounded(0.002, 0.0, 0.2)  # closing allowed beyond d* before the operator has seen it
     reopen_m: float = bounded(0.005, 0.0, 0.2)  # the glove this far open of d*: the object let go
     pass_through_m: float = bounded(0.01, 0.0, 0.2)  # closing this far past the deepest point with T = 0: no object
     release_rate_per_s: float = bounded(2.0, 0.01, 1000.0)  # the closing's rise once let through (Y_m per s)

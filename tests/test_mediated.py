@@ -13,14 +13,15 @@ DT = 0.01
 
 
 def free_closing(model, rate=-0.3, y=0.5, n=60, d0=0.7, f=2000.0, lag=10):
-    """Free motion at Y_m = y: states lag ``lag`` commands behind, as over a delayed link."""
+    """Free motion at Y_m = y: states lag ``lag`` commands behind, as over a delayed link; the
+    piston extends as the glove closes (ẏ_s > 0)."""
     d = d0
     for i in range(n):
         model.on_command(i, y, DT)
         if i >= lag:
             seen = i - lag
             d = d0 + rate * y * DT * seen
-            model.on_state(i * DT, seen * DT, seen, d, f, rate * y * 0.3)
+            model.on_state(i * DT, seen * DT, seen, d, f, -rate * y * 0.3)
     return d
 
 
@@ -61,6 +62,21 @@ def test_a_blip_past_f_pre_is_not_an_object():
         model.on_state(0.6 + k * DT, 0.6 + k * DT, 50 + k, d - 0.002 * k, 2000.0, 0.05)
         p = model.predict(0.6 + k * DT, DT)
         assert not p.contact and p.f_s_n == 2000.0
+
+
+def test_a_reaction_as_the_piston_starts_to_close_is_not_an_object():
+    """The glove opening, then the stick to closing: the piston's own acceleration pushes f_s past
+    f_pre for many states while the glove gathers speed. It began on no closing glove: rendered as
+    measured, never an object the prediction would run ahead into (a round trip of pending closing
+    would render it soft at once). The same states after a closing approach are one."""
+    for approach_mps, is_object in ((-0.02, False), (0.0, False), (0.03, True)):
+        model = GraspModel(LAW)
+        d = free_closing(model)
+        model.on_state(0.60, 0.60, 50, d, {-0.02: -1300.0, 0.0: 0.0, 0.03: 2000.0}[approach_mps], approach_mps)
+        for k in range(1, 8):
+            model.on_command(60 + k, 0.6, DT)
+            model.on_state(0.6 + k * DT, 0.6 + k * DT, 50 + k, d - 0.001 * k, 6000.0, 0.005 * k)
+        assert model.predict(0.7, DT).contact is is_object, approach_mps
 
 
 def test_a_measured_contact_is_remembered_while_the_glove_is_held_and_let_go_when_it_reopens():

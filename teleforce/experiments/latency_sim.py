@@ -14,7 +14,7 @@ a condition and trial give the same result every run.
 
 Controls: ``conventional`` and ``improved`` are the paper's; ``guarded`` is improved with the
 slave's grasp guard (``slave.grasp_guard``): each command says which state the master had last
-received, and a contact the operator has not seen yet stops the closing 4 mm past d*;
+received, and a contact the operator has not seen yet stops the closing 2 mm past d*;
 ``mediated`` is guarded with the master's local grasp model (``master.mediated``: T_r from the
 grasp as the operator's own commands make it now, the object's class from the measured states)
 and a passivity controller on the stick (``master.passivity``).

@@ -220,7 +220,7 @@ FUNCTIONS = (
         ("paper:foam",), "teleforce experiment paper --out out/paper"),
     SafetyFunction(
         "SF16", "over a delayed link the slave holds a closing the operator has not seen", ("H9", "H10"),
-        "A grasp beginning while closing: the glove closes at most 4 mm past where Fig. 5 decides it (the "
+        "A grasp beginning while closing: the glove closes at most 2 mm past where Fig. 5 decides it (the "
         "contact, under reading contact) until a command that saw that state arrives; the guard only ever slows "
         "or stops a commanded motion.",
         "ISO 12100: inherently safe design, limiting the consequence of delay (principle)",
