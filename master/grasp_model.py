@@ -12,9 +12,10 @@ of the glove and of the object between the forks, learnt online from the states:
   default reading of Eq. 5 the guard holds only past Fig. 5's decision, so they stay). In free motion
   d̂ = d: there is nothing to feel ahead, and Fig. 5's d* must be where the contact began;
 - the object, once ``confirm_states`` states in a row show a contact that began on a closing
-  glove (a single state past f_pre in free motion is noise, and a reaction that begins as the
-  piston starts to close, from rest or from opening, is its own acceleration: both are rendered
-  as measured and never remembered): where it began, the
+  glove and the slave's guard, which sees every cycle, confirms it (a single state past f_pre in
+  free motion is noise, as is a dip of the velocity estimate the master happens to see three
+  states of; a reaction that begins as the piston starts to close, from rest or from opening, is
+  its own acceleration: all are rendered as measured and never remembered): where it began, the
   deepest squeeze measured and the force excess there, e = f_s − f_pre(ẏ_s) (Eq. 4: what the
   object adds to free motion), and its local stiffness k = −∂e/∂d, learnt from the states in
   contact. It is kept while the glove is held on the object (by the guard, or the operator:
@@ -122,8 +123,9 @@ class GraspModel:
         self._pending_s = self._pending_y_s = 0.0
 
     def on_state(self, rx_s: float, stamp_s: float, cmd_seq: int, d_m: float, f_s_n: float,
-                 ydot_s_mps: float, guard_holding: bool = False) -> None:
-        """A measured state: re-anchor, and learn the closing rate, the object and its stiffness."""
+                 ydot_s_mps: float, guard_holding: bool = False, slave_contact: bool = True) -> None:
+        """A measured state: re-anchor, and learn the closing rate, the object and its stiffness.
+        ``slave_contact``: the state shows a contact the slave's guard confirmed (``State.contact_d_m``)."""
         while self._cmds and self._cmds[0][0] <= cmd_seq:
             seq, y, _ = self._drop()
             if seq == cmd_seq:
@@ -139,7 +141,8 @@ class GraspModel:
             if self._in_contact == 1:  # closing (ẏ_s > 0, Eq. 4's expanding branch) in the state before
                 self._approached = self._meas is not None and self._meas[3] > self.cfg.moving_mps
             self._onset = self._onset or (d_m, excess)
-            if self.object is not None or (self._in_contact >= self.cfg.confirm_states and self._approached):
+            confirmed = self._in_contact >= self.cfg.confirm_states and self._approached and slave_contact
+            if self.object is not None or confirmed:
                 self._squeezed(d_m, excess)  # (before that, rendered as measured)
         elif guard_holding and self.object is None:
             self._squeezed(*(self._onset or (d_m, 1.0)))  # the slave's guard stopped the glove on it: an object

@@ -49,7 +49,7 @@ class MediatedReaction:
                  guard_holding: bool, y_m_now: float, contact_d_m: float = -1.0) -> None:
         """A new measured state (``cmd_seq`` −1 when its echo is not of this master's commands;
         ``contact_d_m`` the slave's d* of the contact its guard has seen, −1: none)."""
-        self.model.on_state(rx_s, stamp_s, cmd_seq, d_m, f_s_n, ydot_s_mps, guard_holding)
+        self.model.on_state(rx_s, stamp_s, cmd_seq, d_m, f_s_n, ydot_s_mps, guard_holding, contact_d_m > -1.0)
         y_applied = self.model.applied_y_m
         s = self._measured.step(rx_s, y_m_now if y_applied is None else y_applied, ydot_s_mps, f_s_n, d_m,
                                 held=self.model.object is not None)

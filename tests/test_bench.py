@@ -8,6 +8,7 @@ import pytest
 
 
 @pytest.mark.long
+@pytest.mark.untimed  # figures printed, not judged: CI runs it beside the offline tests
 def test_quick_bench_json_has_every_figure(tmp_path, capsys):
     out = tmp_path / "bench.json"
     proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "bench", "--quick", "--out", str(out)],
@@ -34,6 +35,7 @@ def test_quick_bench_json_has_every_figure(tmp_path, capsys):
 
 
 @pytest.mark.long
+@pytest.mark.untimed  # figures printed, not judged: CI runs it beside the offline tests
 def test_bench_cpu_beside_another_revision_and_the_deployed_priorities(tmp_path):
     """`bench cpu --against REV` runs that revision's own code beside this one, `--deployed`
     this code at the roles' deployed priorities and `--floor` the slave and the master as their

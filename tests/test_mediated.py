@@ -79,6 +79,19 @@ def test_a_reaction_as_the_piston_starts_to_close_is_not_an_object():
         assert model.predict(0.7, DT).contact is is_object, approach_mps
 
 
+def test_a_reaction_the_slaves_guard_did_not_confirm_is_not_an_object():
+    """A dip of the velocity estimate in free closing (the slave's loop late one cycle) lowers
+    f_pre under f_s for a few states; the master may see three of them, the slave's guard, on
+    every cycle, saw no contact: no object, so no prediction to run ahead into."""
+    for confirmed in (False, True):
+        model = GraspModel(LAW)
+        d = free_closing(model)
+        for k in range(1, 6):
+            model.on_command(60 + k, 0.5, DT)
+            model.on_state(0.6 + k * DT, 0.6 + k * DT, 50 + k, d - 0.002 * k, 6000.0, 0.04, slave_contact=confirmed)
+        assert model.predict(0.7, DT).contact is confirmed
+
+
 def test_a_measured_contact_is_remembered_while_the_glove_is_held_and_let_go_when_it_reopens():
     model = GraspModel(LAW)
     d = free_closing(model)
@@ -171,16 +184,18 @@ def test_mediated_control_classifies_on_the_measured_states_and_keeps_the_class_
     from master.mediated import MediatedReaction
 
     glove = MediatedReaction(LAW)
-    d, seq, samples = 0.40, 0, []
+    d, seq, samples, contact_d = 0.40, 0, [], -1.0
     for k in range(120):  # free closing, then a soft object: the force rises 10 N per 0.6 mm of closing
         glove.on_command(k, 0.3, DT)
         if k >= 5:
             seq = k - 5
             d -= 0.0006
-            glove.on_state(k * DT, seq * DT, seq, d, 1500.0 + 10.0 * max(0, seq - 20), 0.03, False, 0.3)
+            contact_d = d if seq == 22 else contact_d  # the slave's guard confirms the contact
+            glove.on_state(k * DT, seq * DT, seq, d, 1500.0 + 10.0 * max(0, seq - 20), 0.03, False, 0.3, contact_d)
         s = glove.step(k * DT, DT, 0.3)
         if s is not None:
             samples.append(s)
+    assert glove.prediction.contact  # the model holds the object
     soft = [s for s in samples if s.object_class is ObjectClass.SOFT]
     assert soft and soft[-1].k_tm > 1
     assert any(s.object_class is ObjectClass.UNDETERMINED for s in samples[:-len(soft)])  # felt before classified
