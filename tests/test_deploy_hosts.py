@@ -87,7 +87,11 @@ def check_scenario(summary: dict, tmp: Path) -> None:
 
 
 @pytest.mark.long
+@pytest.mark.full_size
 def test_demo_scenario_peer_to_peer_across_hosts(tmp_path):
+    """The whole demo, master and slave peers on two hosts. In CI at a smaller size: peers across
+    hosts in ``test_mtls_and_access_control_keep_other_peers_from_moving_the_machine``, the whole
+    demo across hosts in ``test_demo_scenario_through_two_routers_in_client_mode_with_mtls``."""
     with Lab(subnet=82) as lab:
         machine = lab.address["machine"]
         lab.start("machine", ["slave", "--zenoh-config", str(ZENOH / "site-slave.json5")], tmp_path / "slave.log")

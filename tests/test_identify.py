@@ -240,8 +240,10 @@ def test_a_short_recording_gives_back_the_gloves_valve_and_friction(tmp_path):
 
 
 @pytest.mark.long
+@pytest.mark.full_size
 def test_round_trip_identifies_a_recorded_machine(tmp_path):
-    """A demo on a machine with known parameter errors, recorded; identified from the recording alone."""
+    """A demo on a machine with known parameter errors, recorded; identified from the recording
+    alone. In CI at a smaller size: ``test_a_short_recording_gives_back_the_gloves_valve_and_friction``."""
     truth = {"glove.friction": 1.3, "foam.e_pa": 2.0, "glove.valve_k": 0.8}
     determined = _identified_from_a_demo(tmp_path, truth, 7493)
     assert {"glove.friction", "glove.valve_k"} <= set(determined), determined

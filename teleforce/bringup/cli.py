@@ -6,6 +6,7 @@ machine (``law.toml``)."""
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -86,6 +87,10 @@ def cmd_bringup(args: argparse.Namespace) -> int:
               flush=True)
 
     link = MachineLink(devices, can_config(args, devices))
+    # What is loaded by now lives as long as the run. A full collection over it took 32-39 ms on
+    # a 2-core host, most of the valve drivers' 50 ms timeout, and a sweep's recording, growing
+    # every cycle, can start one mid-sweep; frozen, the collector scans only what the steps add.
+    gc.freeze()
     try:
         outcome = run_checklist(link, devices.profile, confirm, report, law, tuple(args.f_pre), args.f_pre_speeds)
     finally:
