@@ -19,7 +19,8 @@ pytestmark = [pytest.mark.netns, pytest.mark.skipif(not ok, reason=f"needs netwo
 
 
 @pytest.mark.long
-@pytest.mark.parametrize("control,trials", [("improved", 2), ("mediated", 1)])
+# The mediated run is full_size: CI checks every kind's bound with the improved master above.
+@pytest.mark.parametrize("control,trials", [("improved", 2), pytest.param("mediated", 1, marks=pytest.mark.full_size)])
 def test_fault_campaign(tmp_path, capsys, control, trials):
     proc = subprocess.run([sys.executable, "-m", "teleforce.cli", "faults", "--trials", str(trials), "--control",
                            control, "--out", str(tmp_path)], capture_output=True, text=True, timeout=900)
