@@ -69,10 +69,10 @@ def test_a_reaction_as_the_piston_starts_to_close_is_not_an_object():
     f_pre for many states while the glove gathers speed. It began on no closing glove: rendered as
     measured, never an object the prediction would run ahead into (a round trip of pending closing
     would render it soft at once). The same states after a closing approach are one."""
-    for approach_mps, is_object in ((-0.02, False), (0.0, False), (0.03, True)):
+    for approach_mps, f_before_n, is_object in ((-0.02, -1300.0, False), (0.0, 0.0, False), (0.03, 2000.0, True)):
         model = GraspModel(LAW)
         d = free_closing(model)
-        model.on_state(0.60, 0.60, 50, d, {-0.02: -1300.0, 0.0: 0.0, 0.03: 2000.0}[approach_mps], approach_mps)
+        model.on_state(0.60, 0.60, 50, d, f_before_n, approach_mps)
         for k in range(1, 8):
             model.on_command(60 + k, 0.6, DT)
             model.on_state(0.6 + k * DT, 0.6 + k * DT, 50 + k, d - 0.001 * k, 6000.0, 0.005 * k)
