@@ -185,7 +185,7 @@ def run_live_sweep(out: Path, delays_ms: list[float], controls: list[str], trial
                                        duration_s, rtt_budget_ms, impairment=[*flags, "--seed", str(trial)],
                                        profile=profile)
             r["trial"] = trial
-            r["host_freezes"] = sum(f.gap_ms >= STALL_MS and f.end_s >= t0 for f in watch.freezes)
+            r["host_freezes"] = sum(f.gap_ms >= STALL_MS and f.end_s >= t0 for f in watch.stalls())
             results.append(r)
     finally:
         watch.close()

@@ -199,7 +199,7 @@ def run_soak(out: Path, cfg: SoakConfig, progress=None) -> dict:
             fh.close()
         host.close()
     return {"config": cfg, "samples": samples, "injections": injections, "end_s": end_s, "t0_monotonic_s": t0,
-            "host_stalls": [(f.end_s - t0, f.gap_ms) for f in host.freezes],
+            "host_stalls": [(f.end_s - t0, f.gap_ms) for f in host.stalls()],
             "events": list(watch.events), "rtt": list(watch.rtt), "states_seen": watch.states_seen,
             "loops": list(watch.loops), "recorder": list(watch.recorder), "recorder_killed_s": killed,
             "last_seq": watch.last_seq, "returncodes": {n: p.returncode for n, p in procs.items()}}
