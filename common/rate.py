@@ -7,6 +7,7 @@ never run several cycles back to back on stale inputs).
 
 from __future__ import annotations
 
+import gc
 import time
 from typing import Callable
 
@@ -46,3 +47,11 @@ class Rate:
     def summary(self, now_s: float) -> dict:
         return {"period_ms": self.periods_ms.summary(now_s), "target_ms": self.period_s * 1e3,
                 "cycles": self.cycles, "overruns": self.overruns}
+
+
+def settle() -> None:
+    """Call as a process's loop starts: what it has loaded by then lives as long as the run, so it
+    is frozen out of the collector's reach. A full collection over a node's start-up objects took
+    17-45 ms on a 2-core host, most of a loop's 50 ms stall limit; frozen, the collector's passes
+    scan only what the loop itself adds."""
+    gc.freeze()

@@ -20,7 +20,7 @@ from common.glove import D_OPEN_M
 from common.glove import normalised_distance as _D
 from common.keys import Keys
 from common.messages import Event, LatencyReport, Reaction, SimObject
-from common.rate import Rate
+from common.rate import Rate, settle
 from common.transport import ZenohConfig, open_session
 from master.core import MasterConfig, MasterCore
 from master.operator import OperatorDevice, PlacesObjects, ScriptedDevice, WorkDevice
@@ -58,6 +58,7 @@ def run_master(cfg: MasterConfig, zenoh_cfg: ZenohConfig, keys: Keys, device: Op
         t0 = time.monotonic()
         done_at: float | None = None
         log.info("master %s: %s, control %s", cfg.master_id, zenoh_cfg.connect or zenoh_cfg.listen, cfg.control)
+        settle()
         while not stop.is_set():
             now = rate.wait()
             now_ns = time.monotonic_ns()

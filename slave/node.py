@@ -15,7 +15,7 @@ from pathlib import Path
 
 from common.keys import Keys
 from common.messages import Event, LatencyReport
-from common.rate import Rate
+from common.rate import Rate, settle
 from common.transport import ZenohConfig, open_session
 from slave.can_bus import CanConfig, CanPort
 from slave.devices import devices_for
@@ -48,6 +48,7 @@ def run_slave(cfg: SlaveConfig, zenoh_cfg: ZenohConfig, can_cfg: CanConfig, keys
         def stats(now: float) -> dict:
             return {**core.stats(), "loop": rate.summary(now), "bus_load": round(port.bus_load(), 4)}
 
+        settle()
         previous = time.monotonic()
         try:
             while not stop.is_set():

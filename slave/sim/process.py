@@ -22,7 +22,7 @@ import time
 
 from common.keys import Keys
 from common.messages import DecodeError, SimObject, SimWorld
-from common.rate import Rate
+from common.rate import Rate, settle
 from common.transport import ZenohConfig, open_session
 from slave.can_bus import CanConfig, CanPort
 from slave.devices import devices_for
@@ -62,6 +62,7 @@ def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop:
             last = time.monotonic()
             log.info("simulated machine on CAN %s %s:%d, machine profile %s", can_cfg.interface, can_cfg.channel,
                      can_cfg.port, devices.profile.name)
+            settle()
             while not stop.is_set():
                 now = rate.wait()
                 side.apply(faults)

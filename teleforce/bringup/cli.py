@@ -6,7 +6,6 @@ machine (``law.toml``)."""
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -14,6 +13,7 @@ from pathlib import Path
 from common.axes import AXES
 from common.config import dump_toml, from_mapping, load_toml, to_mapping
 from common.law_config import ControlLawConfig
+from common.rate import settle
 from slave.profile import MachineProfile
 from teleforce.experiments.calibrate_axes import SPEEDS
 from teleforce.flags import add_out_dir, command
@@ -87,10 +87,9 @@ def cmd_bringup(args: argparse.Namespace) -> int:
               flush=True)
 
     link = MachineLink(devices, can_config(args, devices))
-    # What is loaded by now lives as long as the run. A full collection over it took 32-39 ms on
-    # a 2-core host, most of the valve drivers' 50 ms timeout, and a sweep's recording, growing
-    # every cycle, can start one mid-sweep; frozen, the collector scans only what the steps add.
-    gc.freeze()
+    # A sweep's recording, growing every cycle, can start a full collection mid-sweep (32-39 ms
+    # here, against the valve drivers' 50 ms timeout): the start-up's objects are out of its reach.
+    settle()
     try:
         outcome = run_checklist(link, devices.profile, confirm, report, law, tuple(args.f_pre), args.f_pre_speeds)
     finally:
