@@ -7,7 +7,9 @@ Two halves, each on the data it can trust:
   command makes the contact, not a round trip later.
 - **Fig. 5's classification and Eq. 6's k_tm** come from the measured states, each with the
   command its echo shows applied: Y_m − Ẏ_s and f_s then belong to the same instant, as they
-  do at the slave. The prediction cannot classify: while the slave's guard holds the glove, the
+  do at the slave. They are timed by their own stamps, the slave's cycles: an in-order link
+  delivers them in bursts, and timed by arrival Eq. 6's 50 ms held anything from one state to a
+  whole burst. The prediction cannot classify: while the slave's guard holds the glove, the
   object has not been squeezed, its stiffness is unknown, and a k_tm from the predicted force
   would be a guess. Fig. 5's d* is the slave's (``State.contact_d_m``): it sees every cycle
   without delay, where the master, over a jittered link, keeps only the newest of the states that
@@ -39,8 +41,14 @@ class MediatedReaction:
         self._measured = AxisReaction(law_cfg)  # Fig. 5 on the measured states
         self._render = AxisReaction(law_cfg)
         self._latest: Classification | None = None  # the measured states' newest result
+        self._stamp_s = float("-inf")  # the newest measured state's stamp
         self._kept: Classification | None = None  # the class the model's object reached
         self.prediction: Prediction | None = None
+
+    @property
+    def measured(self) -> Classification | None:
+        """Fig. 5's newest result on the measured states (None before the first)."""
+        return self._latest
 
     def on_command(self, seq: int, y_m: float, dt_s: float) -> None:
         self.model.on_command(seq, y_m, dt_s)
@@ -50,8 +58,11 @@ class MediatedReaction:
         """A new measured state (``cmd_seq`` −1 when its echo is not of this master's commands;
         ``contact_d_m`` the slave's d* of the contact its guard has seen, −1: none)."""
         self.model.on_state(rx_s, stamp_s, cmd_seq, d_m, f_s_n, ydot_s_mps, guard_holding, contact_d_m > -1.0)
+        if stamp_s < self._stamp_s:  # the slave's clock went back (its host restarted): a new run
+            self._measured = AxisReaction(self._law)
+        self._stamp_s = stamp_s
         y_applied = self.model.applied_y_m
-        s = self._measured.step(rx_s, y_m_now if y_applied is None else y_applied, ydot_s_mps, f_s_n, d_m,
+        s = self._measured.step(stamp_s, y_m_now if y_applied is None else y_applied, ydot_s_mps, f_s_n, d_m,
                                 held=self.model.object is not None)
         self._latest = Classification(s.k_tm, s.object_class, s.d_star_m, s.f_s_star_n)
         if contact_d_m > -1.0:

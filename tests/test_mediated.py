@@ -205,3 +205,53 @@ def test_mediated_control_classifies_on_the_measured_states_and_keeps_the_class_
         glove.on_state(k * DT, (k - 5) * DT, k - 5, d, 300.0, 0.0, False, 0.0)
         s = glove.step(k * DT, DT, 0.0)
     assert s.object_class is ObjectClass.SOFT and s.k_tm == k_tm  # the object keeps its class
+
+
+def _measured_k_tm(burst: int) -> int:
+    """The foam-like squeeze above, its states delivered ``burst`` at a time (1: evenly, 50 ms
+    late), as an in-order link that held them back delivers them: Fig. 5's k_tm once decided."""
+    from common.classifier import ObjectClass
+    from master.mediated import MediatedReaction
+
+    glove = MediatedReaction(LAW)
+    d, held_back, k_tm, contact_d = 0.40, [], None, -1.0
+    for seq in range(140):  # past f_pre (1.92 kN) from seq 62, the guard's contact from seq 65
+        d -= 0.0006
+        # a soft object's force, with a ripple from cycle to cycle as the valve gives
+        f = 2050.0 + 2.0 * (seq - 62) + 100.0 * (seq % 2) if seq >= 62 else 1500.0
+        contact_d = 0.40 - 0.0006 * 63 if seq >= 65 else -1.0
+        held_back.append((seq, d, f, contact_d))
+        if len(held_back) == burst:
+            rx_s = seq * DT + 0.05
+            for s, d_s, f_s, contact_d in held_back:
+                glove.on_command(s, 0.3, DT)
+                glove.on_state(rx_s, s * DT, s, d_s, f_s, 0.03, False, 0.3, contact_d)
+            held_back.clear()
+            c = glove.measured
+            if k_tm is None and c.object_class is ObjectClass.SOFT:
+                k_tm = c.k_tm
+    return k_tm
+
+
+def test_eq6_averages_the_squeeze_by_the_states_own_times_however_the_link_delivers_them():
+    """Timed by their arrival, a burst's states all fell at one instant: Eq. 6's 50 ms then held
+    from one state to a whole burst of them (k_tm 11 here for bursts of 8 and 16)."""
+    even = _measured_k_tm(1)
+    assert even > 1
+    assert [_measured_k_tm(b) for b in (4, 8, 16)] == [even] * 3
+
+
+def test_a_slave_whose_clock_went_back_starts_fig5_afresh():
+    """Fig. 5's holds run on the states' stamps: after a restart of the slave's host they begin
+    again near 0, and a grasp of the last run must not stay decided."""
+    from common.classifier import ObjectClass
+    from master.mediated import MediatedReaction
+
+    glove = MediatedReaction(LAW)
+    for seq in range(30):  # in contact: f_s well past f_pre
+        glove.on_command(seq, 0.3, DT)
+        glove.on_state(100.0 + seq * DT, 100.0 + seq * DT, seq, 0.30 - 0.003 * seq, 5000.0 + 200.0 * seq, 0.0, False, 0.3)
+    assert glove.measured.object_class.decided
+    glove.on_command(30, 0.0, DT)
+    glove.on_state(101.0, 2.0, 0, 0.6, 0.0, 0.0, False, 0.0)  # free, the glove open, on a clock started again
+    assert glove.measured.object_class is ObjectClass.NONE

@@ -225,6 +225,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             link_down.append((t, arrival - t))
         # ---- operator station: the master's cycle ---------------------------------------
         new_state = None
+        fresh_states: list[tuple[float, _State]] = []  # this cycle's, in order: the master reads each
         while down_q and down_q[0][0] <= t:
             arrival, _, st = heapq.heappop(down_q)
             # Every state that arrives feeds the monitor, an overtaken one too; it measures each
@@ -234,12 +235,13 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
                                      st.recent)
             if state is None or st.seq > state.seq:
                 state, state_rx_s, new_state = st, arrival, st
+                fresh_states.append((arrival, st))
                 state_timeout.on_message(arrival, st.stamp_s, link.last_rtt_ms * 1e-3)
         y_m = cmd_y = arm_model.x_m / arm_model.cfg.y_0m_m
         if mmt is not None:
-            if new_state is not None:
-                mmt.on_state(state_rx_s, new_state.stamp_s, new_state.cmd_seq, new_state.d_m, new_state.f_s_n,
-                                  new_state.ydot_s_mps, new_state.guard_holding, cmd_y, new_state.contact_d_m)
+            for rx_s, st in fresh_states:
+                mmt.on_state(rx_s, st.stamp_s, st.cmd_seq, st.d_m, st.f_s_n, st.ydot_s_mps, st.guard_holding, cmd_y,
+                             st.contact_d_m)
             sample = mmt.step(t, PERIOD_S, cmd_y)
             if sample is not None:
                 pred = mmt.prediction
