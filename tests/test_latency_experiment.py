@@ -232,8 +232,8 @@ def test_mediated_control_feels_the_foam_as_early_at_600_ms_as_improved_at_none(
 
 @pytest.mark.long
 @pytest.mark.xfail(strict=True, reason=(
-    "the foam's k_tm is now about 22, and varies by trial as much as by delay: 20 and 24 without delay, "
-    "18 and 21 at 300 ms, 25 and 22 at 600 ms (docs/latency.md); within one of it is below a trial's noise"))
+    "the foam's k_tm is now about 22, and varies by trial as much as by delay: 23 and 23 without delay, "
+    "22 and 22 at 300 ms, 23 and 19 at 600 ms (docs/latency.md); within one of it is below a trial's noise"))
 def test_mediated_control_keeps_the_foam_k_tm_within_one_of_its_value_without_delay(delay_sweep):
     """Fig. 5 counts the closing from the slave's d* (``State.contact_d_m``): from the master's own
     last state with T = 0, a centimetre early over the jittered link, k_tm was 7 and 12 in trials
