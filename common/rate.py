@@ -52,6 +52,6 @@ class Rate:
 def settle() -> None:
     """Call as a process's loop starts: what it has loaded by then lives as long as the run, so it
     is frozen out of the collector's reach. A full collection over a node's start-up objects took
-    17-45 ms on a 2-core host, most of a loop's 50 ms stall limit; frozen, the collector's passes
+    17-60 ms on a 2-core host, against a loop's 50 ms stall limit; frozen, the collector's passes
     scan only what the loop itself adds."""
     gc.freeze()

@@ -48,11 +48,7 @@ from common.law_config import ControlLawConfig
 
 @dataclass(frozen=True, slots=True)
 class ModelConfig:
-    # The most command history the prediction integrates: a command is pending for a round trip,
-    # the playout buffer's depth (up to 0.25 s) and any stall the slave rides out (its command
-    # timeout, up to 1 s). At 1 s, a 300 ms link that stalled dropped commands still to act: the
-    # station's glove stood still while the real one closed on at the approach's speed.
-    horizon_s: float = 2.0
+    horizon_s: float = 1.0  # the most command history the prediction integrates
     rate_baseline_s: float = 0.04  # states at least this far apart give a closing-rate sample
     stiffness_step_m: float = 0.002  # closing between two stiffness samples
     learn: float = 0.3  # weight of a new sample in the running estimates

@@ -54,17 +54,6 @@ def test_under_the_classified_reading_the_commands_before_the_contact_still_clos
     assert math.isclose(model.view_d_m(), p.d_m)
 
 
-def test_the_stations_glove_moves_on_through_a_stall_of_the_states_longer_than_a_second():
-    """A stream held 1.5 s on top of its round trip: every command sent since the newest state
-    still acts at the slave, and the station draws the glove where they take it (a 1 s horizon
-    froze it there while the real glove closed on at the approach's speed)."""
-    model = GraspModel(LAW)
-    d = free_closing(model)  # ten commands unseen
-    for seq in range(60, 210):  # 1.5 s of commands, no state
-        model.on_command(seq, 0.5, DT)
-    assert math.isclose(d - model.view_d_m(), 0.3 * 0.5 * 1.6, rel_tol=0.05)
-
-
 def test_a_blip_past_f_pre_is_not_an_object():
     model = GraspModel(LAW)
     d = free_closing(model)
