@@ -208,13 +208,13 @@ def test_mediated_control_classifies_on_the_measured_states_and_keeps_the_class_
 
 
 def _measured_k_tm(burst: int) -> int:
-    """The foam-like squeeze above, its states delivered ``burst`` at a time (1: evenly, 50 ms
-    late), as an in-order link that held them back delivers them: Fig. 5's k_tm once decided."""
+    """A soft squeeze, its states delivered ``burst`` at a time (1: evenly, 50 ms late), as an
+    in-order link that held them back delivers them: Fig. 5's k_tm once decided."""
     from common.classifier import ObjectClass
     from master.mediated import MediatedReaction
 
     glove = MediatedReaction(LAW)
-    d, held_back, k_tm, contact_d = 0.40, [], None, -1.0
+    d, held_back, k_tm = 0.40, [], None
     for seq in range(140):  # past f_pre (1.92 kN) from seq 62, the guard's contact from seq 65
         d -= 0.0006
         # a soft object's force, with a ripple from cycle to cycle as the valve gives
@@ -223,9 +223,9 @@ def _measured_k_tm(burst: int) -> int:
         held_back.append((seq, d, f, contact_d))
         if len(held_back) == burst:
             rx_s = seq * DT + 0.05
-            for s, d_s, f_s, contact_d in held_back:
+            for s, d_s, f_s, d_star in held_back:
                 glove.on_command(s, 0.3, DT)
-                glove.on_state(rx_s, s * DT, s, d_s, f_s, 0.03, False, 0.3, contact_d)
+                glove.on_state(rx_s, s * DT, s, d_s, f_s, 0.03, False, 0.3, d_star)
             held_back.clear()
             c = glove.measured
             if k_tm is None and c.object_class is ObjectClass.SOFT:
