@@ -224,7 +224,6 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             heapq.heappush(down_q, (arrival, seq, s))
             link_down.append((t, arrival - t))
         # ---- operator station: the master's cycle ---------------------------------------
-        new_state = None
         fresh_states: list[tuple[float, _State]] = []  # this cycle's, in order: the master reads each
         while down_q and down_q[0][0] <= t:
             arrival, _, st = heapq.heappop(down_q)
@@ -234,7 +233,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             rtts_ms += link.on_state(arrival, st.cmd_seq, st.cmd_stamp_s, st.cmd_rx_s, st.stamp_s, st.cmd_seq >= 0,
                                      st.recent)
             if state is None or st.seq > state.seq:
-                state, state_rx_s, new_state = st, arrival, st
+                state, state_rx_s = st, arrival
                 fresh_states.append((arrival, st))
                 state_timeout.on_message(arrival, st.stamp_s, link.last_rtt_ms * 1e-3)
         y_m = cmd_y = arm_model.x_m / arm_model.cfg.y_0m_m
@@ -249,12 +248,12 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
                 record.add(step.gesture.phase, t, t_r, sample.k_tm, sample.object_class, sample.d_star_m,
                            sample.f_s_star_n, pred.d_m, normalised_distance(pred.d_m), pred.f_s_n,
                            machine.object_compression_m())
-        elif new_state is not None:
-            sample = reaction.step(state_rx_s, cmd_y, new_state.ydot_s_mps, new_state.f_s_n, new_state.d_m)
+        elif fresh_states:  # the newest of them is ``state``
+            sample = reaction.step(state_rx_s, cmd_y, state.ydot_s_mps, state.f_s_n, state.d_m)
             t_r = sample.t_r
-            D = normalised_distance(new_state.d_m)
+            D = normalised_distance(state.d_m)
             record.add(step.gesture.phase, t, t_r, sample.k_tm, sample.object_class, sample.d_star_m,
-                       sample.f_s_star_n, new_state.d_m, D, new_state.f_s_n, machine.object_compression_m())
+                       sample.f_s_star_n, state.d_m, D, state.f_s_n, machine.object_compression_m())
         stale = state_timeout.expired(t)  # the station's: it drops enable (no state yet: expired)
         # torque from the last state only while fresh; mediated, the model bridges what the timeout allows
         fresh = state is not None and (t - state_rx_s <= STATE_TIMEOUT_S or (mmt is not None and not stale))
