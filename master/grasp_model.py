@@ -18,7 +18,8 @@ of the glove and of the object between the forks, learnt online from the states:
   glove and the slave's guard, which sees every cycle, confirms it (a single state past f_pre in
   free motion is noise, as is a dip of the velocity estimate the master happens to see three
   states of; a reaction that begins as the piston starts to close, from rest or from opening, is
-  its own acceleration: all are rendered as measured and never remembered): where it began, the
+  its own acceleration, as is one that begins as the applied command steps up, a stall's burst
+  skipping the stick's ramp: all are rendered as measured and never remembered): where it began, the
   deepest squeeze measured and the force excess there, e = f_s − f_pre(ẏ_s) (Eq. 4: what the
   object adds to free motion), and its local stiffness k = −∂e/∂d, learnt from the states in
   contact. It is kept while the glove is held on the object (by the guard, or the operator:
@@ -62,11 +63,16 @@ class ModelConfig:
     pass_through_m: float = 0.03  # closing this far past the deepest squeeze, moving, no force: no object
     moving_mps: float = 0.005  # piston speed that counts as moving
     confirm_states: int = 3  # consecutive states in contact before the model holds an object (a blip is noise)
+    # The applied command rising more than jolt_y within jolt_s before a contact began: the
+    # reaction is the piston's jolt (the scripted hand's ramp, 2 per s, rises 0.1 in 0.05 s; a
+    # ramp a stall's burst skipped stepped 0.29 in one state, live).
+    jolt_y: float = 0.2
+    jolt_s: float = 0.05
     max_rate_n_per_s: float = 40_000.0  # bound on the rendered force excess's change
 
     def __post_init__(self) -> None:
         for name in ("horizon_s", "rate_baseline_s", "stiffness_step_m", "max_rate_n_per_s", "reopen_m",
-                     "pass_through_m", "moving_mps"):
+                     "pass_through_m", "moving_mps", "jolt_y", "jolt_s"):
             require(getattr(self, name) > 0.0, f"{name} must be > 0")
         require(0.0 < self.learn <= 1.0, "learn must be in (0, 1]")
         require(self.confirm_states >= 1, "confirm_states must be >= 1")
@@ -130,7 +136,8 @@ class GraspModel:
         self._stiff_ref: tuple[float, float] | None = None  # (d, e)
         self._added = 0.0  # the force the model adds to the measurement, rendered (rate-bounded)
         self._in_contact = 0  # consecutive states in contact
-        self._approached = False  # the latest contact began with the glove closing
+        self._approached = False  # the latest contact began with the glove closing, and no jolt
+        self._recent_y: deque[tuple[float, float]] = deque()  # (stamp, Y_m applied) over the last jolt_s
         self._onset: tuple[float, float] | None = None  # (d, e) of the first state of the latest contact
 
     def on_command(self, seq: int, y_m: float, dt_s: float) -> None:
@@ -186,13 +193,18 @@ class GraspModel:
         elif cmd_seq >= 0 and cmd_stamp_s > 0.0:
             self._skip_held(self._held.update(stamp_s, stamp_s - cmd_stamp_s))
         y_applied = self._applied[1] if self._applied[0] == cmd_seq else None
+        if y_applied is not None:
+            self._recent_y.append((stamp_s, y_applied))
+        while self._recent_y and self._recent_y[0][0] < stamp_s - self.cfg.jolt_s:
+            self._recent_y.popleft()
         f_pre = float(law.f_pre_n.scalar(ydot_s_mps, self.law.f_pre, self.law, f_s_n))
         excess = f_s_n - f_pre
         contact = float(law.overall_gain.scalar(f_s_n, f_pre, self.law)) > 0.0 and f_s_n > 0.0
         self._in_contact = self._in_contact + 1 if contact else 0
         if contact:
             if self._in_contact == 1:  # closing (ẏ_s > 0, Eq. 4's expanding branch) in the state before
-                self._approached = self._meas is not None and self._meas[3] > self.cfg.moving_mps
+                closing = self._meas is not None and self._meas[3] > self.cfg.moving_mps
+                self._approached = closing and not self._jolted()
             self._onset = self._onset or (d_m, excess)
             confirmed = self._in_contact >= self.cfg.confirm_states and self._approached and slave_contact
             if self.object is not None or confirmed:
@@ -224,6 +236,10 @@ class GraspModel:
             slope = max(0.0, (excess_n - e0) / (d0 - d_m))
             self.stiffness_n_per_m += self.cfg.learn * (slope - self.stiffness_n_per_m)
             self._stiff_ref = (d_m, excess_n)
+
+    def _jolted(self) -> bool:
+        """The applied command stepped up in the last ``jolt_s``: the valve's step jolts the piston."""
+        return bool(self._recent_y) and self._recent_y[-1][1] - min(y for _, y in self._recent_y) > self.cfg.jolt_y
 
     def _left(self, d_m: float, ydot_s_mps: float) -> bool:
         """The measurement says the object is not there (any more)."""

@@ -103,6 +103,21 @@ def test_a_reaction_as_the_piston_starts_to_close_is_not_an_object():
         assert model.predict(0.7, DT).contact is is_object, approach_mps
 
 
+def test_a_reaction_as_the_applied_command_steps_up_is_the_pistons_jolt_not_an_object():
+    """A stall's burst skips the stick's ramp: the command the slave applies steps from 0.3 to 0.6
+    in one state, and the jolt pushes f_s past f_pre for a few states, which the slave's guard
+    confirms (live: for 70 ms, 49 cm before the foam). Not an object; the same reaction after a
+    steady closing is one."""
+    for y_before, is_object in ((0.3, False), (0.6, True)):
+        model = GraspModel(LAW)
+        d = free_closing(model, y=y_before, f=1000.0)  # under f_pre at either speed
+        for k in range(8):
+            model.on_command(60 + k, 0.6, DT)
+        for k in range(1, 6):
+            model.on_state(0.5 + k * DT, 0.5 + k * DT, 60 + k, d - 0.003 * k, 6000.0, 0.05)
+        assert model.predict(0.6, DT).contact is is_object, y_before
+
+
 def test_a_reaction_the_slaves_guard_did_not_confirm_is_not_an_object():
     """A dip of the velocity estimate in free closing (the slave's loop late one cycle) lowers
     f_pre under f_s for a few states; the master may see three of them, the slave's guard, on
