@@ -140,7 +140,7 @@ class MasterCore:
             y_now = self._y_glove if self._y_glove is not None else 0.0
             self.mediated.on_state(now_ns * 1e-9, state.stamp_ns * 1e-9, state.cmd_seq if echo else -1, state.d_m,
                                    state.f_s_n[GLOVE], state.ydot_s_mps[GLOVE], state.guard_holding, y_now,
-                                   state.contact_d_m)
+                                   state.contact_d_m, state.cmd_stamp_ns * 1e-9 if echo else 0.0)
         return state
 
     def react(self, now_ns: int, y_m_glove: float) -> ReactionSample:

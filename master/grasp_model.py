@@ -7,10 +7,13 @@ of the glove and of the object between the forks, learnt online from the states:
 - the closing rate per unit stick, g = ḋ / Y_m, from free motion;
 - in contact, the predicted finger distance d̂ = d + g·Σ Y_m·dt over the commands the state has
   not seen (at most ``horizon_s`` of them): where the glove will be when the command sent now
-  acts. When a contact is first measured, the commands sent before it are dropped from the sum:
-  the master asks for the slave's grasp guard, which holds them at the contact (under the law's
-  default reading of Eq. 5 the guard holds only past Fig. 5's decision, so they stay). In free motion
-  d̂ = d: there is nothing to feel ahead, and Fig. 5's d* must be where the contact began;
+  acts. A command the slave held past its turn (the stream stalled on the way up) moved the
+  glove in place of those that came late, and the slave's playout skips them when they come:
+  they leave the sum (``_HeldFor``). When a contact is first measured, the commands sent before
+  it are dropped from the sum: the master asks for the slave's grasp guard, which holds them at
+  the contact (under the law's default reading of Eq. 5 the guard holds only past Fig. 5's
+  decision, so they stay). In free motion d̂ = d: there is nothing to feel ahead, and Fig. 5's d*
+  must be where the contact began;
 - the object, once ``confirm_states`` states in a row show a contact that began on a closing
   glove and the slave's guard, which sees every cycle, confirms it (a single state past f_pre in
   free motion is noise, as is a dip of the velocity estimate the master happens to see three
@@ -49,7 +52,10 @@ from common.law_config import ControlLawConfig
 
 @dataclass(frozen=True, slots=True)
 class ModelConfig:
-    horizon_s: float = 1.0  # the most command history the prediction integrates
+    # The most command history the prediction integrates. Over a 300 ms link with bursty loss a
+    # command is pending 0.7-0.9 s, more in a stall; 1 s let the oldest fall out, and the station's
+    # glove stood still while the real one closed on (docs/latency.md).
+    horizon_s: float = 2.0
     rate_baseline_s: float = 0.04  # states at least this far apart give a closing-rate sample
     stiffness_step_m: float = 0.002  # closing between two stiffness samples
     learn: float = 0.3  # weight of a new sample in the running estimates
@@ -84,6 +90,26 @@ class Prediction:
     contact: bool  # the model holds an object between the forks
 
 
+class _HeldFor:
+    """How long past its turn the slave has held the command a state echoes: the state's stamp
+    less the command's send stamp, over the least of that in the last ``window_s`` (the uplink's
+    transit and the playout's depth, and the two clocks' offset, which cancels)."""
+
+    def __init__(self, window_s: float = 2.0) -> None:
+        self.window_s = window_s
+        self._min: deque[tuple[float, float]] = deque()  # (stamp, lag), lags rising: a sliding minimum
+
+    def update(self, stamp_s: float, lag_s: float) -> float:
+        if self._min and stamp_s < self._min[-1][0]:
+            self._min.clear()  # the slave's clock went back (its host restarted)
+        while self._min and self._min[-1][1] >= lag_s:
+            self._min.pop()
+        self._min.append((stamp_s, lag_s))
+        while self._min[0][0] < stamp_s - self.window_s:
+            self._min.popleft()
+        return lag_s - self._min[0][1]
+
+
 @dataclass(slots=True)
 class _Object:
     contact_m: float  # d where the contact was first measured
@@ -101,6 +127,8 @@ class GraspModel:
         self._cmds: deque[tuple[int, float, float]] = deque()  # (seq, Y_m, dt) not yet seen applied
         self._pending_s = 0.0  # Σ dt over _cmds
         self._pending_y_s = 0.0  # Σ Y_m·dt over _cmds
+        self._skipped_n, self._skipped_y_s = 0, 0.0  # the oldest of _cmds, stood for by a held command
+        self._held = _HeldFor()
         self._applied = (-1, 0.0)  # (seq, Y_m) of the newest command a state showed applied
         self._meas: tuple[float, float, float, float, float] | None = None  # (t, d, f, ẏ, f_pre)
         self._meas_rx_s = 0.0
@@ -123,22 +151,47 @@ class GraspModel:
         c = self._cmds.popleft()
         self._pending_s -= c[2]
         self._pending_y_s -= c[1] * c[2]
+        if self._skipped_n:  # it was one of those the held command stood for
+            self._skipped_n -= 1
+            self._skipped_y_s -= c[1] * c[2]
         return c
 
     def _clear_pending(self) -> None:
         self._cmds.clear()
         self._pending_s = self._pending_y_s = 0.0
+        self._skipped_n, self._skipped_y_s = 0, 0.0
+
+    def _skip_held(self, held_s: float) -> None:
+        """The oldest pending commands within ``held_s`` of the echoed one: the slave held that one
+        in their place, and the measured d already holds their time."""
+        self._skipped_n, self._skipped_y_s, t = 0, 0.0, 0.0
+        for _, y, dt in self._cmds:
+            t += dt
+            if t > held_s:
+                break
+            self._skipped_n += 1
+            self._skipped_y_s += y * dt
+
+    @property
+    def _ahead_y_s(self) -> float:
+        """Σ Y_m·dt over the commands still to act."""
+        return self._pending_y_s - self._skipped_y_s
 
     def on_state(self, rx_s: float, stamp_s: float, cmd_seq: int, d_m: float, f_s_n: float,
-                 ydot_s_mps: float, guard_holding: bool = False, slave_contact: bool = True) -> None:
+                 ydot_s_mps: float, guard_holding: bool = False, slave_contact: bool = True,
+                 cmd_stamp_s: float = 0.0) -> None:
         """A measured state: re-anchor, and learn the closing rate, the object and its stiffness.
-        ``slave_contact``: the state shows a contact the slave's guard confirmed (``State.contact_d_m``)."""
+        ``slave_contact``: the state shows a contact the slave's guard confirmed (``State.contact_d_m``);
+        ``cmd_stamp_s``: the echoed command's send stamp on this clock (0: unknown)."""
+        self._skipped_n, self._skipped_y_s = 0, 0.0
         while self._cmds and self._cmds[0][0] <= cmd_seq:
             seq, y, _ = self._drop()
             if seq == cmd_seq:
                 self._applied = (seq, y)
         if not self._cmds:
-            self._pending_s = self._pending_y_s = 0.0  # no rounding drift
+            self._clear_pending()  # no rounding drift
+        elif cmd_seq >= 0 and cmd_stamp_s > 0.0:
+            self._skip_held(self._held.update(stamp_s, stamp_s - cmd_stamp_s))
         y_applied = self._applied[1] if self._applied[0] == cmd_seq else None
         if y_applied is not None:
             self._recent_y.append((stamp_s, y_applied))
@@ -214,7 +267,7 @@ class GraspModel:
         obj, k = self.object, self.stiffness_n_per_m
         d_hat = d  # free motion: nothing to feel ahead, and Fig. 5's d* must be where contact began
         if obj is not None:
-            d_hat = d + self.rate_m_per_s * self._pending_y_s
+            d_hat = d + self.rate_m_per_s * self._ahead_y_s
             if d_hat < d:
                 e_hat = e + k * (d - d_hat)
             if d_hat <= obj.deepest_m:
@@ -235,7 +288,7 @@ class GraspModel:
         free motion; None before the first state.)"""
         if self._meas is None:
             return None
-        return min(max(self._meas[1] + self.rate_m_per_s * self._pending_y_s, D_CLOSED_M), D_OPEN_M)
+        return min(max(self._meas[1] + self.rate_m_per_s * self._ahead_y_s, D_CLOSED_M), D_OPEN_M)
 
     @property
     def applied_y_m(self) -> float | None:

@@ -54,10 +54,12 @@ class MediatedReaction:
         self.model.on_command(seq, y_m, dt_s)
 
     def on_state(self, rx_s: float, stamp_s: float, cmd_seq: int, d_m: float, f_s_n: float, ydot_s_mps: float,
-                 guard_holding: bool, y_m_now: float, contact_d_m: float = -1.0) -> None:
+                 guard_holding: bool, y_m_now: float, contact_d_m: float = -1.0, cmd_stamp_s: float = 0.0) -> None:
         """A new measured state (``cmd_seq`` −1 when its echo is not of this master's commands;
-        ``contact_d_m`` the slave's d* of the contact its guard has seen, −1: none)."""
-        self.model.on_state(rx_s, stamp_s, cmd_seq, d_m, f_s_n, ydot_s_mps, guard_holding, contact_d_m > -1.0)
+        ``contact_d_m`` the slave's d* of the contact its guard has seen, −1: none; ``cmd_stamp_s``
+        the echoed command's send stamp, 0: unknown)."""
+        self.model.on_state(rx_s, stamp_s, cmd_seq, d_m, f_s_n, ydot_s_mps, guard_holding, contact_d_m > -1.0,
+                            cmd_stamp_s)
         if stamp_s < self._stamp_s:  # the slave's clock went back (its host restarted): a new run
             self._measured = AxisReaction(self._law)
         self._stamp_s = stamp_s

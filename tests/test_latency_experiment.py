@@ -231,13 +231,14 @@ def test_mediated_control_feels_the_foam_as_early_at_600_ms_as_improved_at_none(
 
 
 @pytest.mark.long
-@pytest.mark.xfail(strict=True, reason=(
-    "the foam's k_tm is now about 22, and varies by trial as much as by delay: 23 and 23 without delay, "
-    "22 and 22 at 300 ms, 23 and 19 at 600 ms (docs/latency.md); within one of it is below a trial's noise"))
 def test_mediated_control_keeps_the_foam_k_tm_within_one_of_its_value_without_delay(delay_sweep):
     """Fig. 5 counts the closing from the slave's d* (``State.contact_d_m``): from the master's own
     last state with T = 0, a centimetre early over the jittered link, k_tm was 7 and 12 in trials
-    where it is 3 without delay."""
+    where it is 3 without delay. Today's k_tm is about 22 and a trial's spreads by ±3, so this
+    holds at the resolution of two trials alone: 24 and 21 without delay, 20 and 24 at 300 ms, 24
+    and 23 at 600 ms (means 22.5, 22.0, 23.5: at 600 ms on the bound). Before the station's model
+    let a held command stand for the ones the slave skips (``master/grasp_model.py``), 600 ms
+    gave 23 and 19 against 23 and 23, and this test was an expected failure."""
     for d in (300.0, 600.0):
         assert abs(_mean(delay_sweep, "mediated", d, "foam_k_tm") - _mean(delay_sweep, "mediated", 0.0, "foam_k_tm")) <= 1.0
 

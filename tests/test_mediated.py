@@ -54,6 +54,30 @@ def test_under_the_classified_reading_the_commands_before_the_contact_still_clos
     assert math.isclose(model.view_d_m(), p.d_m)
 
 
+def test_a_command_held_past_its_turn_stands_for_the_pending_ones_the_slave_will_skip():
+    """The uplink stalls: the slave holds command 99 for 0.2 s past its turn (its states' stamp
+    less that command's send stamp grows by 0.2 s) and the glove closes on under it. The measured
+    d holds that time already, and the 20 commands sent in it will be skipped by the slave's
+    playout when they come: the station's glove is moved on by the other 10 alone."""
+    model = GraspModel(LAW)
+    lag_s = 0.3  # the uplink, the playout's depth and the clocks' offset
+    y, rate = 0.5, -0.3
+
+    def state(stamp_s, seen):
+        model.on_state(stamp_s, stamp_s, seen, 0.7 + rate * y * (stamp_s - lag_s), 2000.0, 0.045,
+                       cmd_stamp_s=seen * DT)
+
+    for i in range(130):  # free closing, the states 10 commands behind; from the 110th on,
+        model.on_command(i, y, DT)  # command 99 held: the states go on echoing it
+        if i >= 10:
+            state((i - 10) * DT + lag_s, min(i - 10, 99))
+    assert math.isclose(model.rate_m_per_s, rate, rel_tol=0.05)
+    d = 0.7 + rate * y * 1.19
+    assert math.isclose(d - model.view_d_m(), 0.3 * y * 0.1, rel_tol=0.15)  # not 0.3 s of commands
+    state(1.20 + lag_s, 120)  # the burst came: the slave applies the newest due, and the sum is its own again
+    assert math.isclose(0.7 + rate * y * 1.20 - model.view_d_m(), 0.3 * y * 0.09, rel_tol=0.15)
+
+
 def test_a_blip_past_f_pre_is_not_an_object():
     model = GraspModel(LAW)
     d = free_closing(model)

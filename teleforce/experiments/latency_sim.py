@@ -240,7 +240,7 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
         if mmt is not None:
             for rx_s, st in fresh_states:
                 mmt.on_state(rx_s, st.stamp_s, st.cmd_seq, st.d_m, st.f_s_n, st.ydot_s_mps, st.guard_holding, cmd_y,
-                             st.contact_d_m)
+                             st.contact_d_m, st.cmd_stamp_s if st.cmd_seq >= 0 else 0.0)
             sample = mmt.step(t, PERIOD_S, cmd_y)
             if sample is not None:
                 pred = mmt.prediction
