@@ -13,6 +13,8 @@ from collections import deque
 
 import numpy as np
 
+from common.sliding_min import SlidingMin
+
 ONE_WAY_ASSUMPTION = "symmetric path at the minimum-RTT sample (clock offset from that sample)"
 
 
@@ -170,33 +172,27 @@ class SequenceTracker:
 
 
 class ClockOffset:
-    """Minimum-RTT filter over the last ``window`` exchanges: remote clock − local clock, in s.
-
-    A sliding-window minimum: the deque keeps, oldest first, only the exchanges that can still be
-    the minimum (each smaller than every later one), so each exchange costs O(1) amortised, not a
-    scan of the window per state.
+    """Minimum-RTT filter over the last ``window`` exchanges: remote clock − local clock, in s
+    (a sliding minimum, ``common.sliding_min``: O(1) amortised, not a scan of the window per state).
     """
 
     def __init__(self, window: int = 500) -> None:
         self.window = window
         self._n = 0
-        self._candidates: deque[tuple[float, float, int]] = deque()  # (rtt, offset, index)
+        self._least: SlidingMin[tuple[float, float]] = SlidingMin(window)  # (rtt, offset), keyed by count
 
     def add(self, t1: float, t2: float, t3: float, t4: float) -> tuple[float, float]:
         """t1 local send, t2 remote receive, t3 remote send, t4 local receive → (rtt, offset)."""
         rtt = (t4 - t1) - (t3 - t2)
         offset = ((t2 - t1) + (t3 - t4)) / 2.0
-        while self._candidates and self._candidates[-1][:2] >= (rtt, offset):
-            self._candidates.pop()
-        self._candidates.append((rtt, offset, self._n))
+        self._least.push(self._n, (rtt, offset))
         self._n += 1
-        if self._candidates[0][2] <= self._n - 1 - self.window:
-            self._candidates.popleft()
         return rtt, offset
 
     @property
     def offset_s(self) -> float | None:
-        return self._candidates[0][1] if self._candidates else None
+        least = self._least.least
+        return least[1] if least is not None else None
 
 
 class Jitter:

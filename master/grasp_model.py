@@ -48,6 +48,7 @@ from common import control_law as law
 from common.config import require
 from common.glove import D_CLOSED_M, D_OPEN_M
 from common.law_config import ControlLawConfig
+from common.sliding_min import SlidingMin
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,18 +97,13 @@ class _HeldFor:
     transit and the playout's depth, and the two clocks' offset, which cancels)."""
 
     def __init__(self, window_s: float = 2.0) -> None:
-        self.window_s = window_s
-        self._min: deque[tuple[float, float]] = deque()  # (stamp, lag), lags rising: a sliding minimum
+        self._lags: SlidingMin[float] = SlidingMin(window_s)  # keyed by the states' stamps
 
     def update(self, stamp_s: float, lag_s: float) -> float:
-        if self._min and stamp_s < self._min[-1][0]:
-            self._min.clear()  # the slave's clock went back (its host restarted)
-        while self._min and self._min[-1][1] >= lag_s:
-            self._min.pop()
-        self._min.append((stamp_s, lag_s))
-        while self._min[0][0] < stamp_s - self.window_s:
-            self._min.popleft()
-        return lag_s - self._min[0][1]
+        newest = self._lags.newest_key
+        if newest is not None and stamp_s < newest:
+            self._lags.clear()  # the slave's clock went back (its host restarted)
+        return lag_s - self._lags.push(stamp_s, lag_s)
 
 
 @dataclass(slots=True)

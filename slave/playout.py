@@ -26,6 +26,7 @@ from typing import Generic, TypeVar
 import numpy as np
 
 from common.config import bounded, check_bounds
+from common.sliding_min import SlidingMin
 
 T = TypeVar("T")
 
@@ -50,7 +51,7 @@ class PlayoutBuffer(Generic[T]):
         self.cfg = cfg or PlayoutConfig()
         self._queue: deque[tuple[float, T]] = deque()  # (play time, item), in the order sent
         self._transits: deque[float] = deque(maxlen=self.cfg.window)
-        self._min: deque[tuple[float, int]] = deque()  # sliding minimum of the transits: (transit, index)
+        self._transit_min: SlidingMin[float] = SlidingMin(self.cfg.window)  # of the transits, keyed by count
         self._n = 0
         self.depth_s = 0.0
         self.deepest_s = 0.0  # the largest depth so far
@@ -58,14 +59,10 @@ class PlayoutBuffer(Generic[T]):
     def push(self, now_s: float, sent_s: float, item: T, urgent: bool = False) -> None:
         transit = now_s - sent_s
         self._transits.append(transit)
-        while self._min and self._min[-1][0] >= transit:
-            self._min.pop()
-        self._min.append((transit, self._n))
-        while self._min[0][1] <= self._n - self.cfg.window:
-            self._min.popleft()
+        transit_min = self._transit_min.push(self._n, transit)
         self._n += 1
         if self._n % self.REDEPTH_EVERY == 0 and self.cfg.max_depth_s > 0.0:
-            lateness = np.fromiter(self._transits, float) - self._min[0][0]
+            lateness = np.fromiter(self._transits, float) - transit_min
             depth = float(np.quantile(lateness, self.cfg.quantile))
             self.depth_s = min(self.cfg.max_depth_s, depth if depth > self.TOLERANCE_S else 0.0)
             self.deepest_s = max(self.deepest_s, self.depth_s)
@@ -73,7 +70,7 @@ class PlayoutBuffer(Generic[T]):
             self._queue.clear()
             self._queue.append((now_s, item))
             return
-        self._queue.append((sent_s + self._min[0][0] + self.depth_s, item))
+        self._queue.append((sent_s + transit_min + self.depth_s, item))
 
     def pop(self, now_s: float) -> T | None:
         """The newest command whose play time has come (None: none new is due)."""

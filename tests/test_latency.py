@@ -157,3 +157,14 @@ def test_sequence_tracker_restart_forgets_the_numbers_and_keeps_the_counts():
     t.restart()
     assert t.accept(1) and t.accept(2) and t.accept(5)
     assert (t.received, t.lost, t.restarts) == (6, 3, 1)  # 3 of the first run, 3 and 4 of the second
+
+
+@given(st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=200), st.integers(1, 50))
+def test_the_sliding_minimum_is_the_least_of_its_window(values, window):
+    """``common.sliding_min`` keyed by count gives min(values[-window:]) after every push, as the
+    clock-offset filter and the slave's playout take it."""
+    from common.sliding_min import SlidingMin
+
+    least = SlidingMin(window)
+    for n, v in enumerate(values):
+        assert least.push(n, v) == min(values[max(0, n + 1 - window):n + 1])
