@@ -69,11 +69,12 @@ class ModelConfig:
     # ramp a stall's burst skipped stepped 0.29 in one state, live).
     jolt_y: float = 0.2
     jolt_s: float = 0.05
+    hold_window_s: float = 2.0  # the least lag of the states over this long is a command's turn (_HeldFor)
     max_rate_n_per_s: float = 40_000.0  # bound on the rendered force excess's change
 
     def __post_init__(self) -> None:
         for name in ("horizon_s", "rate_baseline_s", "stiffness_step_m", "max_rate_n_per_s", "reopen_m",
-                     "pass_through_m", "moving_mps", "jolt_y", "jolt_s"):
+                     "pass_through_m", "moving_mps", "jolt_y", "jolt_s", "hold_window_s"):
             require(getattr(self, name) > 0.0, f"{name} must be > 0")
         require(0.0 < self.learn <= 1.0, "learn must be in (0, 1]")
         require(self.confirm_states >= 1, "confirm_states must be >= 1")
@@ -96,7 +97,7 @@ class _HeldFor:
     less the command's send stamp, over the least of that in the last ``window_s`` (the uplink's
     transit and the playout's depth, and the two clocks' offset, which cancels)."""
 
-    def __init__(self, window_s: float = 2.0) -> None:
+    def __init__(self, window_s: float) -> None:
         self._lags: SlidingMin[float] = SlidingMin(window_s)  # keyed by the states' stamps
 
     def update(self, stamp_s: float, lag_s: float) -> float:
@@ -124,7 +125,7 @@ class GraspModel:
         self._pending_s = 0.0  # Σ dt over _cmds
         self._pending_y_s = 0.0  # Σ Y_m·dt over _cmds
         self._skipped_n, self._skipped_y_s = 0, 0.0  # the oldest of _cmds, stood for by a held command
-        self._held = _HeldFor()
+        self._held = _HeldFor(self.cfg.hold_window_s)
         self._applied = (-1, 0.0)  # (seq, Y_m) of the newest command a state showed applied
         self._meas: tuple[float, float, float, float, float] | None = None  # (t, d, f, ẏ, f_pre)
         self._meas_rx_s = 0.0
