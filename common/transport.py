@@ -106,7 +106,7 @@ def build_config(cfg: ZenohConfig) -> zenoh.Config:
     conf.insert_json5("transport/link/tx/keep_alive", str(cfg.keep_alive))
     # Each express sample takes a batch of its own. With Zenoh's 2, a link whose sender thread is
     # held off for two periods (a host stall, a burst after one) drops the third sample: the
-    # recorder lost states so. 16 rides out 80 ms at 200 Hz; a receiver applies the newest anyway.
+    # recorder lost states so. 16 rides out 160 ms at 100 Hz; a receiver applies the newest anyway.
     conf.insert_json5("transport/link/tx/queue/size/real_time", str(cfg.real_time_queue))
     # A receiver reads each batch into a buffer of the batch's size, held until the sample is
     # dropped; after a stall the backlog comes in at once. With 64 KiB batches a frozen slave

@@ -1,6 +1,6 @@
 """The slave's cycle, without I/O: newest command and sensor frames in; spools and state out.
 
-Each cycle (200 Hz by default): take the commands that arrived, reject malformed ones and any
+Each cycle (100 Hz by default): take the commands that arrived, reject malformed ones and any
 whose sequence number is not newer than the last (counted, never applied), and apply the one the
 playout buffer (``slave.playout``) says is due: the newest on a clean link, a burst at the pace it
 was sent on a jittery one, a stop at once; decode the sensor frames (through the machine
@@ -53,7 +53,10 @@ PRESSURE_LIMIT_PA = 60e6  # at or above: a saturated or broken transmitter
 @dataclass(frozen=True, slots=True)
 class SlaveConfig:
     slave_id: str = "slave"
-    rate_hz: float = 200.0
+    # 100 Hz: the 10 ms cycle of the machine's CAN devices (J1939's, the CANopen profile's event
+    # timer) and the period the simulated experiments run the loop at (teleforce.loop); a faster
+    # loop reads each sensor frame twice and costs its CPU a cycle at a time.
+    rate_hz: float = 100.0
     cmd_timeout_s: float = 0.1  # on a clean link; a jittery one may lengthen it (common.link_timeout)
     cmd_timeout_max_s: float = 1.0  # the longest it may be lengthened to (= cmd_timeout_s: fixed)
     cmd_blind_run_s: float = 0.5  # the most motion on a command not renewed, in s at full speed (common.link_timeout)

@@ -1,6 +1,6 @@
 """``teleforce slave``: the machine-side process. Zenoh on one side, the CAN bus on the other.
 
-A fixed-rate loop (200 Hz): newest command from Zenoh, sensor frames from CAN, ``SlaveCore``'s
+A fixed-rate loop (100 Hz by default): newest command from Zenoh, sensor frames from CAN, ``SlaveCore``'s
 cycle, the valve-command frames out on CAN (as the machine profile says: ``slave.devices``), the state out on Zenoh, a latency
 report twice a second. Valves go neutral on the way out, whatever ends the loop.
 """

@@ -272,7 +272,7 @@ def add_role_parsers(sub) -> None:
                     "(again: they boot again); on a CANopen machine SIGRTMIN drops the glove's valve driver out "
                     "of OPERATIONAL and SIGRTMIN+1 makes it send an emergency message.")
     sim.add_argument("--object", choices=("concrete", "tyre", "foam"), help="object between the forks at start")
-    sim.add_argument("--rate-hz", type=float, default=200.0, help="physics and sensor-frame rate (default 200)")
+    sim.add_argument("--rate-hz", type=float, default=100.0, help="physics and sensor-frame rate (default 100)")
     sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
     sim.add_argument("--no-zenoh", action="store_true", help="CAN only: no object requests")
     sim.add_argument("--reverse-stroke", action="append", choices=AXES, metavar="AXIS",
@@ -299,7 +299,8 @@ def add_role_parsers(sub) -> None:
                     "first to enable at centre; others are refused (reported on the event key) until it "
                     "releases, is lost (liveliness) or is silent for --owner-timeout-s.")
     slave.add_argument("--id", default="slave", help="this slave's id (default slave)")
-    slave.add_argument("--rate-hz", type=float, default=200.0, help="loop rate (default 200)")
+    slave.add_argument("--rate-hz", type=float, default=100.0,
+                       help="loop rate (default 100: the CAN devices' 10 ms cycle)")
     slave.add_argument("--cmd-timeout-s", type=float, default=0.1,
                        help="command timeout on a clean link (default 0.1 s)")
     slave.add_argument("--cmd-timeout-max-s", type=float, default=None, metavar="S",
@@ -371,8 +372,8 @@ def add_role_parsers(sub) -> None:
     master.add_argument("--config", type=Path, metavar="FILE",
                         help="host config (TOML): [law] parameters, the [joystick] mapping, [master] options")
     master.add_argument("--rate-hz", type=float, default=500.0, help="loop rate (default 500)")
-    master.add_argument("--command-every", type=int, default=2, metavar="N",
-                        help="publish a command every N cycles (default 2: 250 Hz, above the slave's 200 Hz; a "
+    master.add_argument("--command-every", type=int, default=5, metavar="N",
+                        help="publish a command every N cycles (default 5: 100 Hz, the slave's rate; a "
                              "change of enable or e-stop goes at once)")
     master.add_argument("--state-timeout-s", type=float, default=0.1,
                         help="no fresh state this long: torque to zero, and on a clean link enable dropped "

@@ -10,8 +10,10 @@ import time
 from common.keys import Keys
 from common.messages import Command, State
 from common.transport import ZenohConfig, open_session
+from master.core import MasterConfig
 from conftest import free_can_port, free_tcp_port, wait_for
 from slave.can_bus import CanConfig, CanPort
+from slave.core import SlaveConfig
 
 FLOOR = [sys.executable, "-m", "teleforce.bench.floor"]
 
@@ -39,7 +41,8 @@ def test_the_slaves_io_alone_takes_commands_drains_the_bus_and_puts_states_at_it
                 time.sleep(0.01)
             elapsed = time.monotonic() - t0
             got += states.take_all()
-            assert 0.5 * elapsed * 200 <= len(got) <= 1.5 * elapsed * 200 + 5  # 200 Hz, on a shared host
+            hz = SlaveConfig().rate_hz
+            assert 0.5 * elapsed * hz <= len(got) <= 1.5 * elapsed * hz + 5  # its rate, on a shared host
             frames = bus.drain()
             assert frames and {frame_id for frame_id, _, _ in frames} == {0x100}  # the valve command frame
         assert _stop(proc) == 0, proc.stderr.read()[-2000:]
@@ -64,7 +67,7 @@ def _floor_master(*flags):
                 proc.kill()
 
 
-def test_the_masters_io_alone_puts_a_command_every_second_cycle():
+def test_the_masters_io_alone_puts_commands_at_the_masters_rate():
     with _floor_master() as (_, commands, _):
         got: list = []
         wait_for(lambda: bool(got.extend(commands.take_all()) or len(got) >= 5), 20, "the floor master's commands")
@@ -74,7 +77,8 @@ def test_the_masters_io_alone_puts_a_command_every_second_cycle():
         time.sleep(0.4)
         got += commands.take_all()
         elapsed = time.monotonic() - t0
-        assert 0.5 * elapsed * 250 <= len(got) <= 1.5 * elapsed * 250 + 5  # every second 2 ms cycle
+        hz = MasterConfig().rate_hz / MasterConfig().command_every  # a command every fifth 2 ms cycle
+        assert 0.5 * elapsed * hz <= len(got) <= 1.5 * elapsed * hz + 5
 
 
 def test_the_masters_io_alone_may_read_states_without_commanding():

@@ -18,6 +18,8 @@ import zenoh
 
 from conftest import ENV, CanRecorder, plain_zenoh_config, free_can_port, free_tcp_port, wait_for
 
+SLAVE_HZ = 100  # the slave's default loop rate: a valve frame each cycle
+
 TRIALS = 3
 
 
@@ -98,7 +100,7 @@ class Rig:
         since = time.time()
         time.sleep(seconds)
         frames = self.bus.since("VALVE_CMD", since)
-        return len(frames) > 0.5 * seconds * 200 and all(neutral(v) for v in frames)
+        return len(frames) > 0.5 * seconds * SLAVE_HZ and all(neutral(v) for v in frames)
 
     def close(self):
         if self.master is not None and self.master.poll() is None:

@@ -124,7 +124,7 @@ def test_malformed_and_replayed_commands_are_counted_and_ignored(system):
     assert stats["rejected"]["bad y_m"] >= 10
     assert stats["rejected"]["stale seq"] >= 10
     loop = stats["loop"]
-    assert loop["period_ms"]["p50"] == pytest.approx(5.0, abs=0.5)  # the loop kept its rate
+    assert loop["period_ms"]["p50"] == pytest.approx(10.0, abs=0.5)  # the loop kept its rate (100 Hz)
     assert loop["overruns"] < 0.05 * loop["cycles"]
 
 

@@ -105,7 +105,7 @@ def test_the_reaction_messages_carry_every_axis(work_demo):
     with open(out / "run.mcap", "rb") as fh:
         for _schema, channel, message in make_reader(fh).iter_messages(topics=["teleforce/ex5/reaction"]):
             t_r.append(json.loads(message.data)["t_r"])
-    assert len(t_r) > 5000 and all(len(t) == len(AXES) for t in t_r)
+    assert len(t_r) > 3000 and all(len(t) == len(AXES) for t in t_r)  # a reaction per state, 100 Hz over 42 s
     for axis in (AXES.index("swing"), AXES.index("boom")):
         assert max(abs(t[axis]) for t in t_r) >= FELT
 

@@ -12,6 +12,7 @@ import pytest
 
 from common.config import ConfigError
 from conftest import ENV, free_can_port, free_tcp_port
+from slave.core import SlaveConfig
 from slave.devices import devices_for
 from slave.profile import DEFAULT_PROFILE, PROFILES_DIR, profile_names
 from slave.sim.devices import DbcMachine
@@ -155,7 +156,7 @@ def test_a_live_canopen_run_is_decoded_by_a_listener_that_knows_only_the_eds_fil
     seen, stats = live_run(tmp_path, "canopen", ["eds", "PORT", "6", *nodes])
     assert seen["unknown"] == 0 and len(seen["nodes"]) == 12, seen
     for node_id, node in seen["nodes"].items():
-        assert node["state"] == "OPERATIONAL" and node["pdos"] >= 6 / 0.005 * 0.6, (node_id, node)
+        assert node["state"] == "OPERATIONAL" and node["pdos"] >= 6 * SlaveConfig().rate_hz * 0.6, (node_id, node)
     glove = seen["nodes"]["48"]["last"]["0x6004:0"]  # µm
     assert 0 < glove < 1_000_000
     assert seen["nodes"]["34"]["last"]["0x9130:1"] > 100  # kPa: the boom holds itself up

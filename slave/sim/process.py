@@ -34,11 +34,11 @@ from slave.sim.devices import DeviceFaults, machine_side
 log = logging.getLogger("teleforce.sim")
 
 
-WORLD_EVERY = 10  # cycles between the world's reports (20 Hz at the default rate: the display polls at 10)
+WORLD_PERIOD_S = 0.05  # between the world's reports (20 Hz: the display polls at 10)
 
 
 def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop: threading.Event,
-            rate_hz: float = 200.0, initial_object: str = "", seed: int = 0,
+            rate_hz: float = 100.0, initial_object: str = "", seed: int = 0,
             faults: DeviceFaults | None = None, plant: MachineConfig | None = None,
             devices: MachineDevices | None = None, reversed_strokes: tuple[int, ...] = (),
             reversed_valves: tuple[int, ...] = ()) -> dict:
@@ -56,7 +56,7 @@ def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop:
     try:
         requests = session.inbox(keys.sim_object) if session else None
         world = session.publisher(keys.sim_world, real_time=False) if session else None
-        cycle = 0
+        cycle, world_every = 0, max(1, round(WORLD_PERIOD_S * rate_hz))
         with CanPort(can_cfg) as port:
             rate = Rate(1.0 / rate_hz)
             last = time.monotonic()
@@ -84,7 +84,7 @@ def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop:
                 for payload, _ in requests.take_all() if requests else ():
                     _place(machine, objects, payload)
                 cycle += 1
-                if world is not None and cycle % WORLD_EVERY == 0 and world.matching:  # a display watches
+                if world is not None and cycle % world_every == 0 and world.matching:  # a display watches
                     world.put(SimWorld(machine.object.name if machine.object else "",
                                        machine.object_compression_m()).encode())
             return {"loop": rate.summary(time.monotonic()), "bus_load": port.bus_load(),

@@ -1,9 +1,9 @@
 """A node's I/O alone, for ``teleforce bench cpu --floor``: what its transport costs at its rate.
 
-``python -m teleforce.bench.floor slave --listen EP --can-port N`` does each 5 ms what the slave
+``python -m teleforce.bench.floor slave --listen EP --can-port N`` does each cycle (10 ms) what the slave
 does on its edges and nothing else: takes the commands that came (Zenoh inbox, stamped on
 arrival), drains the CAN bus, sends the valve frames, puts a state. ``... master --connect EP``
-does each 2 ms what the master does on its edges: takes the states that came, and every second
+does each 2 ms what the master does on its edges: takes the states that came, and every fifth
 cycle puts a command. The same sessions, keys, liveliness token, bus and rate as the nodes; the
 payloads are built once (the other nodes count them as stale and go on), so the CPU measured is
 the transport's, the loop's and the interpreter's floor under the node: what is left of a
@@ -28,7 +28,7 @@ from slave.devices import devices_for
 
 
 def slave_floor(endpoint: str, can_port: int, stop: threading.Event) -> None:
-    """The slave's edges at 200 Hz until ``stop``."""
+    """The slave's edges at its rate (100 Hz) until ``stop``."""
     keys, cfg, devices = Keys(), SlaveConfig(), devices_for(None)
     payload = SlaveCore(cfg, devices).encode_state()[1]  # a real state's size
     frames = devices.command_frames(NEUTRAL)
@@ -68,14 +68,14 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m teleforce.bench.floor",
         description="A node's I/O alone, at its rate, on its keys and bus, without its logic: what the transport "
                     "costs it (teleforce bench cpu --floor runs these; docs/bench.md). Stops on Ctrl-C.")
-    parser.add_argument("role", choices=("slave", "master"), help="slave: 200 Hz, listening, on the simulated CAN "
+    parser.add_argument("role", choices=("slave", "master"), help="slave: 100 Hz, listening, on the simulated CAN "
                         "bus; master: 500 Hz, connecting")
     parser.add_argument("--listen", metavar="ENDPOINT", help="slave: the endpoint to listen on, e.g. tcp/127.0.0.1:7447")
     parser.add_argument("--connect", metavar="ENDPOINT", help="master: the endpoint to connect to")
     parser.add_argument("--can-port", type=int, default=CanConfig().port, metavar="PORT",
                         help=f"slave: the simulated bus's UDP port (default {CanConfig().port})")
     parser.add_argument("--command-every", type=int, default=None, metavar="N",
-                        help="master: a command every N cycles (default the master's own, 2; 0: none, so that "
+                        help="master: a command every N cycles (default the master's own, 5; 0: none, so that "
                              "the slave's floor with and without commands gives what receiving them costs)")
     args = parser.parse_args(argv)
     stop = threading.Event()

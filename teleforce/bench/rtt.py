@@ -29,6 +29,7 @@ from common import transport
 from common.axes import AXES
 from common.latency import percentiles
 from common.messages import State
+from slave.core import SlaveConfig
 
 ROLE_ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
@@ -158,9 +159,9 @@ def full_stack(duration_s: float) -> dict:
 def run(quick: bool = False, rounds: int = 5) -> dict:
     if rounds < 1:
         raise ValueError("rounds must be at least 1")
-    n = 500 if quick else 1000  # 5 s at 200 Hz: the master's window
+    period = 1.0 / SlaveConfig().rate_hz  # the slave's state rate, 100 Hz
+    n = round((2.5 if quick else 5.0) / period)  # 5 s: the master's window
     size = state_payload_size()
-    period = 0.005  # the slave's state rate, 200 Hz
     udp = udp_pingpong(n, size, period)
     bare, stack = [], []
     for _ in range(rounds):

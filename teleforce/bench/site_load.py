@@ -2,7 +2,7 @@
 
 Each pair is two client sessions of its own, as a slave and a master would hold them: its own
 machine name (``teleforce/site<k>/...``), each side's liveliness token (the slave's ownership
-follows the masters' tokens), the master's commands at 250 Hz and the slave's states at 200 Hz
+follows the masters' tokens), the master's commands and the slave's states at their rates (100 Hz each)
 with the real encoded sizes, each side's latency report twice a second, and each side
 subscribed to what the other sends. The receivers are Zenoh-side rings (``Session.sink``): the
 router routes every sample to them and this process spends no Python on them, so its own CPU
@@ -24,9 +24,13 @@ from common.keys import Keys
 from common.messages import Command, LatencyReport, State
 from common.rate import Rate
 from common.transport import ZenohConfig, open_session
+from master.core import MasterConfig
+from slave.core import SlaveConfig
 
 TICK_S = 0.001
-CMD_EVERY, STATE_EVERY, REPORT_EVERY = 4, 5, 500  # ticks: 250 Hz, 200 Hz, 2 Hz
+CMD_EVERY = round(MasterConfig().command_every / MasterConfig().rate_hz / TICK_S)  # ticks, as the nodes send
+STATE_EVERY = round(1.0 / SlaveConfig().rate_hz / TICK_S)
+REPORT_EVERY = 500  # ticks: 2 Hz
 
 
 def payloads(k: int) -> dict[str, bytes]:

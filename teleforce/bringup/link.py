@@ -13,13 +13,14 @@ import time
 from common.axes import AXES
 from common.rate import Rate
 from slave.can_bus import CanConfig, CanPort
+from slave.core import SlaveConfig
 from slave.readings import MachineDevices
 
 NEUTRAL = (0.0,) * len(AXES)
 
 
 class MachineLink:
-    def __init__(self, devices: MachineDevices, can_cfg: CanConfig, rate_hz: float = 200.0) -> None:
+    def __init__(self, devices: MachineDevices, can_cfg: CanConfig, rate_hz: float = SlaveConfig().rate_hz) -> None:
         self.devices = devices
         self.port = CanPort(can_cfg)
         self.rate = Rate(1.0 / rate_hz)

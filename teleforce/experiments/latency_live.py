@@ -122,7 +122,7 @@ def run_condition_live(lab: Lab, out: Path, control: str, delay_ms: float, jitte
             "sim_time_s": float("nan")}
 
 
-STALL_MS = 45.0  # a freeze this long holds the slave's 5 ms cycle past its 50 ms stall limit
+STALL_MS = 40.0  # a freeze this long holds the slave's 10 ms cycle past its 50 ms stall limit
 
 
 def _trips(slave_log: str) -> int:
