@@ -1,6 +1,7 @@
 """A fixed-rate loop on a monotonic clock, with period statistics and overruns.
 
-Deadlines advance by whole periods from the start; a cycle that finishes after its deadline is an
+Deadlines advance by whole periods from the first wait (what a node sets up before its loop
+starts, its sessions and buses, is no overrun); a cycle that finishes after its deadline is an
 overrun, and the schedule restarts from now instead of bursting to catch up (a control loop must
 never run several cycles back to back on stale inputs).
 """
@@ -22,7 +23,7 @@ class Rate:
         self.period_s = period_s
         self._clock = clock
         self._sleep = sleep
-        self._next = clock() + period_s
+        self._next: float | None = None  # the schedule starts at the first wait
         self._last_tick: float | None = None
         self.overruns = 0
         self.cycles = 0
@@ -31,7 +32,9 @@ class Rate:
     def wait(self) -> float:
         """Sleep until the next deadline; return the time of waking."""
         now = self._clock()
-        if now > self._next:
+        if self._next is None:
+            self._next = now  # the first cycle at once
+        elif now > self._next:
             self.overruns += 1
             self._next = now
         else:

@@ -134,6 +134,15 @@ def test_rate_keeps_the_period_and_counts_overruns():
     assert rate.overruns == 1 and clock.t == pytest.approx(t_before + 0.005)
 
 
+def test_rate_counts_no_overrun_for_the_set_up_before_its_first_wait():
+    clock = FakeClock()
+    rate = Rate(0.005, clock=clock, sleep=clock.sleep)
+    clock.t += 0.3  # sessions opened, buses bound, between the loop's rate made and its first cycle
+    t_first = rate.wait()
+    rate.wait()
+    assert rate.overruns == 0 and clock.t == pytest.approx(t_first + 0.005)
+
+
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.tuples(st.integers(0, 20), st.integers(-5, 5)), min_size=1, max_size=60),
        st.integers(1, 8))
