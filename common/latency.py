@@ -36,11 +36,26 @@ def percentiles(values) -> dict:
     a.partition(sorted({*below, *(min(i + 1, n - 1) for i in below), n - 1}))
     out = {"n": n}
     for name, r, i in zip(("p50", "p95", "p99"), ranks, below):
-        lo, hi, t = float(a[i]), float(a[min(i + 1, n - 1)]), r - i
-        # numpy's lerp, from the nearer end
-        out[name] = round(hi - (hi - lo) * (1.0 - t) if t >= 0.5 else lo + (hi - lo) * t, 4)
+        out[name] = round(_lerp(float(a[i]), float(a[min(i + 1, n - 1)]), r - i), 4)
     out["max"] = round(float(a[n - 1]), 4)
     return out
+
+
+def quantile(values, q: float) -> float:
+    """numpy's default ("linear") quantile ``q`` of a non-empty collection, from one partial sort.
+    A loop's own: ``np.quantile``'s first call imports ``numpy.ma`` (15-50 ms here, three of the
+    slave's cycles)."""
+    a = np.array(values, dtype=float)  # a copy: the partial sort is in place
+    r = q * (len(a) - 1)
+    i = int(r)
+    j = min(i + 1, len(a) - 1)
+    a.partition(sorted({i, j}))
+    return _lerp(float(a[i]), float(a[j]), r - i)
+
+
+def _lerp(lo: float, hi: float, t: float) -> float:
+    """numpy's lerp, from the nearer end (so the figures are numpy's to the bit)."""
+    return hi - (hi - lo) * (1.0 - t) if t >= 0.5 else lo + (hi - lo) * t
 
 
 class Window:

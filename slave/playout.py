@@ -26,6 +26,7 @@ from typing import Generic, TypeVar
 import numpy as np
 
 from common.config import bounded, check_bounds
+from common.latency import quantile
 from common.sliding_min import SlidingMin
 
 T = TypeVar("T")
@@ -62,8 +63,7 @@ class PlayoutBuffer(Generic[T]):
         transit_min = self._transit_min.push(self._n, transit)
         self._n += 1
         if self._n % self.REDEPTH_EVERY == 0 and self.cfg.max_depth_s > 0.0:
-            lateness = np.fromiter(self._transits, float) - transit_min
-            depth = float(np.quantile(lateness, self.cfg.quantile))
+            depth = quantile(np.fromiter(self._transits, float) - transit_min, self.cfg.quantile)
             self.depth_s = min(self.cfg.max_depth_s, depth if depth > self.TOLERANCE_S else 0.0)
             self.deepest_s = max(self.deepest_s, self.depth_s)
         if urgent:

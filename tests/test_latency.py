@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.latency import ClockOffset, Histogram, Jitter, LinkMonitor, SequenceTracker, Window, percentiles
+from common.latency import ClockOffset, Histogram, Jitter, LinkMonitor, SequenceTracker, Window, percentiles, quantile
 from common.rate import Rate
 
 
@@ -27,6 +27,15 @@ def test_percentiles_are_numpys_linear_percentiles(values):
     assert percentiles(values) == {"n": len(values), "p50": round(float(p50), 4), "p95": round(float(p95), 4),
                                    "p99": round(float(p99), 4), "max": round(max(values), 4)}
     assert percentiles([]) == {"n": 0}
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.lists(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False), min_size=1, max_size=300),
+       st.floats(0.0, 1.0))
+def test_quantile_is_numpys_linear_quantile(values, q):
+    import numpy as np
+
+    assert quantile(values, q) == float(np.quantile(np.array(values), q))
 
 
 def test_sequence_tracker_loss_reorder_duplicates():
