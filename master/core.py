@@ -50,9 +50,12 @@ ZERO = (0.0,) * len(AXES)
 class MasterConfig:
     master_id: str = "master"
     rate_hz: float = 500.0
-    # A command every ``command_every`` cycles (100 Hz at 500 Hz): the slave applies one per 10 ms
-    # cycle, so more would be decoded and dropped; a change of enable or e-stop goes at once.
-    command_every: int = 5
+    # A command every ``command_every`` cycles (250 Hz at 500 Hz), though the slave applies one per
+    # 10 ms cycle: on a lossy in-order link the first lost segment, which stalls the stream until
+    # the slave's command timeout stops the machine, comes sooner the more segments it carries, and
+    # the fault campaign's 200 ms from the loss's onset needs these (docs/bench.md). A change of
+    # enable or e-stop goes at once.
+    command_every: int = 2
     state_timeout_s: float = 0.1
     state_timeout_max_s: float = 1.5  # the longest a jittery link may lengthen the enable's timeout to
     law: ControlLawConfig = field(default_factory=ControlLawConfig)
@@ -63,7 +66,7 @@ class MasterConfig:
 
     def __post_init__(self) -> None:
         require(self.rate_hz > 0.0 and self.state_timeout_s > 0.0, "rate_hz and state_timeout_s must be > 0")
-        # at most 60 s: a window keeps 20 000 samples, 200 s of round trips at 100 commands a second
+        # at most 60 s: a window keeps 20 000 samples, 80 s of round trips at 250 commands a second
         require(0.5 <= self.stats_window_s <= 60.0, f"stats_window_s must lie in [0.5, 60] s, got {self.stats_window_s}")
         require(self.command_every >= 1, "command_every must be at least 1")
         require(self.state_timeout_max_s >= self.state_timeout_s,

@@ -372,9 +372,9 @@ def add_role_parsers(sub) -> None:
     master.add_argument("--config", type=Path, metavar="FILE",
                         help="host config (TOML): [law] parameters, the [joystick] mapping, [master] options")
     master.add_argument("--rate-hz", type=float, default=500.0, help="loop rate (default 500)")
-    master.add_argument("--command-every", type=int, default=5, metavar="N",
-                        help="publish a command every N cycles (default 5: 100 Hz, the slave's rate; a "
-                             "change of enable or e-stop goes at once)")
+    master.add_argument("--command-every", type=int, default=2, metavar="N",
+                        help="publish a command every N cycles (default 2: 250 Hz; a change of enable or "
+                             "e-stop goes at once)")
     master.add_argument("--state-timeout-s", type=float, default=0.1,
                         help="no fresh state this long: torque to zero, and on a clean link enable dropped "
                              "(default 0.1 s)")

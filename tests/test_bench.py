@@ -6,6 +6,9 @@ import sys
 
 import pytest
 
+from master.core import MasterConfig
+from slave.core import SlaveConfig
+
 
 @pytest.mark.long
 @pytest.mark.untimed  # figures printed, not judged: CI runs it beside the offline tests
@@ -19,7 +22,7 @@ def test_quick_bench_json_has_every_figure(tmp_path, capsys):
     assert {"raw_udp_rtt_ms", "bare_zenoh_rtt_ms", "full_stack"} <= set(rtt)
     assert rtt["ratio_p50_full_stack_over_bare_zenoh"] > 0 and rtt["ratio_p50_bare_zenoh_over_raw_udp"] > 0
     rates = b["default_rates"]
-    for loop, target in (("slave_loop", 5.0), ("master_loop", 2.0)):
+    for loop, target in (("slave_loop", 10.0), ("master_loop", 2.0)):  # 100 Hz and 500 Hz
         assert rates[loop]["target_ms"] == target and rates[loop]["cycles"] > 100 and "overruns" in rates[loop]
         assert {"p50", "p99", "max"} <= set(rates[loop]["period_ms"])
     assert set(rates["cpu_percent_of_one_core"]) == {"slave", "sim", "master"}
@@ -98,7 +101,8 @@ def test_bench_site_carries_generated_pairs_beside_the_real_one(tmp_path):
     one, three = b["runs"]
     assert (one["pairs"], three["pairs"]) == (1, 3) and "generator" not in one
     assert three["generator"]["pairs"] == 2 and three["generator"]["pairs_receiving_both_ways"] == 2
-    assert three["generator"]["messages_sent"] > 2 * 450 * 5  # two pairs, 450 messages a second each, 5 s
+    per_pair = MasterConfig().rate_hz / MasterConfig().command_every + SlaveConfig().rate_hz  # commands, states
+    assert three["generator"]["messages_sent"] > 2 * per_pair * 5  # two pairs, 5 s
     for run in (one, three):
         assert run["rtt_samples"] > 100 and run["rtt_p99_ms"] > 0 and run["states_received"] > 100
         assert run["states_lost"] >= 0 and run["router_rss_mb"] > 0 and run["router_cpu_percent"] > 0

@@ -77,7 +77,7 @@ def test_the_masters_io_alone_puts_commands_at_the_masters_rate():
         time.sleep(0.4)
         got += commands.take_all()
         elapsed = time.monotonic() - t0
-        hz = MasterConfig().rate_hz / MasterConfig().command_every  # a command every fifth 2 ms cycle
+        hz = MasterConfig().rate_hz / MasterConfig().command_every  # a command every second 2 ms cycle
         assert 0.5 * elapsed * hz <= len(got) <= 1.5 * elapsed * hz + 5
 
 

@@ -77,7 +77,7 @@ def test_summary_has_every_field(demos):
             assert entry["felt_at"] is not None and {"k_tm", "class"} <= set(entry)
         rtt = summary["rtt_ms"]
         assert rtt["n"] > 1000 and 0 < rtt["p50"] <= rtt["p95"] <= rtt["p99"] <= rtt["max"]
-        assert summary["commands_sent"] > 4000  # 100 Hz for the whole scenario (54 s)
+        assert summary["commands_sent"] > 10000  # 250 Hz for the whole scenario
         assert 0 < summary["commands_applied"] <= summary["commands_sent"]
         assert summary["states_received"] > 4000  # 100 Hz
         # Trips depend on the machine's load (a stall of 100 ms trips the command watchdog), so the

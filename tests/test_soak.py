@@ -8,7 +8,10 @@ import pytest
 
 from teleforce.soak.probes import Sample, growth_per_hour
 from teleforce.soak.report import checks_failed, gap_runs, rtt_windows, trips
+from slave.core import SlaveConfig
 from teleforce.soak.run import Injection, parse_duration
+
+SLAVE_HZ = SlaveConfig().rate_hz  # the states a second the slave publishes
 
 
 def test_durations_read_as_seconds_minutes_hours():
@@ -101,17 +104,17 @@ def test_a_three_minute_soak_under_faults_meets_every_bound_and_outlives_its_rec
     assert all(x["to_neutral_ms"] is not None and x["to_neutral_ms"] < 150.0 for x in summary["trips"]
                if x["injected"])
     assert set(summary["processes"]) == {"record", "slave", "sim", "display", "master"}
-    windows = summary["rtt_windows"]  # 60 s each: p99 of every recorded round trip, most 200 Hz states'
+    windows = summary["rtt_windows"]  # 60 s each: p99 of every recorded round trip, most states'
     assert len(windows) == 3 and all(w["source"] == "recorded round trips" for w in windows)
-    assert all(w["round_trips"] > 30 * 200 for w in windows[:2]) and windows[2]["round_trips"] > 20 * 200  # to 160 s
+    assert all(w["round_trips"] > 30 * SLAVE_HZ for w in windows[:2]) and windows[2]["round_trips"] > 20 * SLAVE_HZ  # to 160 s
     assert (out / "soak.md").read_text().count("|") > 20 and (out / "soak.png").read_bytes()[:4] == b"\x89PNG"
     # The recorder: seen going within seconds, its files complete but the one it was writing, and
-    # every state in them from its first to its last; the slave went on at 200 Hz, at its rate.
+    # every state in them from its first to its last; the slave went on at its rate.
     assert summary["recorder_alarm_s"] is not None and 160.0 <= summary["recorder_alarm_s"] <= 165.0
     rec = summary["recording"]
     assert len(rec["files"]) >= 2 and all(rec["files_complete"][:-1]) and rec["missing_states"] == 0
-    assert rec["states_published"] > 150 * 200  # the slave ran all along, at 200 Hz
-    assert rec["states_published"] - rec["after_the_recorder_died"] > 140 * 200  # recorded until it died at 160 s
-    assert rec["after_the_recorder_died"] > 15 * 200  # the slave went on publishing
+    assert rec["states_published"] > 150 * SLAVE_HZ  # the slave ran all along, at its rate
+    assert rec["states_published"] - rec["after_the_recorder_died"] > 140 * SLAVE_HZ  # recorded until it died at 160 s
+    assert rec["after_the_recorder_died"] > 15 * SLAVE_HZ  # the slave went on publishing
     slave = summary["loops"]["slave"]
     assert slave["after_kill"]["period_p99_ms"] <= 2.0 * slave["before_kill"]["period_p99_ms"]

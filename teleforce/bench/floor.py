@@ -3,7 +3,7 @@
 ``python -m teleforce.bench.floor slave --listen EP --can-port N`` does each cycle (10 ms) what the slave
 does on its edges and nothing else: takes the commands that came (Zenoh inbox, stamped on
 arrival), drains the CAN bus, sends the valve frames, puts a state. ``... master --connect EP``
-does each 2 ms what the master does on its edges: takes the states that came, and every fifth
+does each 2 ms what the master does on its edges: takes the states that came, and every second
 cycle puts a command. The same sessions, keys, liveliness token, bus and rate as the nodes; the
 payloads are built once (the other nodes count them as stale and go on), so the CPU measured is
 the transport's, the loop's and the interpreter's floor under the node: what is left of a
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--can-port", type=int, default=CanConfig().port, metavar="PORT",
                         help=f"slave: the simulated bus's UDP port (default {CanConfig().port})")
     parser.add_argument("--command-every", type=int, default=None, metavar="N",
-                        help="master: a command every N cycles (default the master's own, 5; 0: none, so that "
+                        help="master: a command every N cycles (default the master's own, 2; 0: none, so that "
                              "the slave's floor with and without commands gives what receiving them costs)")
     args = parser.parse_args(argv)
     stop = threading.Event()

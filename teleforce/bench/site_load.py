@@ -2,7 +2,7 @@
 
 Each pair is two client sessions of its own, as a slave and a master would hold them: its own
 machine name (``teleforce/site<k>/...``), each side's liveliness token (the slave's ownership
-follows the masters' tokens), the master's commands and the slave's states at their rates (100 Hz each)
+follows the masters' tokens), the master's commands at 250 Hz and the slave's states at 100 Hz
 with the real encoded sizes, each side's latency report twice a second, and each side
 subscribed to what the other sends. The receivers are Zenoh-side rings (``Session.sink``): the
 router routes every sample to them and this process spends no Python on them, so its own CPU
