@@ -272,7 +272,9 @@ def add_role_parsers(sub) -> None:
                     "(again: they boot again); on a CANopen machine SIGRTMIN drops the glove's valve driver out "
                     "of OPERATIONAL and SIGRTMIN+1 makes it send an emergency message.")
     sim.add_argument("--object", choices=("concrete", "tyre", "foam"), help="object between the forks at start")
-    sim.add_argument("--rate-hz", type=float, default=100.0, help="physics and sensor-frame rate (default 100)")
+    sim.add_argument("--rate-hz", type=float, default=200.0,
+                     help="physics and sensor-frame rate (default 200: its valve drivers check their 50 ms "
+                          "timeout once a cycle)")
     sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
     sim.add_argument("--no-zenoh", action="store_true", help="CAN only: no object requests")
     sim.add_argument("--reverse-stroke", action="append", choices=AXES, metavar="AXIS",

@@ -38,7 +38,7 @@ WORLD_PERIOD_S = 0.05  # between the world's reports (20 Hz: the display polls a
 
 
 def run_sim(can_cfg: CanConfig, zenoh_cfg: ZenohConfig | None, keys: Keys, stop: threading.Event,
-            rate_hz: float = 100.0, initial_object: str = "", seed: int = 0,
+            rate_hz: float = 200.0, initial_object: str = "", seed: int = 0,
             faults: DeviceFaults | None = None, plant: MachineConfig | None = None,
             devices: MachineDevices | None = None, reversed_strokes: tuple[int, ...] = (),
             reversed_valves: tuple[int, ...] = ()) -> dict:

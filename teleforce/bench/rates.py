@@ -122,7 +122,7 @@ def flame_graphs(procs: dict[str, subprocess.Popen], duration_s: float, prefix: 
 def default_rates(duration_s: float, free_port, can_port: int, plant: Path | None = None,
                   code_dir: Path | None = None, deployed: bool = False, profile: str | None = None,
                   flame: Path | None = None) -> dict:
-    """sim + slave + master at their default rates (100 Hz sim and slave, 500 Hz master), on the
+    """sim + slave + master at their default rates (200 Hz sim, 100 Hz slave, 500 Hz master), on the
     machine profile ``profile`` (None: teleforce's own): the loops' period statistics and overruns,
     CPU per process, the CAN bus load, the master's RTT, the slave's fail-safe stops. ``flame``: a
     path prefix; each process's flame graph over the window is written beside it (py-spy)."""
