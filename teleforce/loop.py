@@ -24,7 +24,7 @@ from slave.sim.machine import SimulatedMachine
 from slave.sim.plant import MachineConfig, default_plant
 
 
-DEPLOYED_PERIOD_S = 1.0 / SlaveConfig().rate_hz  # the slave's loop and the simulated machine's, as deployed
+DEPLOYED_PERIOD_S = 1.0 / SlaveConfig().rate_hz  # the slave's loop, as deployed
 
 @dataclass(frozen=True, slots=True)
 class LoopConfig:
