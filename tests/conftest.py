@@ -1,5 +1,6 @@
 """Helpers for tests that start real teleforce processes (subprocess: never fork after Zenoh)."""
 
+import gc
 import random
 import shutil
 import signal
@@ -127,9 +128,19 @@ class Processes:
 
 @pytest.fixture
 def processes(tmp_path):
+    # While the roles run, this process is often their client (a master or a listener written from
+    # the protocol): its collector's full passes over the session's heap took 130-410 ms late in
+    # a run, past the slave's 100 ms command timeout. Frozen, they scan only what the test adds.
+    gc.freeze()
     p = Processes(tmp_path)
-    yield p
-    p.stop_all()
+    try:
+        yield p
+    finally:
+        p.stop_all()
+        gc.unfreeze()
+    # Shown with a failing test only (pytest's captured teardown output): what each role logged last.
+    for log in sorted(tmp_path.glob("*.log")):
+        print(f"--- {log.stem}, its last lines:", *log.read_text(errors="replace").splitlines()[-25:], sep="\n")
 
 
 def wait_for(predicate, timeout_s, what):

@@ -132,7 +132,8 @@ def test_valves_go_neutral_when_commands_stop(system):
     client, listener, _ = system
     drive(client, 0.0, 0.3)
     drive(client, 0.5, 1.0)
-    assert client.last_state()["safety"] == "running"
+    state = client.last_state()
+    assert state["safety"] == "running", state["faults"]
     t_last = time.time()
     wait_for(lambda: client.last_state()["safety"] == "stopped", 2, "the slave to stop")
     assert "cmd_timeout" in client.last_state()["faults"]
