@@ -27,8 +27,11 @@ or one that merely loses a lot, the path's round trip is a millisecond and adds 
   sending and the link held its messages back, and the gap did not stop the machine. A frozen or
   restarted sender leaves a gap in its stamps too and teaches nothing; a gap that stopped the
   machine was a fault (a delay spike's onset looks like a stall) and teaches nothing either, so
-  one fault never slows the detection of the next. The timeout grows by steps, each gap allowed
-  teaching a longer one;
+  one fault never slows the detection of the next. The caller may also say a gap teaches
+  nothing (``learn``): the slave's commands teach only while the machine runs, once it has run,
+  for the gaps that follow a stop are the fault's own (20 % segment loss, twenty trials within
+  the window: the stop went from 116 ms in the first trial to 811 ms by the seventh while they
+  taught). The timeout grows by steps, each gap allowed teaching a longer one;
 - on a clean link the gaps are one period, the round trip a millisecond, and the timeout stays
   ``base_s``: the silent-link bounds (cut, blackout, frozen master, a fault campaign's repeated
   faults) are those of the fixed timeout.
@@ -77,11 +80,12 @@ class LinkTimeout:
         self._speed = 0.0
         self._stopped = False  # the silence since the last message stopped the machine
 
-    def on_message(self, now_s: float, sent_s: float, rtt_s: float = 0.0) -> None:
+    def on_message(self, now_s: float, sent_s: float, rtt_s: float = 0.0, learn: bool = True) -> None:
         """A message accepted at ``now_s`` (this clock), sent at ``sent_s`` (the sender's clock),
-        with the round trip the master measured last (``rtt_s``; 0 or less: none yet)."""
+        with the round trip the master measured last (``rtt_s``; 0 or less: none yet); with
+        ``learn`` off its gap teaches nothing (the round trip still counts)."""
         cfg = self.cfg
-        if self.last_rx_s is not None and self._last_sent_s is not None:
+        if learn and self.last_rx_s is not None and self._last_sent_s is not None:
             gap = now_s - self.last_rx_s
             # the link's gap (not the sender's), and one the timeout allowed: a gap that stopped the
             # machine was a fault, never taught (a delay spike's onset looks like a stall)

@@ -129,6 +129,7 @@ class SlaveCore:
         self._status_ns: list[int | None] = [None] * n  # each valve driver's last report of its state
         self.spools = NEUTRAL
         self.latch = SafetyLatch(cfg.neutral_band)
+        self._ran = False  # the machine has run since the start (the command timeout's learning)
         self.ownership = Ownership(cfg.owner_timeout_s, cfg.takeover_by, cfg.neutral_band)
         self._ramp_from = 0.0
         self._stopped_ns = 0
@@ -208,7 +209,12 @@ class SlaveCore:
         if self._arrival_ns:
             self.cmd_interval_ms.add(now_ns * 1e-9, (now_ns - self._arrival_ns) * 1e-6)
         self._arrival_ns = now_ns
-        self.cmd_timeout.on_message(now_ns * 1e-9, cmd.stamp_ns * 1e-9, cmd.rtt_ms * 1e-3)
+        # Once the machine has run, only its running teaches the timeout: after a stop the gaps
+        # are the fault's (common.link_timeout).
+        running = self.latch.state == RUNNING
+        self._ran = self._ran or running
+        self.cmd_timeout.on_message(now_ns * 1e-9, cmd.stamp_ns * 1e-9, cmd.rtt_ms * 1e-3,
+                                    learn=running or not self._ran)
         # A stop never waits in the playout buffer: it is applied at the next cycle.
         urgent = stop or cmd.estop or not cmd.enable or cmd.release
         self.playout.push(now_ns * 1e-9, cmd.stamp_ns * 1e-9, (cmd, now_ns), urgent=urgent)

@@ -98,3 +98,19 @@ def test_config_is_checked():
         LinkTimeoutConfig(base_s=0.2, max_s=0.1)
     with pytest.raises(ConfigError):
         LinkTimeoutConfig(base_s=0.2, blind_run_s=0.1)
+
+
+
+def test_gaps_the_caller_marks_unlearned_teach_nothing_but_the_round_trip_still_counts():
+    marked, unmarked = (LinkTimeout(LinkTimeoutConfig(base_s=0.1, max_s=0.5, margin=1.5)) for _ in range(2))
+    for t in (marked, unmarked):
+        held_back(t, 0.0, 0.08)  # learned: 1.5 times the 0.09 s gap, 0.135 s
+    sent = [2.0 + k * 0.01 for k in range(100)]
+    arrivals = [2.21 if 2.1 <= s < 2.21 else s for s in sent]  # a 0.12 s gap, which 0.135 s allows
+    for s, a in zip(sent, arrivals):
+        marked.on_message(a, s, learn=False)
+        unmarked.on_message(a, s)
+    assert unmarked.timeout_s == pytest.approx(1.5 * 0.12)
+    assert marked.timeout_s == pytest.approx(0.135)
+    marked.on_message(3.0, 3.0, rtt_s=0.15, learn=False)
+    assert marked.timeout_s == pytest.approx(0.45)  # the path's round trip is no gap: it counts

@@ -175,6 +175,38 @@ class TestSlaveCore:
                     stopped = (k * 5, t.reasons)
             assert stopped == (stop_ms, ("cmd_timeout",)), (y, stopped)
 
+    def test_after_a_stop_the_gaps_teach_the_command_timeout_nothing_until_the_machine_runs_again(self):
+        """A fault's aftermath (a lossy link's bursts after the stop) must not lengthen the timeout
+        that detects the next fault; once the machine runs again its gaps teach as before."""
+        core = running_core()
+        seq, now = 1, 1 * MS
+
+        def at(t_ms, y=0.0):
+            nonlocal seq
+            for k in range(now // (5 * MS) + 1, t_ms // 5 + 1):  # the cycles in between, sensors fresh
+                sensors(core, k * 5 * MS)
+                core.step(k * 5 * MS, 0.005)
+            seq += 1
+            core.on_command(t_ms * MS, cmd(seq, y=y).encode())
+            return t_ms * MS
+
+        now = at(10)
+        for k in range(10):
+            now = at(20 + 10 * k)  # a clean stream
+        assert core.latch.state == RUNNING and core.cmd_timeout.timeout_s == 0.1
+        now = at(300, y=0.5)  # 185 ms of silence: stopped (the stick now held out)
+        assert core.latch.state != RUNNING and "cmd_timeout" in core.faults
+        for k in range(1, 4):
+            now = at(300 + 90 * k, y=0.5)  # gaps the timeout allows, while stopped: not taught
+        assert core.latch.state != RUNNING and core.cmd_timeout.timeout_s == 0.1
+        now = at(580)
+        now = at(585)  # centred and enabled: running again
+        sensors(core, 590 * MS)
+        core.step(590 * MS, 0.005)
+        assert core.latch.state == RUNNING
+        now = at(675)  # a 90 ms gap while running: taught
+        assert core.cmd_timeout.timeout_s == pytest.approx(0.18)
+
 
 class TestOperatorLatch:
     def test_stale_state_drops_enable_until_pressed_again(self):
