@@ -130,6 +130,7 @@ class SlaveCore:
         self.spools = NEUTRAL
         self.latch = SafetyLatch(cfg.neutral_band)
         self._ran = False  # the machine has run since the start (the command timeout's learning)
+        self._stall_cycles = 0  # cycles left whose commands teach it nothing (after our own stall)
         self.ownership = Ownership(cfg.owner_timeout_s, cfg.takeover_by, cfg.neutral_band)
         self._ramp_from = 0.0
         self._stopped_ns = 0
@@ -210,11 +211,12 @@ class SlaveCore:
             self.cmd_interval_ms.add(now_ns * 1e-9, (now_ns - self._arrival_ns) * 1e-6)
         self._arrival_ns = now_ns
         # Once the machine has run, only its running teaches the timeout: after a stop the gaps
-        # are the fault's (common.link_timeout).
+        # are the fault's (common.link_timeout). Nor do the commands taken just after this
+        # process's own stall: their gap is this host's, not the link's.
         running = self.latch.state == RUNNING
         self._ran = self._ran or running
         self.cmd_timeout.on_message(now_ns * 1e-9, cmd.stamp_ns * 1e-9, cmd.rtt_ms * 1e-3,
-                                    learn=running or not self._ran)
+                                    learn=(running or not self._ran) and not self._stall_cycles)
         # A stop never waits in the playout buffer: it is applied at the next cycle.
         urgent = stop or cmd.estop or not cmd.enable or cmd.release
         self.playout.push(now_ns * 1e-9, cmd.stamp_ns * 1e-9, (cmd, now_ns), urgent=urgent)
@@ -270,8 +272,10 @@ class SlaveCore:
         self.device_faults[key] = self.device_faults.get(key, 0) + 1
 
     def stalled(self, gap_s: float) -> None:
-        """The loop itself did not run for ``gap_s`` (a frozen or starved process)."""
+        """The loop itself did not run for ``gap_s`` (a frozen or starved process). The commands of
+        this cycle and the next arrived in the burst the stall made (their stamps too were held)."""
         self.latch.trigger("loop_stall")
+        self._stall_cycles = 2
 
     def _active_faults(self, now_ns: int) -> tuple[str, ...]:
         faults = []
@@ -299,6 +303,7 @@ class SlaveCore:
 
     def step(self, now_ns: int, period_s: float) -> tuple[tuple[float, ...], Transition | None]:
         """The spools to send this cycle, and the safety transition if one happened."""
+        self._stall_cycles = max(0, self._stall_cycles - 1)
         self._play(now_ns)
         self._poll_devices(now_ns)
         cmd = self.cmd

@@ -208,6 +208,22 @@ class TestSlaveCore:
         assert core.cmd_timeout.timeout_s == pytest.approx(0.18)
 
 
+    def test_commands_taken_just_after_the_slaves_own_stall_teach_the_command_timeout_nothing(self):
+        """Held off the CPU (a host freeze, the GIL), the slave stamps the commands that waited
+        meanwhile late, in a burst: that gap is its own, not the link's."""
+        for stall, expected in ((True, 0.1), (False, 0.18)):
+            core = SlaveCore(SlaveConfig(), DEVICES)
+            sensors(core, 0)
+            for k in range(4):  # before the first enable the gaps teach too
+                core.on_command(k * 10 * MS, cmd(k + 1, y=0.5).encode())
+                core.step(k * 10 * MS + MS, 0.005)
+            if stall:
+                core.stalled(0.1)
+            sensors(core, 120 * MS)
+            core.on_command(120 * MS, cmd(5, y=0.5).encode())  # a 90 ms gap, which 0.1 s allows
+            core.step(121 * MS, 0.005)
+            assert core.cmd_timeout.timeout_s == pytest.approx(expected), stall
+
 class TestOperatorLatch:
     def test_stale_state_drops_enable_until_pressed_again(self):
         latch = OperatorLatch()
