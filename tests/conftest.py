@@ -129,7 +129,7 @@ class Processes:
 @pytest.fixture
 def processes(tmp_path):
     # While the roles run, this process is often their client (a master or a listener written from
-    # the protocol): its collector's full passes over the session's heap took 130-410 ms late in
+    # the protocol): its collector's full passes over the session's heap took 130-540 ms late in
     # a run, past the slave's 100 ms command timeout. Frozen, they scan only what the test adds.
     gc.freeze()
     p = Processes(tmp_path)

@@ -100,7 +100,6 @@ def test_config_is_checked():
         LinkTimeoutConfig(base_s=0.2, blind_run_s=0.1)
 
 
-
 def test_gaps_the_caller_marks_unlearned_teach_nothing_but_the_round_trip_still_counts():
     marked, unmarked = (LinkTimeout(LinkTimeoutConfig(base_s=0.1, max_s=0.5, margin=1.5)) for _ in range(2))
     for t in (marked, unmarked):
