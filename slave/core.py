@@ -129,7 +129,6 @@ class SlaveCore:
         self._status_ns: list[int | None] = [None] * n  # each valve driver's last report of its state
         self.spools = NEUTRAL
         self.latch = SafetyLatch(cfg.neutral_band)
-        self._ran = False  # the machine has run since the start (the command timeout's learning)
         self._stall_cycles = 0  # cycles left whose commands teach it nothing (after our own stall)
         self.ownership = Ownership(cfg.owner_timeout_s, cfg.takeover_by, cfg.neutral_band)
         self._ramp_from = 0.0
@@ -213,10 +212,8 @@ class SlaveCore:
         # Once the machine has run, only its running teaches the timeout: after a stop the gaps
         # are the fault's (common.link_timeout). Nor do the commands taken just after this
         # process's own stall: their gap is this host's, not the link's.
-        running = self.latch.state == RUNNING
-        self._ran = self._ran or running
         self.cmd_timeout.on_message(now_ns * 1e-9, cmd.stamp_ns * 1e-9, cmd.rtt_ms * 1e-3,
-                                    learn=(running or not self._ran) and not self._stall_cycles)
+                                    learn=not self.latch.stopped_from_running and not self._stall_cycles)
         # A stop never waits in the playout buffer: it is applied at the next cycle.
         urgent = stop or cmd.estop or not cmd.enable or cmd.release
         self.playout.push(now_ns * 1e-9, cmd.stamp_ns * 1e-9, (cmd, now_ns), urgent=urgent)

@@ -80,6 +80,11 @@ class SafetyLatch:
                 and all(abs(y) <= self.neutral_band for y in cmd.y_m))
 
     @property
+    def stopped_from_running(self) -> bool:
+        """Stopped by a fault after it had run (not the start's latch, which has not run yet)."""
+        return self.state == STOPPED and self.reasons[:1] != ("startup",)
+
+    @property
     def faults(self) -> tuple[str, ...]:
         """What the state reports: the latched reasons, and what it waits for once they are gone."""
         if self.state == RUNNING:

@@ -39,6 +39,17 @@ class TestLatch:
         assert latch.state == STOPPED
         assert latch.update((), cmd(3, y=0.0), 3).state == RUNNING
 
+    def test_stopped_from_running_is_a_fault_stop_after_a_run_not_the_start(self):
+        latch = SafetyLatch()
+        latch.update(("cmd_timeout",), None, -1)
+        assert not latch.stopped_from_running  # the start's latch, never run
+        latch.update((), cmd(1), 1)
+        assert latch.state == RUNNING and not latch.stopped_from_running
+        latch.update(("cmd_timeout",), cmd(1), 1)
+        assert latch.stopped_from_running
+        latch.update((), cmd(2), 2)
+        assert latch.state == RUNNING and not latch.stopped_from_running
+
     def test_edge_fault(self):
         latch = SafetyLatch()
         latch.update((), cmd(1), 1)

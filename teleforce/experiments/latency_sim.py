@@ -133,7 +133,6 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
     estimator = VelocityEstimator(EstimatorConfig())
     latch = SafetyLatch()
     timeout = LinkTimeout(cond.cmd_timeout)
-    ran = False  # the machine has run (the command timeout learns only while it runs, once it has)
     state_timeout = LinkTimeout(cond.state_timeout)
     operator_latch = OperatorLatch()  # the master's: enable dropped on stale states until re-enabled
     enable_in = False  # the operator's enabling device: pressed again whenever the station dropped enable
@@ -187,8 +186,8 @@ def run_condition(cond: Condition, law: ControlLawConfig, arm: ArmConfig | None 
             arrived.append((c.seq, arrival))
             if c.seq > newest_seq:  # older than the newest received: dropped, as the slave does
                 newest_seq = c.seq
-                ran = ran or latch.state == RUNNING  # as the slave: once run, only running teaches
-                timeout.on_message(arrival, c.stamp_s, c.rtt_ms * 1e-3, learn=latch.state == RUNNING or not ran)
+                # as the slave: after a stop from running the gaps are the fault's and teach nothing
+                timeout.on_message(arrival, c.stamp_s, c.rtt_ms * 1e-3, learn=not latch.stopped_from_running)
                 playout.push(arrival, c.stamp_s, (c, arrival), urgent=not c.enable)
         due = playout.pop(t)
         if due is not None:
